@@ -1,0 +1,241 @@
+//! Validation of a model's contents: every number finite, every parameter in range, every base
+//! DS provably stable (P ≻ 0 and A_kᵀP + PA_k ≺ 0 by Cholesky). The parser runs it on every model
+//! it reads, and the trainer on every model it writes.
+
+use crate::linalg::{cholesky, lyapunov_margin, max_abs};
+use crate::model::{log_norm, BaseDsKind, Model};
+use crate::scalar::Scalar;
+
+/// What is wrong with a model.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum Invalid {
+    /// The model has no classes.
+    NoClasses,
+    /// A number is NaN or infinite.
+    NonFinite,
+    /// ε is negative.
+    NegativeEpsilon,
+    /// The fade radius is not positive.
+    NonPositiveFadeRadius,
+    /// The kernel precision λ is not positive.
+    NonPositivePrecision,
+    /// A class has an empty label.
+    EmptyLabel,
+    /// Two classes share a label.
+    DuplicateLabel,
+    /// A β weight is negative.
+    NegativeBeta,
+    /// A β support vector's velocity is not a unit vector (|‖v‖ − 1| > 1e-3).
+    NonUnitVelocity,
+    /// A base DS has no components.
+    NoComponents,
+    /// A linear base DS must have exactly one component.
+    LinearNeedsOneComponent,
+    /// The Lyapunov matrix P is not symmetric.
+    LyapunovNotSymmetric,
+    /// The Lyapunov matrix P is not positive definite.
+    LyapunovNotPositiveDefinite,
+    /// A_kᵀP + PA_k is not negative definite: this component is not provably stable.
+    UnstableComponent,
+    /// A prior is not in (0, 1].
+    BadPrior,
+    /// The priors do not sum to 1 (within 1e-4).
+    PriorsDoNotSumToOne,
+    /// A covariance factor is not lower triangular with a positive diagonal.
+    BadCholesky,
+    /// The stored log normalisation disagrees with the prior and Cholesky factor.
+    LogNormMismatch,
+}
+
+impl Invalid {
+    /// A short human description.
+    pub fn describe(self) -> &'static str {
+        match self {
+            Invalid::NoClasses => "model has no classes",
+            Invalid::NonFinite => "value is NaN or infinite",
+            Invalid::NegativeEpsilon => "epsilon is negative",
+            Invalid::NonPositiveFadeRadius => "fade radius is not positive",
+            Invalid::NonPositivePrecision => "kernel precision is not positive",
+            Invalid::EmptyLabel => "label is empty",
+            Invalid::DuplicateLabel => "label is used by another class",
+            Invalid::NegativeBeta => "beta is negative",
+            Invalid::NonUnitVelocity => "velocity of a beta support vector is not a unit vector",
+            Invalid::NoComponents => "base DS has no components",
+            Invalid::LinearNeedsOneComponent => "linear base DS must have exactly one component",
+            Invalid::LyapunovNotSymmetric => "Lyapunov matrix P is not symmetric",
+            Invalid::LyapunovNotPositiveDefinite => "Lyapunov matrix P is not positive definite",
+            Invalid::UnstableComponent => "A'P + PA is not negative definite (unstable base DS)",
+            Invalid::BadPrior => "component prior is not in (0, 1]",
+            Invalid::PriorsDoNotSumToOne => "component priors do not sum to 1",
+            Invalid::BadCholesky => "covariance factor is not lower triangular with positive diagonal",
+            Invalid::LogNormMismatch => "stored log normalisation is inconsistent",
+        }
+    }
+}
+
+/// A validation failure and where it is: class index, and the centre or component index inside
+/// the class where that applies.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct InvalidModel {
+    /// What is wrong.
+    pub reason: Invalid,
+    /// The class, if the problem is inside one.
+    pub class: Option<usize>,
+    /// The centre or component index within the class, if any.
+    pub item: Option<usize>,
+    /// The field, e.g. `"attractor"`.
+    pub field: &'static str,
+}
+
+impl core::fmt::Display for InvalidModel {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        if let Some(c) = self.class {
+            write!(f, "class {c}: ")?;
+        }
+        if let Some(i) = self.item {
+            write!(f, "{} {i}: ", self.field)?;
+        } else if !self.field.is_empty() {
+            write!(f, "{}: ", self.field)?;
+        }
+        f.write_str(self.reason.describe())
+    }
+}
+
+struct Ctx {
+    class: Option<usize>,
+    item: Option<usize>,
+}
+
+impl Ctx {
+    fn err(&self, reason: Invalid, field: &'static str) -> InvalidModel {
+        InvalidModel { reason, class: self.class, item: self.item, field }
+    }
+    fn finite<T: Scalar>(&self, v: T, field: &'static str) -> Result<(), InvalidModel> {
+        if v.is_finite() {
+            Ok(())
+        } else {
+            Err(self.err(Invalid::NonFinite, field))
+        }
+    }
+    fn all_finite<'a, T: Scalar + 'a>(
+        &self,
+        vs: impl IntoIterator<Item = &'a T>,
+        field: &'static str,
+    ) -> Result<(), InvalidModel> {
+        for v in vs {
+            self.finite(*v, field)?;
+        }
+        Ok(())
+    }
+}
+
+impl<T: Scalar, const N: usize, const M: usize, const S: usize, const K: usize> Model<T, N, M, S, K> {
+    /// Checks everything [`Invalid`] lists; the first problem found is returned.
+    pub fn validate(&self) -> Result<(), InvalidModel> {
+        let mut ctx = Ctx { class: None, item: None };
+        ctx.finite(self.epsilon, "epsilon")?;
+        ctx.finite(self.fade_radius, "fade_radius")?;
+        if self.epsilon < T::ZERO {
+            return Err(ctx.err(Invalid::NegativeEpsilon, "epsilon"));
+        }
+        if !(self.fade_radius > T::ZERO) {
+            return Err(ctx.err(Invalid::NonPositiveFadeRadius, "fade_radius"));
+        }
+        if self.classes.is_empty() {
+            return Err(ctx.err(Invalid::NoClasses, ""));
+        }
+        let tol = T::from_f64(1e-3);
+        for (ci, c) in self.classes.iter().enumerate() {
+            ctx.class = Some(ci);
+            ctx.item = None;
+            if c.label.is_empty() {
+                return Err(ctx.err(Invalid::EmptyLabel, "label"));
+            }
+            if self.classes[..ci].iter().any(|o| o.label == c.label) {
+                return Err(ctx.err(Invalid::DuplicateLabel, "label"));
+            }
+            ctx.all_finite(&c.attractor, "attractor")?;
+            ctx.finite(c.precision, "precision")?;
+            ctx.finite(c.bias, "bias")?;
+            ctx.all_finite(&c.gamma, "gamma")?;
+            if !(c.precision > T::ZERO) {
+                return Err(ctx.err(Invalid::NonPositivePrecision, "precision"));
+            }
+            for (si, s) in c.centres.iter().enumerate() {
+                ctx.item = Some(si);
+                ctx.all_finite(s.x.iter().chain(s.v.iter()), "centre")?;
+                ctx.finite(s.ay, "centre")?;
+                ctx.finite(s.beta, "centre")?;
+                if s.beta < T::ZERO {
+                    return Err(ctx.err(Invalid::NegativeBeta, "centre"));
+                }
+                if s.beta > T::ZERO {
+                    let n2: T = s.v.iter().fold(T::ZERO, |a, v| a + *v * *v);
+                    if (n2.sqrt() - T::ONE).abs() > tol {
+                        return Err(ctx.err(Invalid::NonUnitVelocity, "centre"));
+                    }
+                }
+            }
+            ctx.item = None;
+            self.validate_base(&mut ctx, ci)?;
+        }
+        Ok(())
+    }
+
+    fn validate_base(&self, ctx: &mut Ctx, ci: usize) -> Result<(), InvalidModel> {
+        let base = &self.classes[ci].base;
+        let p = &base.p;
+        ctx.all_finite(p.iter().flatten(), "P")?;
+        if base.components.is_empty() {
+            return Err(ctx.err(Invalid::NoComponents, "base_ds"));
+        }
+        if base.kind == BaseDsKind::Linear && base.components.len() != 1 {
+            return Err(ctx.err(Invalid::LinearNeedsOneComponent, "base_ds"));
+        }
+        let eps8 = T::EPSILON * T::from_f64(8.0);
+        let pmax = max_abs(p);
+        for i in 0..N {
+            for j in 0..i {
+                if (p[i][j] - p[j][i]).abs() > T::from_f64(1e-5) * pmax {
+                    return Err(ctx.err(Invalid::LyapunovNotSymmetric, "P"));
+                }
+            }
+        }
+        if cholesky(p, eps8 * pmax).is_none() {
+            return Err(ctx.err(Invalid::LyapunovNotPositiveDefinite, "P"));
+        }
+        let mut prior_sum = T::ZERO;
+        for (ki, k) in base.components.iter().enumerate() {
+            ctx.item = Some(ki);
+            ctx.finite(k.prior, "component")?;
+            ctx.finite(k.log_norm, "component")?;
+            ctx.all_finite(
+                k.mean.iter().chain(k.chol.iter().flatten()).chain(k.a.iter().flatten()),
+                "component",
+            )?;
+            if !(k.prior > T::ZERO) || k.prior > T::ONE + T::from_f64(1e-6) {
+                return Err(ctx.err(Invalid::BadPrior, "component"));
+            }
+            prior_sum += k.prior;
+            for i in 0..N {
+                if !(k.chol[i][i] > T::ZERO) || k.chol[i][i + 1..].iter().any(|v| *v != T::ZERO) {
+                    return Err(ctx.err(Invalid::BadCholesky, "component"));
+                }
+            }
+            let ln = log_norm(k.prior, &k.chol);
+            if (ln - k.log_norm).abs() > T::from_f64(1e-4) * (T::ONE + ln.abs()) {
+                return Err(ctx.err(Invalid::LogNormMismatch, "component"));
+            }
+            let q = lyapunov_margin(&k.a, p);
+            if cholesky(&q, eps8 * max_abs(&q)).is_none() {
+                return Err(ctx.err(Invalid::UnstableComponent, "component"));
+            }
+        }
+        ctx.item = None;
+        if (prior_sum - T::ONE).abs() > T::from_f64(1e-4) {
+            return Err(ctx.err(Invalid::PriorsDoNotSumToOne, "base_ds"));
+        }
+        Ok(())
+    }
+}

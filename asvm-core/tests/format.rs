@@ -1,0 +1,294 @@
+//! The model file format: exact bytes, round trips, every parse error, and a parser that never
+//! panics. The golden bytes were produced independently (Python `struct` and `zlib.crc32`) from
+//! the layout in `docs/model-format.md`.
+mod common;
+
+use asvm_core::format::{crc32, field, Header, FORMAT_VERSION, HEADER_LEN};
+use asvm_core::{BaseDs, Capacity, CapacityError, Centre, Class, FormatError, Invalid, Model};
+use common::*;
+use proptest::prelude::*;
+
+type Tiny = Model<f32, 2, 1, 1, 1>;
+
+fn tiny() -> Tiny {
+    let base = BaseDs::linear([[-1.0, 0.0], [0.0, -2.0]], [[1.0, 0.0], [0.0, 1.0]]).unwrap();
+    let mut c = Class::new("a", [1.0, 2.0], 2.0, -1.0, [0.5, 0.0], base).unwrap();
+    c.set_centres(&[Centre::new([0.0, 1.0], 1.0, 0.5, [1.0, 0.0])]).unwrap();
+    let mut m = Model::new(0.25, 0.5);
+    m.push_class(c).unwrap();
+    m
+}
+
+const GOLDEN: &str = concat!(
+    "4153564d", "0100", "01", "02", "01", "01", "0100", "7e000000", // header: magic, v1, f32, N=2, M=1, K=1, S=1, 126 B
+    "0000803e", "0000003f", // epsilon 0.25, fade radius 0.5
+    "01",       // 1 class
+    "0161",     // label "a"
+    "0000803f", "00000040", // attractor (1, 2)
+    "00000040", "000080bf", // precision 2, bias −1
+    "0000003f", "00000000", // gamma (0.5, 0)
+    "01",       // 1 centre
+    "00000000", "0000803f", "0000803f", "0000003f", "0000803f", "00000000", // x (0,1), ay 1, beta 0.5, v (1,0)
+    "00",       // kind Linear
+    "0000803f", "00000000", "00000000", "0000803f", // P = I
+    "01",       // 1 component
+    "0000803f", "00000000", "00000000", // prior 1, mean (0, 0)
+    "0000803f", "00000000", "00000000", "0000803f", // chol = I
+    "8e3febbf", // log_norm = −ln 2π
+    "000080bf", "00000000", "00000000", "000000c0", // A
+    "4772adfd", // CRC-32
+);
+
+fn hex(s: &str) -> Vec<u8> {
+    (0..s.len()).step_by(2).map(|i| u8::from_str_radix(&s[i..i + 2], 16).unwrap()).collect()
+}
+
+fn encode<T: asvm_core::Scalar, const N: usize, const M: usize, const S: usize, const K: usize>(
+    m: &Model<T, N, M, S, K>,
+) -> Vec<u8> {
+    let mut buf = vec![0u8; Model::<T, N, M, S, K>::MAX_BYTES];
+    let n = m.to_bytes(&mut buf).unwrap();
+    buf.truncate(n);
+    buf
+}
+
+/// Re-seals patched bytes with a correct CRC, so a test reaches the check behind the CRC.
+fn reseal(mut b: Vec<u8>) -> Vec<u8> {
+    let n = b.len() - 4;
+    let c = crc32(&b[..n]);
+    b[n..].copy_from_slice(&c.to_le_bytes());
+    b
+}
+
+#[test]
+fn golden_bytes() {
+    let bytes = encode(&tiny());
+    assert_eq!(bytes, hex(GOLDEN));
+    assert_eq!(Tiny::from_bytes(&bytes).unwrap(), tiny());
+}
+
+#[test]
+fn round_trips_random_models() {
+    for seed in 0..30 {
+        let m: M3<f64> = random_model(seed, 1 + (seed % 4) as usize, (seed % 3) as usize);
+        assert_eq!(M3::<f64>::from_bytes(&encode(&m)).unwrap(), m);
+        let m32: M3<f32> = m.convert();
+        assert_eq!(M3::<f32>::from_bytes(&encode(&m32)).unwrap(), m32);
+    }
+}
+
+#[test]
+fn every_truncation_is_an_error() {
+    let g = hex(GOLDEN);
+    for n in 0..g.len() {
+        match Tiny::from_bytes(&g[..n]) {
+            Err(FormatError::Truncated { needed, got }) => {
+                assert_eq!(got, n);
+                assert_eq!(needed, if n < HEADER_LEN { 20 } else { g.len() });
+            }
+            // Shorter than the magic itself reads as "too short"; a cut header with a whole
+            // magic still is.
+            other => panic!("cut at {n}: {other:?}"),
+        }
+    }
+}
+
+#[test]
+fn header_errors() {
+    let g = hex(GOLDEN);
+    let mut b = g.clone();
+    b[0] = b'X';
+    assert_eq!(Tiny::from_bytes(&b), Err(FormatError::BadMagic));
+
+    let mut b = g.clone();
+    b[field::VERSION].copy_from_slice(&2u16.to_le_bytes());
+    assert_eq!(Tiny::from_bytes(&reseal(b)), Err(FormatError::UnsupportedVersion { found: 2 }));
+
+    let mut b = g.clone();
+    b.push(0);
+    assert_eq!(Tiny::from_bytes(&b), Err(FormatError::TrailingBytes { extra: 1 }));
+
+    let mut b = g.clone();
+    b[40] ^= 0x01;
+    assert!(matches!(Tiny::from_bytes(&b), Err(FormatError::BadCrc { stored: 0xfdad_7247, .. })));
+
+    assert_eq!(Model::<f64, 2, 1, 1, 1>::from_bytes(&g), Err(FormatError::ScalarMismatch { found: 1, expected: 2 }));
+    let mut b = g.clone();
+    b[field::SCALAR] = 9;
+    assert_eq!(Tiny::from_bytes(&reseal(b)), Err(FormatError::ScalarMismatch { found: 9, expected: 1 }));
+    assert_eq!(Model::<f32, 3, 1, 1, 1>::from_bytes(&g), Err(FormatError::DimensionMismatch { found: 2, expected: 3 }));
+}
+
+#[test]
+fn capacity_errors_say_which_and_by_how_much() {
+    let m: M3<f32> = random_model::<3, 4, 64, 4>(5, 3, 2).convert();
+    let b = encode(&m);
+    let s = m.max_centres();
+    assert_eq!(
+        Model::<f32, 3, 4, 8, 4>::from_bytes(&b),
+        Err(FormatError::CapacityExceeded(CapacityError { what: Capacity::Centres, needed: s, capacity: 8 }))
+    );
+    assert_eq!(
+        Model::<f32, 3, 2, 64, 4>::from_bytes(&b),
+        Err(FormatError::CapacityExceeded(CapacityError { what: Capacity::Classes, needed: 3, capacity: 2 }))
+    );
+    assert_eq!(
+        Model::<f32, 3, 4, 64, 1>::from_bytes(&b),
+        Err(FormatError::CapacityExceeded(CapacityError { what: Capacity::Components, needed: 2, capacity: 1 }))
+    );
+    let e = CapacityError { what: Capacity::Centres, needed: 300, capacity: 256 };
+    assert_eq!(e.excess(), 44);
+    assert_eq!(e.to_string(), "kernel centres per class (S) exceeded: needs 300, capacity 256 (over by 44)");
+    // Building a model past its capacity is an error value too.
+    let mut small: Model<f32, 3, 1, 2, 1> = Model::new(0.1, 0.1);
+    let c = m.classes[0].clone();
+    let mut c2: Class<f32, 3, 2, 1> =
+        Class::new("x", c.attractor, c.precision, c.bias, c.gamma, BaseDs::linear(c.base.components[0].a, c.base.p).unwrap()).unwrap();
+    assert_eq!(
+        c2.set_centres(&c.centres[..3]),
+        Err(CapacityError { what: Capacity::Centres, needed: 3, capacity: 2 })
+    );
+    small.push_class(c2.clone()).unwrap();
+    assert_eq!(small.push_class(c2), Err(CapacityError { what: Capacity::Classes, needed: 2, capacity: 1 }));
+    assert!(Class::<f32, 3, 2, 1>::new("a-label-over-16-bytes", c.attractor, 1.0, 0.0, c.gamma, BaseDs::linear(c.base.components[0].a, c.base.p).unwrap()).is_err());
+}
+
+#[test]
+fn body_errors() {
+    let g = hex(GOLDEN);
+    // Header says 2 centres, the body has 1.
+    let mut b = g.clone();
+    b[field::CENTRES].copy_from_slice(&0u16.to_le_bytes());
+    assert_eq!(Tiny::from_bytes(&reseal(b)), Err(FormatError::HeaderMismatch("centres")));
+    // The centre count inside the body says 2: the body ends early.
+    let mut b = g.clone();
+    b[HEADER_LEN + 8 + 1 + 2 + 8 + 8 + 8] = 2;
+    assert_eq!(Tiny::from_bytes(&reseal(b)), Err(FormatError::MalformedBody));
+    // Kind byte 7 is no base-DS kind.
+    let mut b = g.clone();
+    let kind_at = HEADER_LEN + 8 + 1 + 2 + 8 + 8 + 8 + 1 + 24;
+    assert_eq!(b[kind_at], 0);
+    b[kind_at] = 7;
+    assert_eq!(Tiny::from_bytes(&reseal(b)), Err(FormatError::MalformedBody));
+}
+
+fn patch_f32(bytes: &[u8], at: usize, v: f32) -> Vec<u8> {
+    let mut b = bytes.to_vec();
+    b[at..at + 4].copy_from_slice(&v.to_le_bytes());
+    reseal(b)
+}
+
+#[test]
+fn invalid_contents_are_refused() {
+    let g = hex(GOLDEN);
+    let bias_at = HEADER_LEN + 8 + 1 + 2 + 8 + 4;
+    let e = Tiny::from_bytes(&patch_f32(&g, bias_at, f32::NAN)).unwrap_err();
+    assert!(matches!(e, FormatError::Invalid(i) if i.reason == Invalid::NonFinite && i.class == Some(0) && i.field == "bias"), "{e:?}");
+    let prec_at = bias_at - 4;
+    let e = Tiny::from_bytes(&patch_f32(&g, prec_at, -2.0)).unwrap_err();
+    assert!(matches!(e, FormatError::Invalid(i) if i.reason == Invalid::NonPositivePrecision), "{e:?}");
+    // A[0][0] = +1: unstable.
+    let a00 = g.len() - 4 - 16;
+    let e = Tiny::from_bytes(&patch_f32(&g, a00, 1.0)).unwrap_err();
+    assert!(matches!(e, FormatError::Invalid(i) if i.reason == Invalid::UnstableComponent && i.item == Some(0)), "{e:?}");
+    assert_eq!(e.to_string(), "invalid model: class 0: component 0: A'P + PA is not negative definite (unstable base DS)");
+    // P not positive definite.
+    let p00 = HEADER_LEN + 8 + 1 + 2 + 8 + 8 + 8 + 1 + 24 + 1;
+    let e = Tiny::from_bytes(&patch_f32(&g, p00, -1.0)).unwrap_err();
+    assert!(matches!(e, FormatError::Invalid(i) if i.reason == Invalid::LyapunovNotPositiveDefinite), "{e:?}");
+    // A β support vector with a non-unit velocity.
+    let v0 = HEADER_LEN + 8 + 1 + 2 + 8 + 8 + 8 + 1 + 16;
+    let e = Tiny::from_bytes(&patch_f32(&g, v0, 2.0)).unwrap_err();
+    assert!(matches!(e, FormatError::Invalid(i) if i.reason == Invalid::NonUnitVelocity), "{e:?}");
+    // Negative epsilon.
+    let e = Tiny::from_bytes(&patch_f32(&g, HEADER_LEN, -0.25)).unwrap_err();
+    assert!(matches!(e, FormatError::Invalid(i) if i.reason == Invalid::NegativeEpsilon), "{e:?}");
+    // The writer refuses an invalid model too.
+    let mut m = tiny();
+    m.classes[0].base.components[0].a[0][0] = 1.0;
+    let mut buf = vec![0; Tiny::MAX_BYTES];
+    assert!(matches!(m.to_bytes(&mut buf), Err(FormatError::Invalid(_))));
+}
+
+#[test]
+fn encoder_reports_a_small_buffer() {
+    let mut buf = [0u8; 40];
+    assert!(matches!(tiny().to_bytes(&mut buf), Err(FormatError::BufferTooSmall { .. })));
+}
+
+#[test]
+fn header_view_round_trips() {
+    let g = hex(GOLDEN);
+    let h = Header::parse(&g).unwrap();
+    assert_eq!(h.version, FORMAT_VERSION);
+    assert_eq!((h.scalar, h.dim, h.classes, h.components, h.centres, h.body_len), (1, 2, 1, 1, 1, 126));
+    let mut out = [0u8; HEADER_LEN];
+    h.emit(&mut out);
+    assert_eq!(&out[..], &g[..HEADER_LEN]);
+}
+
+/// The size of a full N = 3, M = 3, S = 256, K = 4 f32 model, in memory and as a file.
+#[test]
+fn size_of_a_full_model() {
+    type Big = Model<f32, 3, 3, 256, 4>;
+    let mut rng = Rng(1);
+    let mut m: Big = Model::new(0.1, 0.05);
+    for c in 0..3 {
+        let src: Class<f64, 3, 256, 4> = random_class(&mut rng, &format!("c{c}"), 256, 4);
+        let mut big: Big = Model::new(0.1, 0.05);
+        let mut small: Model<f64, 3, 3, 256, 4> = Model::new(0.1, 0.05);
+        small.push_class(src).unwrap();
+        big.classes = small.convert::<f32>().classes;
+        m.push_class(big.classes[0].clone()).unwrap();
+    }
+    let bytes = encode(&m);
+    println!(
+        "N=3 M=3 S=256 K=4 f32: in memory {} B, file {} B, MAX_BYTES {}",
+        core::mem::size_of::<Big>(),
+        bytes.len(),
+        Big::MAX_BYTES
+    );
+    assert!(bytes.len() <= Big::MAX_BYTES);
+    assert_eq!(Big::from_bytes(&bytes).unwrap(), m);
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(3000))]
+
+    #[test]
+    fn never_panics_on_random_bytes(bytes in proptest::collection::vec(any::<u8>(), 0..400)) {
+        let _ = Tiny::from_bytes(&bytes);
+        let _ = M3::<f32>::from_bytes(&bytes);
+        let _ = Header::parse(&bytes);
+    }
+
+    #[test]
+    fn never_panics_on_mutated_models(
+        seed in 0u64..16,
+        edits in proptest::collection::vec((any::<prop::sample::Index>(), any::<u8>(), 0u8..3), 1..8),
+        fix_crc in any::<bool>(),
+    ) {
+        let m: M3<f32> = random_model::<3, 4, 64, 4>(seed, 2, (seed % 3) as usize).convert();
+        let mut b = encode(&m);
+        for (at, byte, op) in edits {
+            let i = at.index(b.len());
+            match op {
+                0 => b[i] = byte,
+                1 => { b.insert(i, byte); }
+                _ => { b.remove(i); }
+            }
+            if b.len() < 24 { break; }
+        }
+        if fix_crc && b.len() >= 20 {
+            // Keep the header's length consistent so the body checks run.
+            let body = (b.len() - 20) as u32;
+            b[field::BODY_LEN].copy_from_slice(&body.to_le_bytes());
+            b = reseal(b);
+        }
+        if let Ok(parsed) = M3::<f32>::from_bytes(&b) {
+            // Whatever parses is a valid model: it evaluates to finite numbers.
+            let e = parsed.evaluate(&[0.1, 0.2, 0.3]).unwrap();
+            prop_assert!(e.velocity.iter().all(|v| v.is_finite()));
+        }
+    }
+}

@@ -1,0 +1,80 @@
+//! The trainer's error type: every message names its cause (file, line, field or option), so the
+//! CLI can print it on one line.
+
+use std::path::PathBuf;
+
+/// Everything that can go wrong between a CSV file and a model file.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum TrainError {
+    /// Reading or writing a file failed.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// What the OS said.
+        source: std::io::Error,
+    },
+    /// The data file is malformed at a line.
+    #[error("{path}:{line}: {msg}")]
+    Data {
+        /// The file.
+        path: PathBuf,
+        /// 1-based line number.
+        line: usize,
+        /// What is wrong.
+        msg: String,
+    },
+    /// The data file is well-formed but unusable as a whole.
+    #[error("{path}: {msg}")]
+    Dataset {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        msg: String,
+    },
+    /// A command-line option or training parameter is out of range.
+    #[error("{0}")]
+    Parameter(String),
+    /// The QP solver did not reach an optimum.
+    #[error("class '{class}': QP solver stopped with status {status} after {iterations} iterations ({detail})")]
+    Solver {
+        /// The class being trained.
+        class: String,
+        /// Clarabel's status.
+        status: String,
+        /// Interior-point iterations.
+        iterations: u32,
+        /// What that status means here.
+        detail: String,
+    },
+    /// Fitting the base dynamics failed.
+    #[error("class '{class}': base DS: {msg}")]
+    BaseDs {
+        /// The class.
+        class: String,
+        /// What happened.
+        msg: String,
+    },
+    /// The model does not fit the evaluator, or fails its checks.
+    #[error("model: {0}")]
+    Model(String),
+    /// A fit check failed and `--strict` was given.
+    #[error("class '{class}': {msg}")]
+    Check {
+        /// The class.
+        class: String,
+        /// Which check.
+        msg: String,
+    },
+}
+
+impl TrainError {
+    /// An I/O error on `path`.
+    pub fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
+        TrainError::Io { path: path.into(), source }
+    }
+}
+
+/// Shorthand.
+pub type Result<T, E = TrainError> = std::result::Result<T, E>;

@@ -1,0 +1,539 @@
+//! Training one class: solve its dual QP (directly, or by the working-set method for large sets),
+//! turn the optimum into support vectors, γ and b, and check the result.
+//!
+//! The working-set method solves the QP over a subset W of the variables (the rest fixed at 0),
+//! then checks the KKT conditions of every variable outside W on the whole data set: α_i = 0 needs
+//! y_i h(x_i) ≥ 1 and β_j = 0 needs v̂_jᵀ∇h(x_j) ≥ 0. It adds the worst violators to W and repeats.
+//! Variables are never removed, so the objective decreases monotonically and the loop ends; when
+//! no variable violates its conditions, the subset optimum satisfies the KKT conditions of the
+//! full convex problem, so it is the full problem's optimum.
+
+use std::time::Instant;
+
+use rayon::prelude::*;
+
+use crate::error::{Result, TrainError};
+use crate::hfun::HFunction;
+use crate::problem::ClassProblem;
+use crate::qp::{entry, solve_subset, Entries, QpSettings, QpSolution, Var};
+
+/// How the dual QP is solved.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum SolverKind {
+    /// The whole QP in one clarabel solve.
+    Full,
+    /// The working-set method.
+    WorkingSet,
+    /// Full up to [`FULL_LIMIT`] variables, working set beyond.
+    Auto,
+}
+
+/// Above this many variables [`SolverKind::Auto`] uses the working set.
+pub const FULL_LIMIT: usize = 2500;
+
+/// Settings of a class fit, with defaults.
+#[derive(Debug, Clone)]
+pub struct ClassFitOptions {
+    /// The solver.
+    pub solver: SolverKind,
+    /// Clarabel settings.
+    pub qp: QpSettings,
+    /// Working set: initial size (default 600 variables).
+    pub initial: usize,
+    /// Working set: most variables added per round (default 600).
+    pub chunk: usize,
+    /// Working set: KKT tolerance, in margin units for α and relative to max‖∇h‖ for β
+    /// (default 1e-8).
+    pub kkt_tol: f64,
+    /// Working set: most rounds (default 60).
+    pub max_rounds: usize,
+    /// α and β below this fraction of their largest value are dropped as non-support vectors
+    /// (default 1e-8: an interior-point solver leaves inactive multipliers near, not at, 0).
+    pub sv_threshold: f64,
+}
+
+impl Default for ClassFitOptions {
+    fn default() -> Self {
+        ClassFitOptions {
+            solver: SolverKind::Auto,
+            qp: QpSettings::default(),
+            initial: 600,
+            chunk: 600,
+            kkt_tol: 1e-8,
+            max_rounds: 60,
+            sv_threshold: 1e-8,
+        }
+    }
+}
+
+/// What the checks after a fit found.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct FitChecks {
+    /// min over α candidates of y·h − 1 (≥ 0 for a hard margin).
+    pub worst_margin: f64,
+    /// β candidates with v̂ᵀ∇h < 0.
+    pub lyapunov_violations: usize,
+    /// Of those, how many have β below C (the KKT conditions allow violations only at β = C).
+    pub lyapunov_violations_below_c: usize,
+    /// The most negative v̂ᵀ∇h (0 if none).
+    pub worst_lyapunov: f64,
+    /// ‖∇h(x*)‖.
+    pub grad_at_attractor: f64,
+    /// max over training points of ‖∇h‖.
+    pub max_grad: f64,
+    /// Eigenvalues of the Hessian of h at x*, ascending.
+    pub hessian_eigenvalues: Vec<f64>,
+    /// All eigenvalues negative: x* is a strict local maximum of h.
+    pub strict_maximum: bool,
+    /// Σ α y.
+    pub sum_alpha_y: f64,
+    /// Σ α.
+    pub sum_alpha: f64,
+    /// ‖w‖² = zᵀQz over the support vectors.
+    pub w_norm2: f64,
+    /// What ‖w‖² must equal at the optimum: Σα + C Σ_{β=C} v̂ᵀ∇h.
+    pub w_norm2_expected: f64,
+}
+
+/// Statistics of the solve.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct SolveStats {
+    /// α candidates.
+    pub alpha_candidates: usize,
+    /// β candidates.
+    pub beta_candidates: usize,
+    /// α support vectors.
+    pub alpha_svs: usize,
+    /// β support vectors.
+    pub beta_svs: usize,
+    /// Of them at the upper bound C.
+    pub beta_at_c: usize,
+    /// Dual objective ½zᵀQz − Σα.
+    pub objective: f64,
+    /// Wall time of the whole class fit (QP and checks), seconds.
+    pub seconds: f64,
+    /// Seconds in clarabel.
+    pub solver_seconds: f64,
+    /// Working-set rounds (1 for a full solve).
+    pub rounds: usize,
+    /// Variables of the last QP solved.
+    pub variables: usize,
+    /// Whether the active-set polish was accepted.
+    pub polished: bool,
+    /// Interior-point iterations, summed over rounds.
+    pub iterations: u32,
+}
+
+/// The learned h of one class.
+#[derive(Debug, Clone)]
+pub struct ClassFit {
+    /// h.
+    pub h: HFunction,
+    /// The solve.
+    pub stats: SolveStats,
+    /// The checks.
+    pub checks: FitChecks,
+}
+
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(p, q)| p * q).sum()
+}
+
+/// α above this fraction of the largest α define the bias.
+pub const BIAS_SV_FRACTION: f64 = 1e-6;
+
+/// h from a (sub)problem optimum: support vectors above threshold, Σαy restored to 0 exactly,
+/// γ from the stationarity condition (so ∇h(x*) = 0 to rounding) and b averaged over the free α
+/// support vectors.
+pub fn h_from_solution(p: &ClassProblem, sol: &QpSolution, sv_threshold: f64) -> HFunction {
+    let amax = sol.alpha.iter().cloned().fold(0.0, f64::max);
+    let mut alpha: Vec<f64> =
+        sol.alpha.iter().map(|&a| if a > sv_threshold * amax.max(1e-300) { a } else { 0.0 }).collect();
+    let beta: Vec<f64> = sol.beta.iter().map(|&b| if b > sv_threshold * p.c_beta { b } else { 0.0 }).collect();
+    let (sum_ay, sum_a): (f64, f64) =
+        alpha.iter().zip(&p.ay).fold((0.0, 0.0), |(s, t), (a, y)| (s + a * y, t + a));
+    if sum_a > 0.0 {
+        for (a, y) in alpha.iter_mut().zip(&p.ay) {
+            *a -= sum_ay * y * *a / sum_a;
+        }
+    }
+    let lam = p.precision;
+    let n = p.dim;
+    let att = &p.attractor;
+    // γ_c = Σ α_i y_i k(x_i,x*)(x_i − x*)_c + Σ β_j k(x_j,x*)[v̂_jc − 2λ ((x_j − x*)ᵀv̂_j)(x_j − x*)_c]
+    let mut gamma = vec![0.0; n];
+    let mut centres = Vec::new();
+    for (i, &a) in alpha.iter().enumerate() {
+        if a > 0.0 {
+            let x = p.a_pos(i);
+            let k = (-lam * x.iter().zip(att).map(|(u, v)| (u - v) * (u - v)).sum::<f64>()).exp();
+            for c in 0..n {
+                gamma[c] += a * p.ay[i] * k * (x[c] - att[c]);
+            }
+            centres.push((x.to_vec(), a * p.ay[i], 0.0, vec![0.0; n]));
+        }
+    }
+    for (j, &b) in beta.iter().enumerate() {
+        if b > 0.0 {
+            let (x, v) = (p.b_pos(j), p.b_dir(j));
+            let d: Vec<f64> = x.iter().zip(att).map(|(u, w)| u - w).collect();
+            let k = (-lam * dot(&d, &d)).exp();
+            let dv = dot(&d, v);
+            for c in 0..n {
+                gamma[c] += b * k * (v[c] - 2.0 * lam * dv * d[c]);
+            }
+            // A β support vector at the position of an α one shares its centre.
+            if let Some(c) = centres.iter_mut().find(|c| c.0 == x && c.2 == 0.0) {
+                c.2 = b;
+                c.3 = v.to_vec();
+            } else {
+                centres.push((x.to_vec(), 0.0, b, v.to_vec()));
+            }
+        }
+    }
+    let mut h = HFunction::new(lam, 0.0, centres, att.clone(), gamma);
+    // b from the clearly active α only: an interior-point optimum leaves inactive multipliers
+    // slightly above 0, and their margins are not 1.
+    let amax_kept = alpha.iter().cloned().fold(0.0, f64::max);
+    let free: Vec<f64> = alpha
+        .iter()
+        .enumerate()
+        .filter(|(_, a)| **a > BIAS_SV_FRACTION * amax_kept)
+        .map(|(i, _)| {
+            let mut g = vec![0.0; n];
+            p.ay[i] - h.value_grad_no_bias(p.a_pos(i), &mut g)
+        })
+        .collect();
+    h.bias = if free.is_empty() { 0.0 } else { free.iter().sum::<f64>() / free.len() as f64 };
+    h
+}
+
+/// Margins y_i h(x_i) − 1 of every α candidate and Lyapunov values v̂_jᵀ∇h(x_j) of every β
+/// candidate, plus max ‖∇h‖ over both.
+fn kkt_values(p: &ClassProblem, h: &HFunction) -> (Vec<f64>, Vec<f64>, f64) {
+    let margins: Vec<(f64, f64)> = (0..p.n_alpha())
+        .into_par_iter()
+        .map(|i| {
+            let (v, g) = h.value_grad(p.a_pos(i));
+            (p.ay[i] * v - 1.0, dot(&g, &g).sqrt())
+        })
+        .collect();
+    let lyap: Vec<(f64, f64)> = (0..p.n_beta())
+        .into_par_iter()
+        .map(|j| {
+            let (_, g) = h.value_grad(p.b_pos(j));
+            (dot(p.b_dir(j), &g), dot(&g, &g).sqrt())
+        })
+        .collect();
+    let gmax = margins.iter().chain(&lyap).map(|m| m.1).fold(0.0, f64::max);
+    (margins.into_iter().map(|m| m.0).collect(), lyap.into_iter().map(|m| m.0).collect(), gmax)
+}
+
+/// A deterministic spread of `k` indices out of `n` (every n/k-th, offset by a seed).
+fn spread(n: usize, k: usize, seed: usize) -> Vec<usize> {
+    if k >= n {
+        return (0..n).collect();
+    }
+    let step = n as f64 / k as f64;
+    (0..k).map(|i| ((i as f64 * step) as usize + seed % step.max(1.0) as usize).min(n - 1)).collect()
+}
+
+/// Solves the class's QP and returns the optimum and how it was reached.
+pub fn solve_class(
+    p: &ClassProblem,
+    label: &str,
+    o: &ClassFitOptions,
+    progress: &(dyn Fn(String) + Sync),
+) -> Result<(QpSolution, usize, u32, f64)> {
+    let total = p.n_alpha() + p.n_beta() + p.dim;
+    let full = match o.solver {
+        SolverKind::Full => true,
+        SolverKind::WorkingSet => false,
+        SolverKind::Auto => total <= FULL_LIMIT,
+    };
+    if full {
+        let ia: Vec<usize> = (0..p.n_alpha()).collect();
+        let ib: Vec<usize> = (0..p.n_beta()).collect();
+        progress(format!("full QP, {total} variables"));
+        let s = solve_subset(p, &ia, &ib, label, &o.qp)?;
+        let t = s.solve_time;
+        let it = s.iterations;
+        return Ok((s, 1, it, t));
+    }
+    let mut in_a = vec![false; p.n_alpha()];
+    let mut in_b = vec![false; p.n_beta()];
+    // Start with all of the class's own points up to half the budget, and a spread of the rest.
+    let na0 = (o.initial * 2 / 3).min(p.n_alpha());
+    for i in spread(p.n_alpha(), na0, p.class) {
+        in_a[i] = true;
+    }
+    for j in spread(p.n_beta(), (o.initial - na0).min(p.n_beta()), p.class) {
+        in_b[j] = true;
+    }
+    let (mut iters, mut secs) = (0u32, 0.0);
+    for round in 1..=o.max_rounds {
+        let ia: Vec<usize> = (0..p.n_alpha()).filter(|&i| in_a[i]).collect();
+        let ib: Vec<usize> = (0..p.n_beta()).filter(|&j| in_b[j]).collect();
+        let sol = solve_subset(p, &ia, &ib, label, &o.qp)?;
+        iters += sol.iterations;
+        secs += sol.solve_time;
+        // KKT check against h with every multiplier of the sub-solution (no thresholding), so
+        // the check sees exactly the subset optimum.
+        let h = h_from_solution(p, &sol, 0.0);
+        let (margins, lyap, gmax) = kkt_values(p, &h);
+        let mut viol: Vec<(f64, bool, usize)> = Vec::new();
+        for (i, m) in margins.iter().enumerate() {
+            if !in_a[i] && *m < -o.kkt_tol {
+                viol.push((*m, true, i));
+            }
+        }
+        for (j, l) in lyap.iter().enumerate() {
+            if !in_b[j] && *l < -o.kkt_tol * gmax.max(1e-300) {
+                viol.push((*l / gmax.max(1e-300), false, j));
+            }
+        }
+        progress(format!(
+            "working set round {round}: {} variables, objective {:.10e}, {} KKT violators",
+            sol.n,
+            sol.objective,
+            viol.len()
+        ));
+        if viol.is_empty() {
+            return Ok((sol, round, iters, secs));
+        }
+        viol.sort_by(|a, b| a.0.total_cmp(&b.0));
+        for &(_, is_a, k) in viol.iter().take(o.chunk) {
+            if is_a {
+                in_a[k] = true;
+            } else {
+                in_b[k] = true;
+            }
+        }
+    }
+    Err(TrainError::Solver {
+        class: label.into(),
+        status: "WorkingSetNotConverged".into(),
+        iterations: iters,
+        detail: format!("KKT violators remain after {} rounds", o.max_rounds),
+    })
+}
+
+/// Polishes an interior-point optimum: with the active set it identifies (α support vectors,
+/// free β, β at C) fixed, the KKT conditions are a linear system — margins exactly 1, Lyapunov
+/// quantities exactly 0 at free β, ∇h(x*) = 0, Σαy = 0 — solved here by SVD (minimum norm, as Q
+/// is often singular). The polished point is kept only if it stays feasible (α > 0, 0 < β < C)
+/// and satisfies the KKT conditions of every other variable on the whole data set; otherwise
+/// the solver's own point is returned unchanged.
+pub fn polish(p: &ClassProblem, sol: &QpSolution, o: &ClassFitOptions) -> (QpSolution, bool) {
+    let amax = sol.alpha.iter().cloned().fold(0.0, f64::max);
+    let at_c = |b: f64| b >= p.c_beta * (1.0 - 1e-7);
+    let mut s: Vec<usize> = (0..p.n_alpha()).filter(|&i| sol.alpha[i] > o.sv_threshold * amax.max(1e-300)).collect();
+    let mut f: Vec<usize> =
+        (0..p.n_beta()).filter(|&j| sol.beta[j] > o.sv_threshold * p.c_beta && !at_c(sol.beta[j])).collect();
+    let mut u: Vec<usize> = (0..p.n_beta()).filter(|&j| at_c(sol.beta[j])).collect();
+    // A degenerate optimum has constraints that are active with a zero multiplier; the
+    // minimum-norm solution may give those a small wrong-signed value. Drop them (or move a β
+    // past C to the bound) and solve again.
+    for _ in 0..40 {
+        if s.is_empty() || s.len() + f.len() > POLISH_MAX_VARIABLES {
+            return (sol.clone(), false);
+        }
+        let Some(out) = solve_active_set(p, sol, &s, &f, &u) else {
+            return (sol.clone(), false);
+        };
+        let bad_a: Vec<usize> = s.iter().copied().filter(|&i| !(out.alpha[i] > 0.0)).collect();
+        let low_b: Vec<usize> = f.iter().copied().filter(|&j| !(out.beta[j] > 0.0)).collect();
+        let high_b: Vec<usize> = f.iter().copied().filter(|&j| !(out.beta[j] < p.c_beta)).collect();
+        if bad_a.is_empty() && low_b.is_empty() && high_b.is_empty() {
+            match kkt_violators(p, &out, &s, &f, &u) {
+                None => return (out, true),
+                Some((va, vb)) => {
+                    // A constraint the threshold dropped but the optimum needs: add the worst.
+                    if let Some(i) = va.first() {
+                        s.push(*i);
+                    } else if let Some(j) = vb.first() {
+                        u.retain(|k| k != j);
+                        f.push(*j);
+                    }
+                    continue;
+                }
+            }
+        }
+        // Release one wrong-signed variable at a time (the most negative α first).
+        if let Some(&i) = bad_a.iter().min_by(|a, b| out.alpha[**a].total_cmp(&out.alpha[**b])) {
+            s.retain(|k| *k != i);
+        } else if let Some(&j) = low_b.first() {
+            f.retain(|k| *k != j);
+        } else if let Some(&j) = high_b.first() {
+            f.retain(|k| *k != j);
+            u.push(j);
+        }
+    }
+    (sol.clone(), false)
+}
+
+/// Active sets larger than this are not polished (the dense SVD would cost more than it gains).
+pub const POLISH_MAX_VARIABLES: usize = 400;
+
+/// The KKT point with α on `s`, β free on `f` and at C on `u`, everything else 0.
+fn solve_active_set(p: &ClassProblem, sol: &QpSolution, s: &[usize], f: &[usize], u: &[usize]) -> Option<QpSolution> {
+    let vars: Vec<Var> =
+        s.iter().map(|&i| Var::A(i)).chain(f.iter().map(|&j| Var::B(j))).chain((0..p.dim).map(Var::G)).collect();
+    let n = vars.len() + 1;
+    let e = Entries::new(p);
+    let mut m = nalgebra::DMatrix::<f64>::zeros(n, n);
+    let mut rhs = nalgebra::DVector::<f64>::zeros(n);
+    for (r, &rv) in vars.iter().enumerate() {
+        for (c, &cv) in vars.iter().enumerate().skip(r) {
+            let v = entry(&e, rv, cv);
+            m[(r, c)] = v;
+            m[(c, r)] = v;
+        }
+        let fixed: f64 = u.iter().map(|&j| entry(&e, rv, Var::B(j)) * p.c_beta).sum();
+        rhs[r] = -fixed;
+        if let Var::A(i) = rv {
+            rhs[r] += 1.0;
+            m[(r, n - 1)] = p.ay[i];
+            m[(n - 1, r)] = p.ay[i];
+        }
+    }
+    let z = m.svd(true, true).solve(&rhs, 1e-13).ok()?;
+    let mut out = sol.clone();
+    out.alpha.iter_mut().for_each(|a| *a = 0.0);
+    out.beta.iter_mut().for_each(|b| *b = 0.0);
+    for &j in u {
+        out.beta[j] = p.c_beta;
+    }
+    for (k, &v) in vars.iter().enumerate() {
+        match v {
+            Var::A(i) => out.alpha[i] = z[k],
+            Var::B(j) => out.beta[j] = z[k],
+            Var::G(c) => out.gamma[c] = z[k],
+        }
+    }
+    Some(out)
+}
+
+/// The variables outside the active set that violate their KKT condition on the whole data
+/// set (margins below 1 − 1e-9; Lyapunov below −1e-9·max‖∇h‖ where β = 0, above +1e-9·max‖∇h‖
+/// where β = C), or `None` if there are none; then `out.objective` is set.
+fn kkt_violators(
+    p: &ClassProblem,
+    out: &QpSolution,
+    s: &[usize],
+    f: &[usize],
+    u: &[usize],
+) -> Option<(Vec<usize>, Vec<usize>)> {
+    let h = h_from_solution(p, out, 0.0);
+    let (margins, lyap, gmax) = kkt_values(p, &h);
+    let in_s: std::collections::HashSet<usize> = s.iter().copied().collect();
+    let in_f: std::collections::HashSet<usize> = f.iter().copied().collect();
+    let in_u: std::collections::HashSet<usize> = u.iter().copied().collect();
+    let mut va: Vec<usize> = (0..margins.len()).filter(|i| !in_s.contains(i) && margins[*i] < -1e-9).collect();
+    va.sort_by(|a, b| margins[*a].total_cmp(&margins[*b]));
+    let vb: Vec<usize> = (0..lyap.len())
+        .filter(|j| {
+            !in_f.contains(j)
+                && if in_u.contains(j) { lyap[*j] > 1e-9 * gmax } else { lyap[*j] < -1e-9 * gmax }
+        })
+        .collect();
+    if va.is_empty() && vb.is_empty() {
+        None
+    } else {
+        Some((va, vb))
+    }
+}
+
+/// ½zᵀQz − Σα of a solution, with zᵀQz = ‖w‖² computed from h (see [`check_fit`]).
+fn objective(p: &ClassProblem, sol: &QpSolution) -> f64 {
+    let h = h_from_solution(p, sol, 0.0);
+    let mut w2 = 0.0;
+    for (x, ay, b, v) in &h.centres {
+        let (val, g) = h.value_grad(x);
+        w2 += ay * (val - h.bias) + b * dot(v, &g);
+    }
+    0.5 * w2 - sol.alpha.iter().sum::<f64>()
+}
+
+/// Fits h of one class and checks it.
+pub fn fit_class(
+    p: &ClassProblem,
+    label: &str,
+    o: &ClassFitOptions,
+    progress: &(dyn Fn(String) + Sync),
+) -> Result<ClassFit> {
+    let t0 = Instant::now();
+    let (sol, rounds, iterations, solver_seconds) = solve_class(p, label, o, progress)?;
+    let (mut sol, polished) = polish(p, &sol, o);
+    if polished {
+        sol.objective = objective(p, &sol);
+    }
+    progress(format!("polish {}", if polished { "accepted" } else { "rejected: kept the solver's point" }));
+    let h = h_from_solution(p, &sol, if polished { 0.0 } else { o.sv_threshold });
+    let checks = check_fit(p, &h);
+    let alpha_svs = h.centres.iter().filter(|c| c.1 != 0.0).count();
+    let beta_svs = h.centres.iter().filter(|c| c.2 > 0.0).count();
+    let beta_at_c = h.centres.iter().filter(|c| c.2 >= p.c_beta * (1.0 - 1e-6)).count();
+    let stats = SolveStats {
+        alpha_candidates: p.n_alpha(),
+        beta_candidates: p.n_beta(),
+        alpha_svs,
+        beta_svs,
+        beta_at_c,
+        objective: sol.objective,
+        seconds: t0.elapsed().as_secs_f64(),
+        solver_seconds,
+        rounds,
+        variables: sol.n,
+        polished,
+        iterations,
+    };
+    Ok(ClassFit { h, stats, checks })
+}
+
+/// The checks of a fit (see [`FitChecks`]).
+pub fn check_fit(p: &ClassProblem, h: &HFunction) -> FitChecks {
+    let (margins, lyap, max_grad) = kkt_values(p, h);
+    let worst_margin = margins.iter().cloned().fold(f64::INFINITY, f64::min);
+    let scale = max_grad.max(1e-300);
+    let at_c = |j: usize| {
+        h.centres.iter().any(|c| c.2 >= p.c_beta * (1.0 - 1e-6) && c.0.as_slice() == p.b_pos(j))
+    };
+    // A violation is a value below −1e-9 relative to max‖∇h‖: rounding, not the optimum, is below.
+    let viol: Vec<usize> = (0..lyap.len()).filter(|&j| lyap[j] < -1e-9 * scale).collect();
+    let below_c = viol.iter().filter(|&&j| !at_c(j)).count();
+    let worst_lyapunov = lyap.iter().cloned().fold(0.0, f64::min);
+    let (_, g_star) = h.value_grad(&p.attractor);
+    let grad_at_attractor = dot(&g_star, &g_star).sqrt();
+    let n = p.dim;
+    let hs = nalgebra::DMatrix::from_row_slice(n, n, &h.hessian(&p.attractor));
+    let sym = (&hs + hs.transpose()) * 0.5;
+    let mut eig: Vec<f64> = sym.symmetric_eigenvalues().iter().cloned().collect();
+    eig.sort_by(f64::total_cmp);
+    let sum_alpha_y: f64 = h.centres.iter().map(|c| c.1).sum();
+    let sum_alpha: f64 = h.centres.iter().map(|c| c.1.abs()).sum();
+    // ‖w‖² = Σ_terms coefficient · (Qz)_term = Σα y (h(x_i) − b) + Σ β v̂ᵀ∇h (γ terms vanish).
+    let mut w2 = 0.0;
+    let mut at_c_sum = 0.0;
+    for (x, ay, b, v) in &h.centres {
+        let (val, g) = h.value_grad(x);
+        w2 += ay * (val - h.bias) + b * dot(v, &g);
+        if *b >= p.c_beta * (1.0 - 1e-6) {
+            at_c_sum += p.c_beta * dot(v, &g);
+        }
+    }
+    FitChecks {
+        worst_margin,
+        lyapunov_violations: viol.len(),
+        lyapunov_violations_below_c: below_c,
+        worst_lyapunov,
+        grad_at_attractor,
+        max_grad,
+        strict_maximum: eig.iter().all(|e| *e < 0.0),
+        hessian_eigenvalues: eig,
+        sum_alpha_y,
+        sum_alpha,
+        w_norm2: w2,
+        w_norm2_expected: sum_alpha + at_c_sum,
+    }
+}

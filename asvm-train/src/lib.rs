@@ -1,0 +1,17 @@
+//! # asvm-train
+//!
+//! The host-side trainer of Augmented-SVM multi-attractor dynamical systems (Shukla & Billard,
+//! NIPS 2012): from demonstrations (CSV) to a verified model file that `asvm-core` evaluates on
+//! the target. Each class's modulation function solves the dual QP of
+//! `../shared/design/asvm-math.md` §3 exactly with clarabel, directly or by a working-set method
+//! for large data sets, and every fit is checked (margins, Lyapunov, ∇h(x*) = 0, Hessian at x*).
+pub mod base_ds;
+pub mod data;
+pub mod error;
+pub mod examples;
+pub mod fit;
+pub mod hfun;
+pub mod model_io;
+pub mod problem;
+pub mod qp;
+pub mod train;

@@ -1,0 +1,325 @@
+//! `asvm`: train, inspect and evaluate A-SVM models from the command line.
+//!
+//! Errors are one line on stderr (`asvm: error: FILE:LINE: cause`) with exit code 2; nothing is
+//! written on failure.
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::sync::Mutex;
+
+use asvm_core::ScalarKind;
+use asvm_train::data::Dataset;
+use asvm_train::error::{Result, TrainError};
+use asvm_train::examples::{generate, ExampleKind, ExampleOptions};
+use asvm_train::fit::SolverKind;
+use asvm_train::model_io::{eval_points, inspect, read_model, write_atomic};
+use asvm_train::train::{train, BaseDsChoice, TrainOptions};
+use clap::{Parser, Subcommand};
+use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
+
+#[derive(Parser)]
+#[command(name = "asvm", version, about = "Augmented-SVM multi-attractor dynamical systems: train, inspect, evaluate")]
+struct Cli {
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// Train a model from demonstrations (CSV: class,demo[,t],x0..,v0..).
+    Fit {
+        /// The demonstrations.
+        data: PathBuf,
+        /// The model file to write.
+        #[arg(short, long)]
+        output: PathBuf,
+        /// RBF kernel width σ (data units).
+        #[arg(long, default_value_t = 0.3)]
+        sigma: f64,
+        /// Upper bound C of the Lyapunov multipliers β.
+        #[arg(long = "C", default_value_t = 10.0)]
+        c: f64,
+        /// Deflection floor ε [default: 5% of the median demonstrated speed].
+        #[arg(long)]
+        epsilon: Option<f64>,
+        /// Radius around each attractor within which ε fades to 0 [default: 10% of the median
+        /// distance of the samples to their attractor].
+        #[arg(long)]
+        fade_radius: Option<f64>,
+        /// Attractor of a class, LABEL=x,y,... [default: mean of its demos' last points].
+        #[arg(long = "attractor", value_name = "LABEL=x,y,...")]
+        attractors: Vec<String>,
+        /// Base dynamics per class: linear, lpv (K by BIC) or lpv:K.
+        #[arg(long, default_value = "lpv")]
+        base_ds: String,
+        /// QP method: full, working-set, or auto (full up to 2500 variables).
+        #[arg(long, default_value = "auto")]
+        solver: String,
+        /// Scalar type of the model file (the target uses f32).
+        #[arg(long, default_value = "f32")]
+        scalar: String,
+        /// Fail if an attractor is not a strict maximum of its h or not inside its own region.
+        #[arg(long)]
+        strict: bool,
+        /// Where to write the fit report (JSON) [default: MODEL.report.json].
+        #[arg(long)]
+        report: Option<PathBuf>,
+    },
+    /// Print everything in a model file.
+    Inspect {
+        /// The model file.
+        model: PathBuf,
+        /// JSON (for other tools to recompute h).
+        #[arg(long)]
+        json: bool,
+    },
+    /// Evaluate a model at points (CSV, N coordinates per row, header optional).
+    Eval {
+        /// The model file.
+        model: PathBuf,
+        /// The points.
+        points: PathBuf,
+    },
+    /// Write a built-in demonstration set: curved-2d, straight-2d, curved-3d, straight-3d.
+    Example {
+        /// Which set.
+        name: String,
+        /// Output CSV [default: standard output].
+        #[arg(short, long)]
+        output: Option<PathBuf>,
+        /// Demonstrations per class.
+        #[arg(long, default_value_t = 5)]
+        demos: usize,
+        /// Samples per demonstration.
+        #[arg(long, default_value_t = 100)]
+        samples: usize,
+        /// Noise (relative standard deviation).
+        #[arg(long, default_value_t = 0.0)]
+        noise: f64,
+        /// Seed.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+    },
+}
+
+fn parse_attractor(s: &str) -> Result<(String, Vec<f64>)> {
+    let bad = || TrainError::Parameter(format!("--attractor '{s}': expected LABEL=x,y,... with numbers"));
+    let (label, coords) = s.split_once('=').ok_or_else(bad)?;
+    let v: Vec<f64> = coords.split(',').map(|c| c.trim().parse::<f64>()).collect::<std::result::Result<_, _>>().map_err(|_| bad())?;
+    if label.is_empty() || v.iter().any(|x| !x.is_finite()) {
+        return Err(bad());
+    }
+    Ok((label.to_string(), v))
+}
+
+fn read_points(path: &Path) -> Result<Vec<Vec<f64>>> {
+    let text = std::fs::read_to_string(path).map_err(|e| TrainError::io(path, e))?;
+    let mut out = Vec::new();
+    let mut width = None;
+    for (i, line) in text.lines().enumerate() {
+        if line.trim().is_empty() {
+            continue;
+        }
+        let parsed: std::result::Result<Vec<f64>, _> = line.split(',').map(|f| f.trim().parse::<f64>()).collect();
+        let row = match parsed {
+            Ok(r) => r,
+            Err(_) if out.is_empty() && width.is_none() => {
+                width = Some(line.split(',').count());
+                continue; // the header
+            }
+            Err(_) => {
+                return Err(TrainError::Data { path: path.into(), line: i + 1, msg: "a field is not a number".into() })
+            }
+        };
+        if row.iter().any(|v| !v.is_finite()) {
+            return Err(TrainError::Data { path: path.into(), line: i + 1, msg: "a value is not finite".into() });
+        }
+        if let Some(w) = width {
+            if row.len() != w {
+                return Err(TrainError::Data {
+                    path: path.into(),
+                    line: i + 1,
+                    msg: format!("expected {w} fields, found {}", row.len()),
+                });
+            }
+        }
+        width = Some(row.len());
+        out.push(row);
+    }
+    Ok(out)
+}
+
+fn fit_cmd(cmd: Cmd) -> Result<()> {
+    let Cmd::Fit { data, output, sigma, c, epsilon, fade_radius, attractors, base_ds, solver, scalar, strict, report } = cmd
+    else {
+        unreachable!()
+    };
+    let scalar = match scalar.as_str() {
+        "f32" => ScalarKind::F32,
+        "f64" => ScalarKind::F64,
+        s => return Err(TrainError::Parameter(format!("--scalar '{s}': expected f32 or f64"))),
+    };
+    let mut o = TrainOptions {
+        sigma,
+        c,
+        epsilon,
+        fade_radius,
+        attractors: attractors.iter().map(|a| parse_attractor(a)).collect::<Result<_>>()?,
+        base_ds: BaseDsChoice::parse(&base_ds)?,
+        strict,
+        ..TrainOptions::default()
+    };
+    o.fit.solver = match solver.as_str() {
+        "full" => SolverKind::Full,
+        "working-set" => SolverKind::WorkingSet,
+        "auto" => SolverKind::Auto,
+        s => return Err(TrainError::Parameter(format!("--solver '{s}': expected full, working-set or auto"))),
+    };
+    o.validate()?;
+    let ds = Dataset::load(&data)?;
+    let mp = MultiProgress::new();
+    let style = ProgressStyle::with_template("{spinner} {prefix:>8} {elapsed:>4} {wide_msg}").expect("valid template");
+    let bars: Mutex<Vec<(String, ProgressBar)>> = Mutex::new(Vec::new());
+    let progress = |label: &str, msg: String| {
+        let mut b = bars.lock().expect("progress lock");
+        let bar = match b.iter().find(|(l, _)| l == label) {
+            Some((_, bar)) => bar.clone(),
+            None => {
+                let bar = mp.add(ProgressBar::new_spinner().with_style(style.clone()).with_prefix(label.to_string()));
+                bar.enable_steady_tick(std::time::Duration::from_millis(200));
+                b.push((label.to_string(), bar.clone()));
+                bar
+            }
+        };
+        bar.set_message(msg);
+    };
+    let result = train(&ds, &data, &o, &progress);
+    for (_, b) in bars.lock().expect("progress lock").iter() {
+        b.finish();
+    }
+    let (model, warnings) = result?;
+    let bytes = model.to_bytes(scalar)?;
+    let report_path = report.unwrap_or_else(|| {
+        let mut p = output.clone().into_os_string();
+        p.push(".report.json");
+        p.into()
+    });
+    let report_text = serde_json::to_string_pretty(&model.report_json()).expect("report serialises");
+    write_atomic(&output, &bytes)?;
+    write_atomic(&report_path, report_text.as_bytes())?;
+    println!(
+        "model: {} classes, N = {}, σ = {}, C = {}, ε = {:.4}, fade radius = {:.4}",
+        model.classes.len(),
+        model.dim,
+        model.sigma,
+        model.c,
+        model.epsilon,
+        model.fade_radius
+    );
+    println!(
+        "{:>8} {:>6} {:>6} {:>6} {:>5} {:>8} {:>11} {:>10} {:>10} {:>10} {:>8}",
+        "class", "points", "α-SVs", "β-SVs", "β=C", "time s", "min margin", "Lyap viol", "|∇h(x*)|", "max eig H", "base DS"
+    );
+    for c in &model.classes {
+        println!(
+            "{:>8} {:>6} {:>6} {:>6} {:>5} {:>8.2} {:>11.3e} {:>10} {:>10.2e} {:>10.3e} {:>8}",
+            c.label,
+            c.points,
+            c.stats.alpha_svs,
+            c.stats.beta_svs,
+            c.stats.beta_at_c,
+            c.stats.seconds,
+            c.checks.worst_margin,
+            c.checks.lyapunov_violations,
+            c.checks.grad_at_attractor,
+            c.checks.hessian_eigenvalues.last().copied().unwrap_or(f64::NAN),
+            format!("{:?}:{}", c.base.kind, c.base.components.len()).to_lowercase(),
+        );
+    }
+    for w in &warnings {
+        eprintln!("asvm: warning: class '{}': {}", w.class, w.msg);
+    }
+    println!("wrote {} ({} bytes) and {}", output.display(), bytes.len(), report_path.display());
+    Ok(())
+}
+
+fn run(cli: Cli) -> Result<()> {
+    match cli.cmd {
+        cmd @ Cmd::Fit { .. } => fit_cmd(cmd),
+        Cmd::Inspect { model, json } => {
+            let (bytes, h) = read_model(&model)?;
+            let v = inspect(&bytes, &h, &model)?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&v).expect("serialises"));
+            } else {
+                println!(
+                    "{}: format v{}, {}, N = {}, {} classes, ε = {}, fade radius = {}",
+                    model.display(),
+                    v["format_version"],
+                    v["scalar"].as_str().unwrap_or(""),
+                    v["dim"],
+                    h.classes,
+                    v["epsilon"],
+                    v["fade_radius"]
+                );
+                for c in v["classes"].as_array().into_iter().flatten() {
+                    println!(
+                        "class {}: attractor {}, λ = {}, b = {}, {} α-SVs, {} β-SVs, γ = {}, base DS {} with {} component(s)",
+                        c["label"],
+                        c["attractor"],
+                        c["kernel_precision"],
+                        c["bias"],
+                        c["alpha"].as_array().map_or(0, |a| a.len()),
+                        c["beta"].as_array().map_or(0, |a| a.len()),
+                        c["gamma"],
+                        c["base_ds"]["kind"],
+                        c["base_ds"]["components"].as_array().map_or(0, |a| a.len()),
+                    );
+                }
+            }
+            Ok(())
+        }
+        Cmd::Eval { model, points } => {
+            let (bytes, h) = read_model(&model)?;
+            let pts = read_points(&points)?;
+            if let Some((i, p)) = pts.iter().enumerate().find(|(_, p)| p.len() != h.dim as usize) {
+                return Err(TrainError::Data {
+                    path: points,
+                    line: i + 1,
+                    msg: format!("{} coordinates, the model has dimension {}", p.len(), h.dim),
+                });
+            }
+            print!("{}", eval_points(&bytes, &h, &model, &pts)?);
+            Ok(())
+        }
+        Cmd::Example { name, output, demos, samples, noise, seed } => {
+            let kind = ExampleKind::parse(&name).ok_or_else(|| {
+                let names: Vec<&str> = ExampleKind::ALL.iter().map(|(n, _)| *n).collect();
+                TrainError::Parameter(format!("unknown example '{name}': expected one of {}", names.join(", ")))
+            })?;
+            if demos == 0 || samples < 2 || !(noise.is_finite() && noise >= 0.0) {
+                return Err(TrainError::Parameter("--demos ≥ 1, --samples ≥ 2 and --noise ≥ 0 are required".into()));
+            }
+            let ds = generate(kind, &ExampleOptions { demos, samples, noise, seed });
+            match output {
+                Some(p) => {
+                    write_atomic(&p, ds.to_csv().as_bytes())?;
+                    eprintln!("wrote {} ({} points, {} classes)", p.display(), ds.len(), ds.classes.len());
+                }
+                None => print!("{}", ds.to_csv()),
+            }
+            Ok(())
+        }
+    }
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match run(cli) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("asvm: error: {e}");
+            ExitCode::from(2)
+        }
+    }
+}

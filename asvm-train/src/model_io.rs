@@ -1,0 +1,294 @@
+//! The trained model in the trainer's own (dynamic, f64) form, its conversion to the fixed-size
+//! `asvm-core` model of the standard capacity, and files: written atomically (temporary file,
+//! then rename), read with the core parser.
+
+use std::io::Write;
+use std::path::Path;
+
+use asvm_core::profile::{Standard, DIMS};
+use asvm_core::{BaseDs, BaseDsKind, Centre, Class, Component, FormatError, Header, Scalar, ScalarKind};
+use serde_json::{json, Value};
+
+use crate::base_ds::{BaseDsFit, BaseDsKind as FitKind};
+use crate::error::{Result, TrainError};
+use crate::fit::{FitChecks, SolveStats};
+use crate::hfun::HFunction;
+
+/// One trained class.
+#[derive(Debug, Clone)]
+pub struct TrainedClass {
+    /// Label.
+    pub label: String,
+    /// h.
+    pub h: HFunction,
+    /// Base DS.
+    pub base: BaseDsFit,
+    /// Solve statistics.
+    pub stats: SolveStats,
+    /// Fit checks.
+    pub checks: FitChecks,
+    /// Training points of the class.
+    pub points: usize,
+}
+
+/// A trained multi-attractor model.
+#[derive(Debug, Clone)]
+pub struct TrainedModel {
+    /// N.
+    pub dim: usize,
+    /// Kernel width σ.
+    pub sigma: f64,
+    /// C.
+    pub c: f64,
+    /// ε.
+    pub epsilon: f64,
+    /// Fade radius.
+    pub fade_radius: f64,
+    /// Classes.
+    pub classes: Vec<TrainedClass>,
+}
+
+fn model_err(e: impl std::fmt::Display) -> TrainError {
+    TrainError::Model(e.to_string())
+}
+
+fn mat<T: Scalar, const N: usize>(m: &nalgebra::DMatrix<f64>) -> [[T; N]; N] {
+    core::array::from_fn(|i| core::array::from_fn(|j| T::from_f64(m[(i, j)])))
+}
+
+fn arr<T: Scalar, const N: usize>(v: &[f64]) -> [T; N] {
+    core::array::from_fn(|i| T::from_f64(v[i]))
+}
+
+/// The core base DS of a fit.
+pub fn core_base<T: Scalar, const N: usize, const K: usize>(b: &BaseDsFit) -> Result<BaseDs<T, N, K>> {
+    let p = mat::<T, N>(&b.p);
+    let comps: Vec<Component<T, N>> = b
+        .components
+        .iter()
+        .map(|c| {
+            let l = c.cov.clone().cholesky().ok_or_else(|| model_err("a component covariance is not positive definite"))?;
+            Ok(Component::new(T::from_f64(c.prior), arr(c.mean.as_slice()), mat(&l.l()), mat(&c.a)))
+        })
+        .collect::<Result<_>>()?;
+    match b.kind {
+        FitKind::Linear => {
+            let mut base = BaseDs::lpv(p, &comps).map_err(model_err)?;
+            base.kind = BaseDsKind::Linear;
+            Ok(base)
+        }
+        FitKind::Lpv => BaseDs::lpv(p, &comps).map_err(model_err),
+    }
+}
+
+fn core_model<T: Scalar, const N: usize>(m: &TrainedModel) -> Result<Box<Standard<T, N>>> {
+    let mut out: Box<Standard<T, N>> = Box::new(Standard::new(T::from_f64(m.epsilon), T::from_f64(m.fade_radius)));
+    for c in &m.classes {
+        let h = &c.h;
+        let mut class = Class::new(
+            &c.label,
+            arr(&h.attractor),
+            T::from_f64(h.precision),
+            T::from_f64(h.bias),
+            arr(&h.gamma),
+            core_base(&c.base)?,
+        )
+        .map_err(|e| model_err(format!("class '{}': {e}", c.label)))?;
+        let centres: Vec<Centre<T, N>> =
+            h.centres.iter().map(|(x, ay, b, v)| Centre::new(arr(x), T::from_f64(*ay), T::from_f64(*b), arr(v))).collect();
+        class.set_centres(&centres).map_err(|e| {
+            model_err(format!("class '{}' exceeds the evaluator's capacity: {e}", c.label))
+        })?;
+        out.push_class(class).map_err(|e| model_err(format!("exceeds the evaluator's capacity: {e}")))?;
+    }
+    Ok(out)
+}
+
+fn encode_n<T: Scalar, const N: usize>(m: &TrainedModel) -> Result<Vec<u8>> {
+    let core = core_model::<T, N>(m)?;
+    let mut buf = vec![0u8; Standard::<T, N>::MAX_BYTES];
+    let n = core.to_bytes(&mut buf).map_err(|e| model_err(format!("{e}")))?;
+    buf.truncate(n);
+    Ok(buf)
+}
+
+macro_rules! dispatch_dim {
+    ($dim:expr, $f:ident, $t:ty, ($($arg:expr),*)) => {
+        match $dim {
+            1 => $f::<$t, 1>($($arg),*),
+            2 => $f::<$t, 2>($($arg),*),
+            3 => $f::<$t, 3>($($arg),*),
+            4 => $f::<$t, 4>($($arg),*),
+            5 => $f::<$t, 5>($($arg),*),
+            6 => $f::<$t, 6>($($arg),*),
+            n => Err(TrainError::Parameter(format!("dimension {n} is not supported (the tools are built for {:?})", DIMS))),
+        }
+    };
+}
+
+impl TrainedModel {
+    /// The model file bytes in scalar type `scalar` (f32 for the target).
+    pub fn to_bytes(&self, scalar: ScalarKind) -> Result<Vec<u8>> {
+        if self.classes.len() > asvm_core::profile::MAX_CLASSES {
+            return Err(model_err(format!(
+                "exceeds the evaluator's capacity: classes (M) exceeded: needs {}, capacity {} (over by {})",
+                self.classes.len(),
+                asvm_core::profile::MAX_CLASSES,
+                self.classes.len() - asvm_core::profile::MAX_CLASSES
+            )));
+        }
+        match scalar {
+            ScalarKind::F32 => dispatch_dim!(self.dim, encode_n, f32, (self)),
+            ScalarKind::F64 => dispatch_dim!(self.dim, encode_n, f64, (self)),
+        }
+    }
+
+    /// The fit report (stats and checks per class) as JSON.
+    pub fn report_json(&self) -> Value {
+        json!({
+            "dim": self.dim,
+            "sigma": self.sigma,
+            "C": self.c,
+            "epsilon": self.epsilon,
+            "fade_radius": self.fade_radius,
+            "classes": self.classes.iter().map(|c| json!({
+                "label": c.label,
+                "points": c.points,
+                "solve": c.stats,
+                "checks": c.checks,
+                "base_ds": {
+                    "kind": format!("{:?}", c.base.kind),
+                    "components": c.base.components.len(),
+                },
+            })).collect::<Vec<_>>(),
+        })
+    }
+}
+
+/// Writes `bytes` to `path` through a temporary file in the same folder and a rename, so a
+/// failure never leaves a partial file behind.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+    let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    let name = path.file_name().ok_or_else(|| TrainError::Parameter(format!("{}: not a file name", path.display())))?;
+    let tmp = dir.join(format!(".{}.tmp{}", name.to_string_lossy(), std::process::id()));
+    let res = (|| {
+        let mut f = std::fs::File::create(&tmp)?;
+        f.write_all(bytes)?;
+        f.sync_all()?;
+        std::fs::rename(&tmp, path)
+    })();
+    if let Err(e) = res {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(TrainError::io(path, e));
+    }
+    Ok(())
+}
+
+/// Reads a model file's bytes and its header.
+pub fn read_model(path: &Path) -> Result<(Vec<u8>, Header)> {
+    let bytes = std::fs::read(path).map_err(|e| TrainError::io(path, e))?;
+    let (h, _) = Header::check_framing(&bytes).map_err(|e| TrainError::Dataset { path: path.into(), msg: e.to_string() })?;
+    Ok((bytes, h))
+}
+
+/// Parses a model of the standard capacity.
+pub fn parse_standard<T: Scalar, const N: usize>(bytes: &[u8], path: &Path) -> Result<Box<Standard<T, N>>> {
+    Standard::<T, N>::from_bytes(bytes).map(Box::new).map_err(|e: FormatError| TrainError::Dataset {
+        path: path.into(),
+        msg: e.to_string(),
+    })
+}
+
+fn inspect_n<T: Scalar, const N: usize>(bytes: &[u8], path: &Path) -> Result<Value> {
+    let m = parse_standard::<T, N>(bytes, path)?;
+    let f = |v: T| v.to_f64();
+    let v = |a: &[T]| a.iter().map(|x| x.to_f64()).collect::<Vec<f64>>();
+    let mt = |a: &[[T; N]; N]| a.iter().map(|r| v(r)).collect::<Vec<_>>();
+    let classes: Vec<Value> = m
+        .classes
+        .iter()
+        .map(|c| {
+            let comps: Vec<Value> = c
+                .base
+                .components
+                .iter()
+                .map(|k| {
+                    let l = &k.chol;
+                    let cov: Vec<Vec<f64>> = (0..N)
+                        .map(|i| (0..N).map(|j| (0..N).map(|r| f(l[i][r]) * f(l[j][r])).sum()).collect())
+                        .collect();
+                    json!({"prior": f(k.prior), "mean": v(&k.mean), "cov": cov, "A": mt(&k.a)})
+                })
+                .collect();
+            json!({
+                "label": c.label.as_str(),
+                "attractor": v(&c.attractor),
+                "kernel_precision": f(c.precision),
+                "bias": f(c.bias),
+                "alpha": c.centres.iter().filter(|s| s.ay != T::ZERO).map(|s| json!({"x": v(&s.x), "ay": f(s.ay)})).collect::<Vec<_>>(),
+                "beta": c.centres.iter().filter(|s| s.beta != T::ZERO).map(|s| json!({"x": v(&s.x), "v": v(&s.v), "b": f(s.beta)})).collect::<Vec<_>>(),
+                "gamma": v(&c.gamma),
+                "base_ds": {
+                    "kind": match c.base.kind { BaseDsKind::Linear => "linear", BaseDsKind::Lpv => "lpv" },
+                    "P": mt(&c.base.p),
+                    "components": comps,
+                },
+            })
+        })
+        .collect();
+    Ok(json!({
+        "format_version": asvm_core::format::FORMAT_VERSION,
+        "dim": N,
+        "scalar": match T::KIND { ScalarKind::F32 => "f32", ScalarKind::F64 => "f64" },
+        "epsilon": f(m.epsilon),
+        "fade_radius": f(m.fade_radius),
+        "classes": classes,
+    }))
+}
+
+/// Everything in a model file, as the JSON of `asvm inspect --json`.
+pub fn inspect(bytes: &[u8], header: &Header, path: &Path) -> Result<Value> {
+    match ScalarKind::from_byte(header.scalar) {
+        Some(ScalarKind::F32) => dispatch_dim!(header.dim as usize, inspect_n, f32, (bytes, path)),
+        Some(ScalarKind::F64) => dispatch_dim!(header.dim as usize, inspect_n, f64, (bytes, path)),
+        None => Err(TrainError::Dataset { path: path.into(), msg: format!("unknown scalar type {}", header.scalar) }),
+    }
+}
+
+fn eval_n<T: Scalar, const N: usize>(bytes: &[u8], path: &Path, points: &[Vec<f64>]) -> Result<String> {
+    let m = parse_standard::<T, N>(bytes, path)?;
+    let mc = m.classes.len();
+    let mut s = String::new();
+    let hdr: Vec<String> = (0..mc)
+        .map(|i| format!("h{i}"))
+        .chain(std::iter::once("winner".into()))
+        .chain((0..N).map(|i| format!("g{i}")))
+        .chain((0..N).map(|i| format!("v{i}")))
+        .collect();
+    s += &hdr.join(",");
+    s.push('\n');
+    let mut out = asvm_core::Evaluation::default();
+    for p in points {
+        let x: [T; N] = arr(p);
+        m.evaluate_into(&x, &mut out).map_err(|e| TrainError::Parameter(format!("evaluating {p:?}: {e}")))?;
+        let vals: Vec<String> = out.h[..mc]
+            .iter()
+            .map(|v| format!("{:e}", v.to_f64()))
+            .chain(std::iter::once(out.winner.to_string()))
+            .chain(out.grad.iter().chain(&out.velocity).map(|v| format!("{:e}", v.to_f64())))
+            .collect();
+        s += &vals.join(",");
+        s.push('\n');
+    }
+    Ok(s)
+}
+
+/// `asvm eval`: CSV of every h, the winner, its gradient and the modulated velocity, computed by
+/// the asvm-core evaluator in the file's own scalar type.
+pub fn eval_points(bytes: &[u8], header: &Header, path: &Path, points: &[Vec<f64>]) -> Result<String> {
+    match ScalarKind::from_byte(header.scalar) {
+        Some(ScalarKind::F32) => dispatch_dim!(header.dim as usize, eval_n, f32, (bytes, path, points)),
+        Some(ScalarKind::F64) => dispatch_dim!(header.dim as usize, eval_n, f64, (bytes, path, points)),
+        None => Err(TrainError::Dataset { path: path.into(), msg: format!("unknown scalar type {}", header.scalar) }),
+    }
+}

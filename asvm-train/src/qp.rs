@@ -1,0 +1,297 @@
+//! The A-SVM dual QP of one class (math §3) restricted to a subset of its variables, built as a
+//! dense upper-triangular matrix and solved with clarabel.
+//!
+//! Variables z = (α over the chosen α candidates, β over the chosen β candidates, γ ∈ R^N):
+//! minimise ½zᵀQz − Σα subject to Σ yα = 0, α ≥ 0, 0 ≤ β ≤ C, γ free. Variables outside the
+//! subset are fixed at 0, so a subset solve is the full problem with those variables removed.
+
+use std::time::Instant;
+
+use clarabel::algebra::CscMatrix;
+use clarabel::solver::{
+    DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus, SupportedConeT, ZeroConeT,
+};
+
+use crate::error::{Result, TrainError};
+use crate::problem::ClassProblem;
+
+/// Solver settings with their defaults.
+#[derive(Debug, Clone)]
+pub struct QpSettings {
+    /// Clarabel's gap and feasibility tolerances, tried in order until one ends `Solved`
+    /// (default 1e-12, then 1e-10: at 1e-12 the multipliers of inactive constraints fall ~6
+    /// orders below the support vectors', so the support set is unambiguous and margins come
+    /// out within ~1e-8 of 1; 1e-10 is the fallback for harder problems).
+    pub tolerances: Vec<f64>,
+    /// Interior-point iteration limit (default 200, clarabel's own).
+    pub max_iter: u32,
+    /// Threads for the factorisation (default 1: classes already train in parallel).
+    pub threads: usize,
+}
+
+impl Default for QpSettings {
+    fn default() -> Self {
+        QpSettings { tolerances: vec![1e-12, 1e-10], max_iter: 200, threads: 1 }
+    }
+}
+
+/// The optimum of a (sub)problem, scattered back to full-length vectors.
+#[derive(Debug, Clone)]
+pub struct QpSolution {
+    /// α per α candidate (0 outside the subset).
+    pub alpha: Vec<f64>,
+    /// β per β candidate (0 outside the subset).
+    pub beta: Vec<f64>,
+    /// γ.
+    pub gamma: Vec<f64>,
+    /// ½zᵀQz − Σα at the optimum.
+    pub objective: f64,
+    /// Interior-point iterations.
+    pub iterations: u32,
+    /// Seconds in clarabel (setup + solve).
+    pub solve_time: f64,
+    /// Seconds to build Q.
+    pub build_time: f64,
+    /// Number of variables.
+    pub n: usize,
+}
+
+#[inline]
+fn sqdist(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(p, q)| (p - q) * (p - q)).sum()
+}
+
+#[inline]
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(p, q)| p * q).sum()
+}
+
+/// The entries of Q, in the notation of math §3.
+pub struct Entries<'a> {
+    p: &'a ClassProblem,
+}
+
+impl<'a> Entries<'a> {
+    /// Entries of `p`'s Q.
+    pub fn new(p: &'a ClassProblem) -> Self {
+        Entries { p }
+    }
+    fn k(&self, a: &[f64], b: &[f64]) -> f64 {
+        (-self.p.precision * sqdist(a, b)).exp()
+    }
+    /// K_ij = y_i y_j k_ij.
+    pub fn aa(&self, i: usize, j: usize) -> f64 {
+        self.p.ay[i] * self.p.ay[j] * self.k(self.p.a_pos(i), self.p.a_pos(j))
+    }
+    /// G_ij = y_i 2λ k_ij (x_i − x_j)ᵀ v̂_j.
+    pub fn ab(&self, i: usize, j: usize) -> f64 {
+        let (xi, xj, vj) = (self.p.a_pos(i), self.p.b_pos(j), self.p.b_dir(j));
+        let dv: f64 = (0..self.p.dim).map(|c| (xi[c] - xj[c]) * vj[c]).sum();
+        self.p.ay[i] * 2.0 * self.p.precision * self.k(xi, xj) * dv
+    }
+    /// −G*_ic = −y_i 2λ k(x_i, x*) (x_i − x*)_c.
+    pub fn ag(&self, i: usize, c: usize) -> f64 {
+        let xi = self.p.a_pos(i);
+        -self.p.ay[i] * 2.0 * self.p.precision * self.k(xi, &self.p.attractor) * (xi[c] - self.p.attractor[c])
+    }
+    /// H_jl = 2λ k_jl [v̂_jᵀv̂_l − 2λ (d_jlᵀv̂_j)(d_jlᵀv̂_l)].
+    pub fn bb(&self, j: usize, l: usize) -> f64 {
+        let (xj, xl, vj, vl) = (self.p.b_pos(j), self.p.b_pos(l), self.p.b_dir(j), self.p.b_dir(l));
+        let lam = self.p.precision;
+        let (mut dj, mut dl) = (0.0, 0.0);
+        for c in 0..self.p.dim {
+            let d = xj[c] - xl[c];
+            dj += d * vj[c];
+            dl += d * vl[c];
+        }
+        2.0 * lam * self.k(xj, xl) * (dot(vj, vl) - 2.0 * lam * dj * dl)
+    }
+    /// −H*_jc = −2λ k(x_j, x*) [v̂_jc − 2λ ((x_j − x*)ᵀv̂_j)(x_j − x*)_c].
+    pub fn bg(&self, j: usize, c: usize) -> f64 {
+        let (xj, vj, a) = (self.p.b_pos(j), self.p.b_dir(j), &self.p.attractor);
+        let lam = self.p.precision;
+        let dv: f64 = (0..self.p.dim).map(|i| (xj[i] - a[i]) * vj[i]).sum();
+        -2.0 * lam * self.k(xj, a) * (vj[c] - 2.0 * lam * dv * (xj[c] - a[c]))
+    }
+    /// H** = 2λ I.
+    pub fn gg(&self, c: usize, e: usize) -> f64 {
+        if c == e {
+            2.0 * self.p.precision
+        } else {
+            0.0
+        }
+    }
+}
+
+/// Which variable a QP row or column is.
+#[derive(Clone, Copy, Debug)]
+pub enum Var {
+    /// α of α candidate i.
+    #[allow(missing_docs)]
+    A(usize),
+    /// β of β candidate j.
+    B(usize),
+    /// γ_c.
+    G(usize),
+}
+
+/// Q between two variables.
+pub fn entry(e: &Entries, r: Var, c: Var) -> f64 {
+    match (r, c) {
+        (Var::A(i), Var::A(j)) => e.aa(i, j),
+        (Var::A(i), Var::B(j)) => e.ab(i, j),
+        (Var::B(j), Var::A(i)) => e.ab(i, j),
+        (Var::A(i), Var::G(k)) | (Var::G(k), Var::A(i)) => e.ag(i, k),
+        (Var::B(j), Var::B(l)) => e.bb(j, l),
+        (Var::B(j), Var::G(k)) | (Var::G(k), Var::B(j)) => e.bg(j, k),
+        (Var::G(k), Var::G(l)) => e.gg(k, l),
+    }
+}
+
+/// The upper triangle of Q over `vars`, as clarabel wants it (CSC, rows ≤ column).
+fn upper_q(e: &Entries, vars: &[Var]) -> CscMatrix<f64> {
+    let n = vars.len();
+    let mut colptr = Vec::with_capacity(n + 1);
+    let mut rowval = Vec::with_capacity(n * (n + 1) / 2);
+    let mut nzval = Vec::with_capacity(n * (n + 1) / 2);
+    colptr.push(0);
+    for (j, &cv) in vars.iter().enumerate() {
+        for (i, &rv) in vars.iter().enumerate().take(j + 1) {
+            let v = entry(e, rv, cv);
+            if v != 0.0 || i == j {
+                rowval.push(i);
+                nzval.push(v);
+            }
+        }
+        colptr.push(rowval.len());
+    }
+    CscMatrix::new(n, n, colptr, rowval, nzval)
+}
+
+/// Solves the QP over the α candidates `ia` and β candidates `ib` (γ always included).
+pub fn solve_subset(p: &ClassProblem, ia: &[usize], ib: &[usize], label: &str, s: &QpSettings) -> Result<QpSolution> {
+    let t0 = Instant::now();
+    let e = Entries::new(p);
+    let (na, nb, ng) = (ia.len(), ib.len(), p.dim);
+    let vars: Vec<Var> = ia
+        .iter()
+        .map(|&i| Var::A(i))
+        .chain(ib.iter().map(|&j| Var::B(j)))
+        .chain((0..ng).map(Var::G))
+        .collect();
+    let n = vars.len();
+    let q_mat = upper_q(&e, &vars);
+    let mut q = vec![0.0; n];
+    q[..na].iter_mut().for_each(|v| *v = -1.0);
+
+    // Rows: [Σyα = 0] [−α ≤ 0] [−β ≤ 0] [β ≤ C].
+    let m = 1 + na + 2 * nb;
+    let mut colptr = vec![0];
+    let mut rowval = Vec::new();
+    let mut nzval = Vec::new();
+    for (k, &i) in ia.iter().enumerate() {
+        rowval.extend([0, 1 + k]);
+        nzval.extend([p.ay[i], -1.0]);
+        colptr.push(rowval.len());
+    }
+    for k in 0..nb {
+        rowval.extend([1 + na + k, 1 + na + nb + k]);
+        nzval.extend([-1.0, 1.0]);
+        colptr.push(rowval.len());
+    }
+    for _ in 0..ng {
+        colptr.push(rowval.len());
+    }
+    let a_mat = CscMatrix::new(m, n, colptr, rowval, nzval);
+    let mut b = vec![0.0; m];
+    b[1 + na + nb..].iter_mut().for_each(|v| *v = p.c_beta);
+    let cones: [SupportedConeT<f64>; 2] = [ZeroConeT(1), NonnegativeConeT(na + 2 * nb)];
+    let build_time = t0.elapsed().as_secs_f64();
+
+    let mut last = None;
+    for &tol in &s.tolerances {
+        match solve_built(&q_mat, &q, &a_mat, &b, &cones, tol, s, label) {
+            Ok(sol) => {
+                return Ok(scatter(p, ia, ib, sol, build_time, n));
+            }
+            Err(e) => last = Some(e),
+        }
+    }
+    Err(last.unwrap_or_else(|| TrainError::Parameter("QpSettings.tolerances is empty".into())))
+}
+
+struct RawSolution {
+    x: Vec<f64>,
+    objective: f64,
+    iterations: u32,
+    solve_time: f64,
+}
+
+fn scatter(p: &ClassProblem, ia: &[usize], ib: &[usize], sol: RawSolution, build_time: f64, n: usize) -> QpSolution {
+    let na = ia.len();
+    let nb = ib.len();
+    let mut alpha = vec![0.0; p.n_alpha()];
+    let mut beta = vec![0.0; p.n_beta()];
+    for (k, &i) in ia.iter().enumerate() {
+        alpha[i] = sol.x[k].max(0.0);
+    }
+    for (k, &j) in ib.iter().enumerate() {
+        beta[j] = sol.x[na + k].clamp(0.0, p.c_beta);
+    }
+    QpSolution {
+        alpha,
+        beta,
+        gamma: sol.x[na + nb..].to_vec(),
+        objective: sol.objective,
+        iterations: sol.iterations,
+        solve_time: sol.solve_time,
+        build_time,
+        n,
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+fn solve_built(
+    q_mat: &CscMatrix<f64>,
+    q: &[f64],
+    a_mat: &CscMatrix<f64>,
+    b: &[f64],
+    cones: &[SupportedConeT<f64>],
+    tolerance: f64,
+    s: &QpSettings,
+    label: &str,
+) -> Result<RawSolution> {
+    let settings = DefaultSettingsBuilder::default()
+        .verbose(false)
+        .direct_solve_method("faer".to_owned())
+        .max_threads(s.threads as u32)
+        .max_iter(s.max_iter)
+        .tol_gap_abs(tolerance)
+        .tol_gap_rel(tolerance)
+        .tol_feas(tolerance)
+        .tol_ktratio(tolerance.max(1e-8))
+        .build()
+        .map_err(|e| TrainError::Parameter(format!("solver settings: {e:?}")))?;
+    let mut solver = DefaultSolver::new(q_mat, q, a_mat, b, cones, settings)
+        .map_err(|e| TrainError::Parameter(format!("class '{label}': QP data rejected by clarabel: {e:?}")))?;
+    solver.solve();
+    let sol = &solver.solution;
+    if sol.status != SolverStatus::Solved {
+        let detail = match sol.status {
+            SolverStatus::DualInfeasible | SolverStatus::AlmostDualInfeasible => {
+                "the dual is unbounded: the classes cannot be separated with this kernel width (overlapping points?)"
+            }
+            SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => "the constraints are infeasible",
+            SolverStatus::MaxIterations => "iteration limit reached; try another sigma or more iterations",
+            SolverStatus::AlmostSolved => "only reduced accuracy reached; try another sigma or C",
+            _ => "numerical trouble; try another sigma or C",
+        };
+        return Err(TrainError::Solver {
+            class: label.to_string(),
+            status: format!("{:?}", sol.status),
+            iterations: sol.iterations,
+            detail: detail.into(),
+        });
+    }
+    Ok(RawSolution { x: sol.x.clone(), objective: sol.obj_val, iterations: sol.iterations, solve_time: sol.solve_time })
+}

@@ -1,0 +1,211 @@
+//! Training a whole model: preprocessing, one A-SVM QP per class (in parallel), the base DS of
+//! each class, defaults for ε and the fade radius, and the checks.
+
+use std::path::Path;
+
+use rayon::prelude::*;
+
+use crate::base_ds::{fit_linear, fit_lpv, BaseDsOptions, KChoice};
+use crate::data::Dataset;
+use crate::error::{Result, TrainError};
+use crate::fit::{fit_class, ClassFitOptions};
+use crate::model_io::{TrainedClass, TrainedModel};
+use crate::problem::TrainingSet;
+
+/// Which base DS each class gets.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum BaseDsChoice {
+    /// The stable linear DS.
+    Linear,
+    /// The stable LPV DS with K components, or K chosen by BIC (up to 8).
+    Lpv(Option<usize>),
+}
+
+impl BaseDsChoice {
+    /// Parses `linear`, `lpv` or `lpv:K`.
+    pub fn parse(s: &str) -> Result<Self> {
+        match s {
+            "linear" => Ok(BaseDsChoice::Linear),
+            "lpv" => Ok(BaseDsChoice::Lpv(None)),
+            _ => match s.strip_prefix("lpv:").and_then(|k| k.parse::<usize>().ok()) {
+                Some(k) if k >= 1 && k <= asvm_core::profile::MAX_COMPONENTS => Ok(BaseDsChoice::Lpv(Some(k))),
+                _ => Err(TrainError::Parameter(format!(
+                    "--base-ds '{s}': expected linear, lpv or lpv:K with 1 ≤ K ≤ {}",
+                    asvm_core::profile::MAX_COMPONENTS
+                ))),
+            },
+        }
+    }
+}
+
+/// Training settings, with defaults.
+#[derive(Debug, Clone)]
+pub struct TrainOptions {
+    /// Kernel width σ (default 0.3, in the data's units).
+    pub sigma: f64,
+    /// Upper bound C of β (default 10).
+    pub c: f64,
+    /// Deflection floor ε; default 5% of the median demonstrated speed.
+    pub epsilon: Option<f64>,
+    /// Fade radius; default 10% of the median distance of the samples to their attractor.
+    pub fade_radius: Option<f64>,
+    /// Attractors given by label (the rest: the mean of the demos' end points).
+    pub attractors: Vec<(String, Vec<f64>)>,
+    /// Base DS (default LPV with K by BIC).
+    pub base_ds: BaseDsChoice,
+    /// QP settings.
+    pub fit: ClassFitOptions,
+    /// Fail when x* is not a strict maximum of h or does not win at its own attractor.
+    pub strict: bool,
+}
+
+impl Default for TrainOptions {
+    fn default() -> Self {
+        TrainOptions {
+            sigma: 0.3,
+            c: 10.0,
+            epsilon: None,
+            fade_radius: None,
+            attractors: vec![],
+            base_ds: BaseDsChoice::Lpv(None),
+            fit: ClassFitOptions::default(),
+            strict: false,
+        }
+    }
+}
+
+impl TrainOptions {
+    /// Checks the ranges of the numeric options.
+    pub fn validate(&self) -> Result<()> {
+        let pos = |name: &str, v: f64| {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(TrainError::Parameter(format!("{name} must be a positive number (got {v})")))
+            }
+        };
+        pos("--sigma", self.sigma)?;
+        pos("--C", self.c)?;
+        if let Some(e) = self.epsilon {
+            if !(e.is_finite() && e >= 0.0) {
+                return Err(TrainError::Parameter(format!("--epsilon must be ≥ 0 (got {e})")));
+            }
+        }
+        if let Some(r) = self.fade_radius {
+            pos("--fade-radius", r)?;
+        }
+        Ok(())
+    }
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v.get(v.len() / 2).copied().unwrap_or(0.0)
+}
+
+/// A warning about the fit (printed by the CLI, an error with `--strict`).
+#[derive(Debug, Clone)]
+pub struct Warning {
+    /// Class label.
+    pub class: String,
+    /// Message.
+    pub msg: String,
+}
+
+/// Trains every class of `data`. `progress(class, message)` is called as work proceeds.
+pub fn train(
+    data: &Dataset,
+    path: &Path,
+    o: &TrainOptions,
+    progress: &(dyn Fn(&str, String) + Sync),
+) -> Result<(TrainedModel, Vec<Warning>)> {
+    o.validate()?;
+    data.validate_for_training(path)?;
+    let set = TrainingSet::build(data, &o.attractors, path)?;
+    let dim = data.dim;
+    let speeds: Vec<f64> = data
+        .classes
+        .iter()
+        .flat_map(|c| c.demos.iter().flat_map(|d| &d.velocities))
+        .map(|v| v.iter().map(|a| a * a).sum::<f64>().sqrt())
+        .filter(|s| *s > 0.0)
+        .collect();
+    let dists: Vec<f64> = set
+        .samples
+        .iter()
+        .map(|s| s.x.iter().zip(&set.attractors[s.class]).map(|(a, b)| (a - b) * (a - b)).sum::<f64>().sqrt())
+        .collect();
+    let epsilon = o.epsilon.unwrap_or(0.05 * median(speeds));
+    let fade_radius = o.fade_radius.unwrap_or_else(|| (0.1 * median(dists)).max(1e-9));
+
+    let classes: Vec<TrainedClass> = (0..set.labels.len())
+        .into_par_iter()
+        .map(|ci| {
+            let label = &set.labels[ci];
+            let p = set.class_problem(ci, o.sigma, o.c);
+            let report = |m: String| progress(label, m);
+            let fit = fit_class(&p, label, &o.fit, &report)?;
+            let (x, v) = TrainingSet::class_points(data, ci);
+            report("base DS".into());
+            let bopts = BaseDsOptions {
+                k: match o.base_ds {
+                    BaseDsChoice::Lpv(Some(k)) => KChoice::Fixed(k),
+                    _ => KChoice::Bic { max: asvm_core::profile::MAX_COMPONENTS },
+                },
+                ..BaseDsOptions::default()
+            };
+            let att = &set.attractors[ci];
+            let base = match o.base_ds {
+                BaseDsChoice::Linear => fit_linear(&x, &v, att, &bopts),
+                BaseDsChoice::Lpv(_) => fit_lpv(&x, &v, att, &bopts),
+            }
+            .map_err(|e| TrainError::BaseDs { class: label.clone(), msg: e.to_string() })?;
+            report(format!(
+                "done: {} α-SVs, {} β-SVs, {:.2} s",
+                fit.stats.alpha_svs, fit.stats.beta_svs, fit.stats.seconds
+            ));
+            Ok(TrainedClass {
+                label: label.clone(),
+                h: fit.h,
+                base,
+                stats: fit.stats,
+                checks: fit.checks,
+                points: data.classes[ci].len(),
+            })
+        })
+        .collect::<Result<_>>()?;
+    let model = TrainedModel { dim, sigma: o.sigma, c: o.c, epsilon, fade_radius, classes };
+    let warnings = model_warnings(&model);
+    if o.strict {
+        if let Some(w) = warnings.first() {
+            return Err(TrainError::Check { class: w.class.clone(), msg: w.msg.clone() });
+        }
+    }
+    Ok((model, warnings))
+}
+
+/// What the checks say is wrong with a model (x* not a strict maximum, x* not won by its class).
+pub fn model_warnings(m: &TrainedModel) -> Vec<Warning> {
+    let mut w = Vec::new();
+    for (i, c) in m.classes.iter().enumerate() {
+        if !c.checks.strict_maximum {
+            w.push(Warning {
+                class: c.label.clone(),
+                msg: format!(
+                    "the attractor is NOT a strict maximum of h (Hessian eigenvalues {:?}); trajectories may stall near it — try a larger sigma",
+                    c.checks.hessian_eigenvalues
+                ),
+            });
+        }
+        let own = c.h.value_grad(&c.h.attractor).0;
+        for (j, o) in m.classes.iter().enumerate() {
+            if j != i && o.h.value_grad(&c.h.attractor).0 >= own {
+                w.push(Warning {
+                    class: c.label.clone(),
+                    msg: format!("class '{}' has a higher h at this class's attractor: the attractor lies outside its own region", o.label),
+                });
+            }
+        }
+    }
+    w
+}

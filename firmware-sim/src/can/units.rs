@@ -1,0 +1,146 @@
+//! Fixed-point physical quantities as they travel on the wire.
+//!
+//! Each type wraps the raw little-endian integer of one signal and knows its scale: physical =
+//! raw / `RAW_PER_UNIT` (the DBC factor is `1 / RAW_PER_UNIT`, offset 0). The most negative raw
+//! value (`i16::MIN`, `i32::MIN`) is reserved as "not a value" and rejected by `from_raw` and the
+//! parsers, so every range is symmetric and matches the DBC `[min|max]`.
+//!
+//! | type | raw | resolution | range | unit (revolute / prismatic) |
+//! |---|---|---|---|---|
+//! | [`CmdVelocity`] | i16 | 1e-4 | ±3.2767 | rad/s / m/s |
+//! | [`Position`] | i32 | 1e-6 | ±2147.483647 | rad / m |
+//! | [`FbVelocity`] | i16 | 2e-4 | ±6.5534 | rad/s / m/s |
+//! | [`Effort`] | i16 | 0.02 | ±655.34 | N·m / N |
+//! | [`PoseCoord`] | i32 | 1e-6 | ±2147.483647 | m |
+//! | [`QuatComponent`] | i16 | 1/32767 ≈ 3.05e-5 | ±1 | – |
+//!
+//! Conversions from SI values round to the nearest step; `from_si` refuses values out of range
+//! and NaN, `saturating_from_si` clamps (NaN becomes zero).
+
+macro_rules! fixed_point {
+    ($(#[$meta:meta])* $name:ident, $raw:ty, $per_unit:expr) => {
+        $(#[$meta])*
+        #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, PartialOrd, Ord)]
+        pub struct $name($raw);
+
+        impl $name {
+            /// Raw steps per physical unit (the DBC factor is its inverse).
+            pub const RAW_PER_UNIT: f64 = $per_unit;
+            /// One raw step in physical units (the resolution).
+            pub const RESOLUTION: f64 = 1.0 / $per_unit;
+            /// Largest raw value.
+            pub const MAX_RAW: $raw = <$raw>::MAX;
+            /// Smallest raw value (the type's minimum is reserved).
+            pub const MIN_RAW: $raw = -<$raw>::MAX;
+            /// Largest physical value.
+            pub const MAX: f64 = <$raw>::MAX as f64 / $per_unit;
+            /// Zero.
+            pub const ZERO: Self = Self(0);
+
+            /// The value with this raw integer, `None` for the reserved minimum.
+            #[must_use]
+            pub const fn from_raw(raw: $raw) -> Option<Self> {
+                if raw == <$raw>::MIN {
+                    None
+                } else {
+                    Some(Self(raw))
+                }
+            }
+
+            /// The raw integer on the wire.
+            #[must_use]
+            pub const fn raw(self) -> $raw {
+                self.0
+            }
+
+            /// Nearest step to `v` (SI units); `None` if `v` is NaN or outside ±[`Self::MAX`].
+            #[must_use]
+            pub fn from_si(v: f64) -> Option<Self> {
+                let r = libm::round(v * $per_unit);
+                if r >= Self::MIN_RAW as f64 && r <= Self::MAX_RAW as f64 {
+                    Some(Self(r as $raw))
+                } else {
+                    None
+                }
+            }
+
+            /// Nearest step to `v`, clamped to the range; NaN gives zero.
+            #[must_use]
+            pub fn saturating_from_si(v: f64) -> Self {
+                if v.is_nan() {
+                    return Self::ZERO;
+                }
+                let r = libm::round(v * $per_unit);
+                let r = if r > Self::MAX_RAW as f64 {
+                    Self::MAX_RAW as f64
+                } else if r < Self::MIN_RAW as f64 {
+                    Self::MIN_RAW as f64
+                } else {
+                    r
+                };
+                Self(r as $raw)
+            }
+
+            /// The physical value (SI units).
+            #[must_use]
+            pub fn to_si(self) -> f64 {
+                self.0 as f64 / $per_unit
+            }
+
+            /// The physical value as `f32`.
+            #[must_use]
+            pub fn to_f32(self) -> f32 {
+                self.to_si() as f32
+            }
+        }
+    };
+}
+
+fixed_point!(
+    /// Commanded joint velocity: rad/s (revolute) or m/s (prismatic), 1e-4 per step, ±3.2767.
+    /// Covers every joint limit of the robot (≤ 3.14 rad/s, ≤ 0.5 m/s).
+    CmdVelocity, i16, 10_000.0
+);
+fixed_point!(
+    /// Measured joint position: rad or m, 1e-6 per step, ±2147.48.
+    Position, i32, 1_000_000.0
+);
+fixed_point!(
+    /// Measured joint velocity: rad/s or m/s, 2e-4 per step, ±6.5534 (twice the command range,
+    /// so an overspeed is still measurable).
+    FbVelocity, i16, 5_000.0
+);
+fixed_point!(
+    /// Measured joint effort: N·m (revolute) or N (prismatic), 0.02 per step, ±655.34 (the LWR 4+
+    /// peaks at 176 N·m).
+    Effort, i16, 50.0
+);
+fixed_point!(
+    /// Object position coordinate in the world frame: m, 1e-6 per step, ±2147.48.
+    PoseCoord, i32, 1_000_000.0
+);
+fixed_point!(
+    /// Unit-quaternion component: 1/32767 per step, ±1 (1.0 is exactly representable).
+    QuatComponent, i16, 32_767.0
+);
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rounding_and_ranges() {
+        assert_eq!(CmdVelocity::from_si(1.5).unwrap().raw(), 15_000);
+        assert_eq!(CmdVelocity::from_si(-0.00005).unwrap().raw(), -1); // round half away from zero
+        assert_eq!(CmdVelocity::from_si(3.2767).unwrap().raw(), 32_767);
+        assert!(CmdVelocity::from_si(3.27675).is_none());
+        assert!(CmdVelocity::from_si(f64::NAN).is_none());
+        assert_eq!(CmdVelocity::saturating_from_si(-100.0).raw(), -32_767);
+        assert_eq!(CmdVelocity::saturating_from_si(f64::NAN).raw(), 0);
+        assert!(CmdVelocity::from_raw(i16::MIN).is_none());
+        assert_eq!(QuatComponent::from_si(1.0).unwrap().raw(), 32_767);
+        assert_eq!(Position::from_si(-2.967_06).unwrap().raw(), -2_967_060);
+        assert_eq!(Effort::from_si(176.0).unwrap().raw(), 8_800);
+        assert!((FbVelocity::from_raw(5_000).unwrap().to_si() - 1.0).abs() < 1e-12);
+    }
+}

@@ -1,0 +1,206 @@
+//! The controller's velocity-IK step: task twist in, bounded joint-velocity command out.
+//!
+//! One step ([`ik_step`]):
+//! 1. check every input (non-finite values and `dt ≤ 0` are errors, never a command);
+//! 2. null-space motion toward mid-range, `z = −W⁻¹K(q − q_mid)` (gradient descent on
+//!    `½Σ k_i (q_i − mid_i)²` in the W metric), projected so that it does not disturb the task:
+//!    `q̇_d = z + W⁻¹Jᵀ(JW⁻¹Jᵀ + λ²I)⁻¹(ẋ − J z)` ([`crate::robot::dls`]);
+//! 3. one common factor `s ∈ [0, 1]` so that `s·q̇_d` meets the velocity limits, the base's
+//!    planar speed and the braking bounds near position limits (the flange keeps its direction);
+//! 4. acceleration limits relative to the previous command ([`crate::robot::limits`]).
+//!
+//! Time comes in as `dt`; nothing here reads a clock.
+
+use nalgebra::RealField;
+
+use super::dls::{self, DlsParams};
+use super::limits::{self, AccelShaping};
+use super::{pose_and_jacobian, real, Jacobian, JointVector, RobotParams, Twist};
+
+use super::IkError;
+
+/// Settings of the velocity IK.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct IkConfig<T> {
+    /// Joint weights, ε and λ_max of the DLS solve.
+    pub dls: DlsParams<T>,
+    /// Gains `k_i ≥ 0` (1/s) of the pull toward mid-range; 0 turns it off for that joint.
+    pub null_space_gain: JointVector<T>,
+}
+
+impl<T: RealField + Copy> IkConfig<T> {
+    /// Defaults: weights 4 for the base joints and 1 for the arm (the base moves less),
+    /// ε = 0.05, λ_max = 0.05 (as in the reference vectors), mid-range gain 0.2 1/s on a1..a7 and
+    /// 0 on the base (its x, y have no meaningful middle and its yaw is continuous).
+    pub fn lwr4_omnirob() -> Self {
+        let base = |i: usize| i < 3;
+        Self {
+            dls: DlsParams {
+                weights: JointVector::from_fn(|i, _| real(if base(i) { 4.0 } else { 1.0 })),
+                eps: real(0.05),
+                lambda_max: real(0.05),
+            },
+            null_space_gain: JointVector::from_fn(|i, _| real(if base(i) { 0.0 } else { 0.2 })),
+        }
+    }
+
+    /// Checks the DLS settings and that the null-space gains are finite and ≥ 0.
+    pub fn validate(&self) -> Result<(), IkError> {
+        self.dls.validate()?;
+        if self
+            .null_space_gain
+            .iter()
+            .all(|k| k.is_finite() && *k >= T::zero())
+        {
+            Ok(())
+        } else {
+            Err(IkError::BadConfig)
+        }
+    }
+}
+
+impl<T: RealField + Copy> Default for IkConfig<T> {
+    /// [`IkConfig::lwr4_omnirob`].
+    fn default() -> Self {
+        Self::lwr4_omnirob()
+    }
+}
+
+/// A joint-velocity command and how it was made.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct IkOutput<T> {
+    /// The command (finite, within the velocity limits).
+    pub qdot: JointVector<T>,
+    /// Smallest singular value of `J`.
+    pub sigma_min: T,
+    /// The DLS damping `λ²` used.
+    pub lambda2: T,
+    /// The common factor from the velocity and braking bounds (1 = none active); the
+    /// acceleration limit may reduce the command further (see `accel`).
+    pub scale: T,
+    /// What the acceleration limits did.
+    pub accel: AccelShaping,
+}
+
+impl<T> IkOutput<T> {
+    /// The command is a non-negative multiple of the unconstrained solution, so the flange moves
+    /// in the requested direction (exactly so when `lambda2 == 0`).
+    pub fn direction_kept(&self) -> bool {
+        matches!(self.accel, AccelShaping::Inactive | AccelShaping::Scaled)
+    }
+}
+
+fn all_finite<'a, T: RealField + Copy>(mut v: impl Iterator<Item = &'a T>) -> bool {
+    v.all(|x| x.is_finite())
+}
+
+fn check_time_step<T: RealField + Copy>(dt: T) -> Result<(), IkError> {
+    if !dt.is_finite() {
+        Err(IkError::NonFiniteInput)
+    } else if dt <= T::zero() {
+        Err(IkError::BadTimeStep)
+    } else {
+        Ok(())
+    }
+}
+
+/// One velocity-IK step at joint position `q` for the task twist `twist` (world frame), given the
+/// previous command and the time until the next one.
+///
+/// The command never exceeds the velocity limits and, when `previous_qdot` was this function's
+/// last output (or any command inside the limits), never changes faster than the acceleration
+/// limits. It never drives a joint past a position limit as long as the joints move by the
+/// commanded `q̇·dt` between calls; a joint already outside its range may only move back.
+/// Near a limit the flange direction is kept as far as the other joints' acceleration limits
+/// allow; [`IkOutput::accel`] tells when it was not.
+pub fn ik_step<T: RealField + Copy>(
+    params: &RobotParams<T>,
+    config: &IkConfig<T>,
+    q: &JointVector<T>,
+    twist: &Twist<T>,
+    previous_qdot: &JointVector<T>,
+    dt: T,
+) -> Result<IkOutput<T>, IkError> {
+    params.validate()?;
+    if !all_finite(q.iter()) {
+        return Err(IkError::NonFiniteInput);
+    }
+    let (_, j) = pose_and_jacobian(params, q);
+    ik_step_with_jacobian(params, config, q, &j, twist, previous_qdot, dt)
+}
+
+/// [`ik_step`] with the Jacobian at `q` already computed (the controller needs the pose and the
+/// Jacobian anyway: [`crate::robot::pose_and_jacobian`]).
+pub fn ik_step_with_jacobian<T: RealField + Copy>(
+    params: &RobotParams<T>,
+    config: &IkConfig<T>,
+    q: &JointVector<T>,
+    j: &Jacobian<T>,
+    twist: &Twist<T>,
+    previous_qdot: &JointVector<T>,
+    dt: T,
+) -> Result<IkOutput<T>, IkError> {
+    params.validate()?;
+    config.validate()?;
+    check_time_step(dt)?;
+    if !(all_finite(q.iter())
+        && all_finite(j.iter())
+        && all_finite(twist.iter())
+        && all_finite(previous_qdot.iter()))
+    {
+        return Err(IkError::NonFiniteInput);
+    }
+
+    let mid = params.mid_range();
+    let z = JointVector::from_fn(|i, _| {
+        -config.null_space_gain[i] * (q[i] - mid[i]) / config.dls.weights[i]
+    });
+    let sol = dls::solve_with_null_space(j, twist, &z, &config.dls)?;
+
+    let bounds = limits::velocity_box(&params.limits, q, dt);
+    let scale = limits::common_scale(&sol.qdot, &bounds);
+    let (qdot, accel) =
+        limits::shape_acceleration(&sol.qdot, scale, previous_qdot, &bounds, &params.limits, dt);
+
+    if !all_finite(qdot.iter()) {
+        return Err(IkError::NonFiniteResult);
+    }
+    Ok(IkOutput {
+        qdot,
+        sigma_min: sol.sigma_min,
+        lambda2: sol.lambda2,
+        scale,
+        accel,
+    })
+}
+
+/// A path-keeping stop step: the previous command scaled toward zero by one common factor, as
+/// fast as the acceleration limits allow, so every joint reaches zero in the same cycle.
+pub fn stop_step<T: RealField + Copy>(
+    params: &RobotParams<T>,
+    previous_qdot: &JointVector<T>,
+    dt: T,
+) -> Result<JointVector<T>, IkError> {
+    params.validate()?;
+    check_time_step(dt)?;
+    if !all_finite(previous_qdot.iter()) {
+        return Err(IkError::NonFiniteInput);
+    }
+    // (1 − keep)·|q̇_i| ≤ a_i·dt for every joint: the joint with the least margin decelerates at
+    // its limit, the others proportionally.
+    let mut fraction = T::one();
+    for i in 0..previous_qdot.len() {
+        let speed = previous_qdot[i].abs();
+        let step = params.limits.acceleration[i] * dt;
+        if speed > step {
+            fraction = fraction.min(step / speed);
+        }
+    }
+    let keep = T::one() - fraction;
+    let out = previous_qdot * keep;
+    if all_finite(out.iter()) {
+        Ok(out)
+    } else {
+        Err(IkError::NonFiniteResult)
+    }
+}

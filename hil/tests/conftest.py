@@ -1,0 +1,157 @@
+"""Fixtures for the CAN-in-the-loop suite.
+
+One test body, several bus backends chosen by the environment: ``hil/run`` provides the SocketCAN
+interfaces named by ``HIL_ARM_BUS`` / ``HIL_BASE_BUS`` (default vcan0 / vcan1) either on the host
+kernel or inside a QEMU guest; the tests only see python-can ``socketcan`` buses with CAN FD on.
+
+A test that uses ``arm_bus``, ``base_bus``, ``bus_factory`` or ``can_log`` gets every frame seen
+on both buses recorded to ``<results>/tests/<test>/candump.log`` (candump ``-L`` format, readable
+with ``can.LogReader``). Missing CAN is a failure, never a skip.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import time
+
+import pytest
+
+from asvm_hil import BusRecorder, link_info, open_bus
+from asvm_hil import config as env_config
+from asvm_hil.buses import af_can_available
+
+
+def pytest_report_header(config):  # noqa: D103 - pytest hook
+    c = env_config()
+    return [
+        f"asvm-hil: backend={c.backend} kernel={platform.release()} "
+        f"arm_bus={c.arm_bus} base_bus={c.base_bus} results={c.results_dir}"
+    ]
+
+
+@pytest.fixture(scope="session")
+def hil_config():
+    """The harness configuration (bus names, results folder, backend)."""
+    return env_config()
+
+
+@pytest.fixture(scope="session")
+def can_interfaces(hil_config):
+    """Both interfaces exist, are up and carry CAN FD (mtu 72); fails (never skips) otherwise."""
+    if not af_can_available():
+        pytest.fail(
+            f"kernel {platform.release()} has no SocketCAN (socket(AF_CAN) fails): run the suite "
+            "through hil/run, which boots a VM with CAN when the host kernel has none",
+            pytrace=False,
+        )
+    infos = {}
+    for name in hil_config.buses:
+        try:
+            info = link_info(name)
+        except RuntimeError as e:
+            pytest.fail(f"CAN interface {name} missing ({e}); hil/run creates it", pytrace=False)
+        if info.get("mtu") != 72:
+            pytest.fail(f"{name} has mtu {info.get('mtu')}, need 72 (CAN FD)", pytrace=False)
+        if "UP" not in info.get("flags", []):
+            pytest.fail(f"{name} is not up", pytrace=False)
+        infos[name] = info
+    return infos
+
+
+@pytest.fixture
+def result_dir(request, hil_config):
+    """A per-test artifact folder under ``<results>/tests/``."""
+    return hil_config.test_dir(request.node.nodeid)
+
+
+@pytest.fixture
+def can_log(can_interfaces, hil_config, result_dir):
+    """Records every frame on both buses to ``<result_dir>/candump.log`` for the whole test."""
+    rec = BusRecorder(hil_config.buses, result_dir / "candump.log")
+    rec.start()
+    t0 = time.monotonic()
+    yield rec
+    rec.stop()
+    (result_dir / "candump-summary.json").write_text(
+        json.dumps(
+            {"log": str(rec.path), "frames_per_channel": rec.counts,
+             "duration_s": round(time.monotonic() - t0, 3)},
+            indent=2,
+        )
+    )
+
+
+@pytest.fixture
+def bus_factory(can_log):
+    """``bus_factory(channel, fd=True, **kw)`` opens extra python-can buses, closed after the test."""
+    opened = []
+
+    def make(channel, fd=True, **kw):
+        bus = open_bus(channel, fd=fd, **kw)
+        opened.append(bus)
+        return bus
+
+    yield make
+    for bus in opened:
+        bus.shutdown()
+
+
+@pytest.fixture
+def arm_bus(bus_factory, hil_config):
+    """A CAN FD python-can bus on the arm interface (``HIL_ARM_BUS``, default vcan0)."""
+    return bus_factory(hil_config.arm_bus)
+
+
+@pytest.fixture
+def base_bus(bus_factory, hil_config):
+    """A CAN FD python-can bus on the base interface (``HIL_BASE_BUS``, default vcan1)."""
+    return bus_factory(hil_config.base_bus)
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _run_info(hil_config):
+    """Writes ``<results>/run-info.json`` (backend, kernel, interfaces) once per run."""
+    hil_config.results_dir.mkdir(parents=True, exist_ok=True)
+    info = {
+        "backend": hil_config.backend,
+        "kernel": platform.release(),
+        "buses": list(hil_config.buses),
+        "af_can": af_can_available(),
+        "python": platform.python_version(),
+        "cpus": os.cpu_count(),
+    }
+    (hil_config.results_dir / "run-info.json").write_text(json.dumps(info, indent=2))
+    yield
+
+
+_METRICS: list[dict] = []
+
+
+@pytest.fixture
+def hil_metric(request):
+    """``hil_metric(name, value, unit)`` records a figure, printed at the end of the run and saved to
+    ``<results>/metrics.json`` (and into the junit XML as a test property)."""
+
+    def record(name, value, unit=""):
+        _METRICS.append({"test": request.node.nodeid, "name": name, "value": value, "unit": unit})
+        request.node.user_properties.append((name, f"{value} {unit}".strip()))
+
+    return record
+
+
+def pytest_terminal_summary(terminalreporter):  # noqa: D103 - pytest hook
+    if not _METRICS:
+        return
+    terminalreporter.section("asvm-hil metrics")
+    for m in _METRICS:
+        v = m["value"]
+        v = f"{v:,.1f}" if isinstance(v, float) else str(v)
+        terminalreporter.write_line(f"{m['name']:<40} {v:>14} {m['unit']:<8} ({m['test']})")
+    c = env_config()
+    try:
+        c.results_dir.mkdir(parents=True, exist_ok=True)
+        (c.results_dir / "metrics.json").write_text(json.dumps(_METRICS, indent=2))
+    except OSError as e:
+        terminalreporter.write_line(f"could not write metrics.json: {e}")
