@@ -6,6 +6,12 @@ use crate::linalg::{cholesky, lyapunov_margin, max_abs};
 use crate::model::{log_norm, BaseDsKind, Model};
 use crate::scalar::Scalar;
 
+/// The largest magnitude any number in a model may have. With every parameter within ±1e10
+/// (and inputs clamped to ±1e18), no intermediate value of an f32 evaluation overflows: a kernel
+/// term is non-zero only where λ‖d‖² < 104, which bounds ‖d‖ by √(104/λ), and then every product
+/// in h and ∇h stays below ~1e36 even summed over 65 535 centres.
+pub const MAGNITUDE_LIMIT: f64 = 1e10;
+
 /// What is wrong with a model.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 #[non_exhaustive]
@@ -14,6 +20,8 @@ pub enum Invalid {
     NoClasses,
     /// A number is NaN or infinite.
     NonFinite,
+    /// A number's magnitude exceeds [`MAGNITUDE_LIMIT`].
+    OutOfRange,
     /// ε is negative.
     NegativeEpsilon,
     /// The fade radius is not positive.
@@ -54,6 +62,7 @@ impl Invalid {
         match self {
             Invalid::NoClasses => "model has no classes",
             Invalid::NonFinite => "value is NaN or infinite",
+            Invalid::OutOfRange => "value exceeds 1e10 in magnitude",
             Invalid::NegativeEpsilon => "epsilon is negative",
             Invalid::NonPositiveFadeRadius => "fade radius is not positive",
             Invalid::NonPositivePrecision => "kernel precision is not positive",
@@ -112,10 +121,12 @@ impl Ctx {
         InvalidModel { reason, class: self.class, item: self.item, field }
     }
     fn finite<T: Scalar>(&self, v: T, field: &'static str) -> Result<(), InvalidModel> {
-        if v.is_finite() {
-            Ok(())
-        } else {
+        if !v.is_finite() {
             Err(self.err(Invalid::NonFinite, field))
+        } else if v.abs() > T::from_f64(MAGNITUDE_LIMIT) {
+            Err(self.err(Invalid::OutOfRange, field))
+        } else {
+            Ok(())
         }
     }
     fn all_finite<'a, T: Scalar + 'a>(

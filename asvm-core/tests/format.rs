@@ -184,6 +184,8 @@ fn invalid_contents_are_refused() {
     let bias_at = HEADER_LEN + 8 + 1 + 2 + 8 + 4;
     let e = Tiny::from_bytes(&patch_f32(&g, bias_at, f32::NAN)).unwrap_err();
     assert!(matches!(e, FormatError::Invalid(i) if i.reason == Invalid::NonFinite && i.class == Some(0) && i.field == "bias"), "{e:?}");
+    let e = Tiny::from_bytes(&patch_f32(&g, bias_at, 3e38)).unwrap_err();
+    assert!(matches!(e, FormatError::Invalid(i) if i.reason == Invalid::OutOfRange && i.field == "bias"), "{e:?}");
     let prec_at = bias_at - 4;
     let e = Tiny::from_bytes(&patch_f32(&g, prec_at, -2.0)).unwrap_err();
     assert!(matches!(e, FormatError::Invalid(i) if i.reason == Invalid::NonPositivePrecision), "{e:?}");
@@ -291,4 +293,13 @@ proptest! {
             prop_assert!(e.velocity.iter().all(|v| v.is_finite()));
         }
     }
+}
+
+/// Found by `cargo fuzz run parse_sealed`: a valid-looking model with γ = 1.7e38 made h and ∇h
+/// overflow to ±inf. The magnitude limit now refuses it.
+#[test]
+fn fuzz_regression_gamma_overflow() {
+    let bytes = include_bytes!("data/fuzz-gamma-overflow.asvm");
+    let e = M3::<f32>::from_bytes(bytes).unwrap_err();
+    assert!(matches!(e, FormatError::Invalid(i) if i.reason == Invalid::OutOfRange), "{e:?}");
 }

@@ -24,12 +24,12 @@ pub enum SolverKind {
     Full,
     /// The working-set method.
     WorkingSet,
-    /// Full up to [`FULL_LIMIT`] variables, working set beyond.
+    /// Full up to [`FULL_LIMIT`] variables, working set beyond (the dense full solve costs O(n³) per interior-point iteration; the working set stays near the support-vector count).
     Auto,
 }
 
 /// Above this many variables [`SolverKind::Auto`] uses the working set.
-pub const FULL_LIMIT: usize = 2500;
+pub const FULL_LIMIT: usize = 800;
 
 /// Settings of a class fit, with defaults.
 #[derive(Debug, Clone)]

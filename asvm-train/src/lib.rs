@@ -5,6 +5,7 @@
 //! the target. Each class's modulation function solves the dual QP of
 //! `../shared/design/asvm-math.md` §3 exactly with clarabel, directly or by a working-set method
 //! for large data sets, and every fit is checked (margins, Lyapunov, ∇h(x*) = 0, Hessian at x*).
+pub mod analysis;
 pub mod base_ds;
 pub mod data;
 pub mod error;
@@ -14,4 +15,6 @@ pub mod hfun;
 pub mod model_io;
 pub mod problem;
 pub mod qp;
+pub mod robot;
+pub mod sign;
 pub mod train;

@@ -26,6 +26,23 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Cmd {
+    /// Make an Ed25519 key pair for signing models: KEY (secret, mode 0600) and KEY.pub.
+    Keygen {
+        /// The secret key file to write (KEY.pub is written beside it).
+        #[arg(short, long)]
+        output: PathBuf,
+    },
+    /// Sign a model file for the firmware's model flash: SIGNED = MODEL + Ed25519 signature.
+    Sign {
+        /// The model file.
+        model: PathBuf,
+        /// The secret key (from `asvm keygen`).
+        #[arg(long)]
+        key: PathBuf,
+        /// The signed image to write.
+        #[arg(short, long)]
+        output: PathBuf,
+    },
     /// Train a model from demonstrations (CSV: class,demo[,t],x0..,v0..).
     Fit {
         /// The demonstrations.
@@ -34,13 +51,13 @@ enum Cmd {
         #[arg(short, long)]
         output: PathBuf,
         /// RBF kernel width σ (data units).
-        #[arg(long, default_value_t = 0.3)]
+        #[arg(long, default_value_t = 0.3, allow_hyphen_values = true)]
         sigma: f64,
         /// Upper bound C of the Lyapunov multipliers β.
-        #[arg(long = "C", default_value_t = 10.0)]
+        #[arg(long = "C", default_value_t = 10.0, allow_hyphen_values = true)]
         c: f64,
         /// Deflection floor ε [default: 5% of the median demonstrated speed].
-        #[arg(long)]
+        #[arg(long, allow_hyphen_values = true)]
         epsilon: Option<f64>,
         /// Radius around each attractor within which ε fades to 0 [default: 10% of the median
         /// distance of the samples to their attractor].
@@ -52,7 +69,7 @@ enum Cmd {
         /// Base dynamics per class: linear, lpv (K by BIC) or lpv:K.
         #[arg(long, default_value = "lpv")]
         base_ds: String,
-        /// QP method: full, working-set, or auto (full up to 2500 variables).
+        /// QP method: full, working-set, or auto (full up to 800 variables).
         #[arg(long, default_value = "auto")]
         solver: String,
         /// Scalar type of the model file (the target uses f32).
@@ -99,6 +116,82 @@ enum Cmd {
         /// Seed.
         #[arg(long, default_value_t = 1)]
         seed: u64,
+    },
+    /// Simulate the 10-DOF robot reaching for a grasp point at 1 kHz (lock step, faster than real
+    /// time): writes DIR/summary.json, DIR/trajectory.csv and DIR/path.png.
+    Robot {
+        /// A 3-D model file [default: the built-in pitcher model, trained once and cached].
+        model: Option<PathBuf>,
+        /// static, moved, rotated, falling or pushed.
+        #[arg(long)]
+        scenario: String,
+        /// Seed of the random start.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// random, or 10 comma-separated joint values (base x, y, yaw, a1..a7).
+        #[arg(long, default_value = "random", allow_hyphen_values = true)]
+        start: String,
+        /// Output folder.
+        #[arg(short, long)]
+        output: PathBuf,
+    },
+    /// Integrate the modulated flow (RK4, fixed step, the asvm-core evaluator of the model file's
+    /// scalar type) from each start (CSV, N coordinates per row, header optional). Prints CSV
+    /// `start,winner,converged,steps,x0..` (final position). converged: within 1e-3 × the model's
+    /// scale (the largest distance between two attractors, at least σ) of the final winner's
+    /// attractor; integration stops early within 1e-5 × scale.
+    Simulate {
+        /// The model file.
+        model: PathBuf,
+        /// The starts.
+        starts: PathBuf,
+        /// Time step.
+        #[arg(long, default_value_t = 0.01)]
+        dt: f64,
+        /// Most steps.
+        #[arg(long, default_value_t = 2000)]
+        steps: usize,
+        /// Write every step of every trajectory here (CSV start,step,t,x0..).
+        #[arg(long)]
+        trajectories: Option<PathBuf>,
+    },
+    /// Cross-validate σ (and C) with folds split by demonstration: e_m per class, train and
+    /// test (paper Fig. 6b). Writes OUT.csv, OUT_folds.csv, OUT.png and prints the best σ.
+    Gridsearch {
+        /// The demonstrations.
+        data: PathBuf,
+        /// Kernel widths: LO:HI:N or a list a,b,c.
+        #[arg(long)]
+        sigma: String,
+        /// Upper bounds C: LO:HI:N or a list.
+        #[arg(long = "C", default_value = "10")]
+        c: String,
+        /// Folds.
+        #[arg(long, default_value_t = 5)]
+        folds: usize,
+        /// Output stem.
+        #[arg(short, long, default_value = "gridsearch.csv")]
+        output: PathBuf,
+    },
+    /// Analyse a model: DIR/report.json (SVs, e_m, r_ROA, spurious attractors, Hessian at x*,
+    /// fit checks of MODEL.report.json) and figures.
+    Report {
+        /// The model file.
+        model: PathBuf,
+        /// Its training demonstrations.
+        data: PathBuf,
+        /// Held-out demonstrations for test e_m.
+        #[arg(long)]
+        test: Option<PathBuf>,
+        /// Output folder.
+        #[arg(short, long)]
+        output: PathBuf,
+    },
+    /// Built-in data end to end: examples, σ grid search, fit at the best σ, report.
+    Demo {
+        /// Output folder.
+        #[arg(short, long, default_value = "out/demo")]
+        output: PathBuf,
     },
 }
 
@@ -246,6 +339,16 @@ fn fit_cmd(cmd: Cmd) -> Result<()> {
 fn run(cli: Cli) -> Result<()> {
     match cli.cmd {
         cmd @ Cmd::Fit { .. } => fit_cmd(cmd),
+        Cmd::Keygen { output } => {
+            let public = asvm_train::sign::keygen(&output)?;
+            println!("wrote {} (secret, mode 0600) and {}", output.display(), public.display());
+            Ok(())
+        }
+        Cmd::Sign { model, key, output } => {
+            let n = asvm_train::sign::sign_file(&model, &key, &output)?;
+            println!("wrote {} ({n} bytes, signed)", output.display());
+            Ok(())
+        }
         Cmd::Inspect { model, json } => {
             let (bytes, h) = read_model(&model)?;
             let v = inspect(&bytes, &h, &model)?;
@@ -290,6 +393,25 @@ fn run(cli: Cli) -> Result<()> {
                 });
             }
             print!("{}", eval_points(&bytes, &h, &model, &pts)?);
+            Ok(())
+        }
+        Cmd::Robot { model, scenario, seed, start, output } => {
+            asvm_train::robot::robot_cmd(model.as_deref(), &scenario, seed, &start, &output)
+        }
+        Cmd::Simulate { model, starts, dt, steps, trajectories } => {
+            print!("{}", asvm_train::analysis::cli::simulate_cmd(&model, &starts, dt, steps, trajectories.as_deref())?);
+            Ok(())
+        }
+        Cmd::Gridsearch { data, sigma, c, folds, output } => {
+            print!("{}", asvm_train::analysis::cli::gridsearch_cmd(&data, &sigma, &c, folds, &output)?);
+            Ok(())
+        }
+        Cmd::Report { model, data, test, output } => {
+            print!("{}", asvm_train::analysis::cli::report_cmd(&model, &data, test.as_deref(), &output)?);
+            Ok(())
+        }
+        Cmd::Demo { output } => {
+            print!("{}", asvm_train::analysis::cli::demo_cmd(&output)?);
             Ok(())
         }
         Cmd::Example { name, output, demos, samples, noise, seed } => {

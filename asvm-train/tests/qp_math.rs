@@ -34,8 +34,9 @@ fn q_entries_are_kernel_derivatives() {
         (f(&plus) - f(&minus)) / (2.0 * h)
     };
     // G_00
-    let g = -dir(&|b| k(lam, &xa, b), &xb, &vb);
-    assert!((e.ab(0, 0) - (-1.0) * g).abs() < 1e-7, "{} vs {}", e.ab(0, 0), -g);
+    let y = -1.0;
+    let g = y * dir(&|b| k(lam, &xa, b), &xb, &vb);
+    assert!((e.ab(0, 0) - g).abs() < 1e-7, "{} vs {g}", e.ab(0, 0));
     // H_01: mixed second derivative along v̂_0 in a and v̂_1 in b.
     let mixed = dir(&|a| dir(&|b| k(lam, a, b), &xl, &vl), &xb, &vb);
     assert!((e.bb(0, 1) - mixed).abs() < 1e-6, "{} vs {mixed}", e.bb(0, 1));

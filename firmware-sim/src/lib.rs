@@ -4,4 +4,7 @@
 #![deny(missing_docs)]
 
 pub mod can;
+pub mod flash;
+pub mod controller;
+pub mod plant;
 pub mod robot;

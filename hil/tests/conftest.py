@@ -147,7 +147,10 @@ def pytest_terminal_summary(terminalreporter):  # noqa: D103 - pytest hook
     terminalreporter.section("asvm-hil metrics")
     for m in _METRICS:
         v = m["value"]
-        v = f"{v:,.1f}" if isinstance(v, float) else str(v)
+        if isinstance(v, float):
+            v = f"{v:,.1f}" if abs(v) >= 1 or v == 0 else f"{v:.3e}"
+        else:
+            v = str(v)
         terminalreporter.write_line(f"{m['name']:<40} {v:>14} {m['unit']:<8} ({m['test']})")
     c = env_config()
     try:

@@ -1,0 +1,162 @@
+//! `asvm demo`: built-in data → σ grid search → fit at the best σ → report, for every scenario.
+//!
+//! Hook for more scenarios (e.g. the robot ones): add an entry to [`scenarios`]; each scenario
+//! only needs to produce a [`Dataset`] and a σ range.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use asvm_core::ScalarKind;
+
+use super::gridsearch::{grid_search, GridOptions};
+use super::plot::plot_gridsearch;
+use super::report::{report, summary, ReportOptions};
+use super::field_from_bytes;
+use crate::data::{ClassData, Dataset, Demo};
+use crate::error::Result;
+use crate::examples::{generate, ExampleKind, ExampleOptions};
+use crate::model_io::write_atomic;
+use crate::train::{train, TrainOptions};
+
+/// One demo scenario.
+pub struct Scenario {
+    /// Name (also the output sub-folder).
+    pub name: String,
+    /// The data set.
+    pub data: Dataset,
+    /// The σ values searched.
+    pub sigmas: Vec<f64>,
+    /// Folds of the search.
+    pub folds: usize,
+    /// Keep every `thin`-th sample (and the last) of each demo in the search, to keep it fast;
+    /// the final fit uses all samples.
+    pub thin: usize,
+}
+
+/// The scenarios of `asvm demo`: the built-in curved 2-D (4 attractors) and 3-D (3 attractors)
+/// sets at default generator settings. (Add robot scenarios here.)
+pub fn scenarios() -> Vec<Scenario> {
+    vec![
+        Scenario {
+            name: "curved-2d".into(),
+            data: generate(ExampleKind::Curved2d, &ExampleOptions::default()),
+            sigmas: vec![0.15, 0.25, 0.35, 0.5],
+            folds: 5,
+            thin: 4,
+        },
+        Scenario {
+            name: "curved-3d".into(),
+            data: generate(ExampleKind::Curved3d, &ExampleOptions::default()),
+            sigmas: vec![0.2, 0.35, 0.5],
+            folds: 5,
+            thin: 4,
+        },
+    ]
+}
+
+/// Keeps every `k`-th sample of each demo and its last one.
+pub fn thin(d: &Dataset, k: usize) -> Dataset {
+    let k = k.max(1);
+    Dataset {
+        dim: d.dim,
+        classes: d
+            .classes
+            .iter()
+            .map(|c| ClassData {
+                label: c.label.clone(),
+                demos: c
+                    .demos
+                    .iter()
+                    .map(|dm| {
+                        let n = dm.positions.len();
+                        let keep: Vec<usize> = (0..n).filter(|i| i % k == 0 || *i + 1 == n).collect();
+                        Demo {
+                            name: dm.name.clone(),
+                            positions: keep.iter().map(|&i| dm.positions[i].clone()).collect(),
+                            velocities: keep.iter().map(|&i| dm.velocities[i].clone()).collect(),
+                            lines: vec![],
+                        }
+                    })
+                    .collect(),
+            })
+            .collect(),
+    }
+}
+
+/// Runs one scenario into `dir/NAME`; returns the files written and a summary.
+pub fn run_scenario(s: &Scenario, dir: &Path, progress: bool) -> Result<(Vec<PathBuf>, String)> {
+    let out = dir.join(&s.name);
+    std::fs::create_dir_all(&out).map_err(|e| crate::error::TrainError::io(&out, e))?;
+    let t0 = Instant::now();
+    let mut files = vec![];
+    let data_path = out.join("data.csv");
+    write_atomic(&data_path, s.data.to_csv().as_bytes())?;
+    files.push(data_path.clone());
+    let search_data = thin(&s.data, s.thin);
+    let go = GridOptions { sigmas: s.sigmas.clone(), cs: vec![10.0], folds: s.folds, train: TrainOptions::default(), progress };
+    let gs = grid_search(&search_data, &data_path, &go)?;
+    let gcsv = out.join("gridsearch.csv");
+    write_atomic(&gcsv, gs.summary_csv().as_bytes())?;
+    files.push(gcsv);
+    let gfolds = out.join("gridsearch_folds.csv");
+    write_atomic(&gfolds, gs.folds_csv().as_bytes())?;
+    files.push(gfolds);
+    let gpng = out.join("gridsearch.png");
+    plot_gridsearch(&gs, &gpng, &format!("{}: e_m vs σ ({}-fold CV over demos)", s.name, s.folds))?;
+    files.push(gpng);
+    let t_search = t0.elapsed().as_secs_f64();
+    let opts = TrainOptions { sigma: gs.best_sigma, c: gs.best_c, ..TrainOptions::default() };
+    let quiet = |_: &str, _: String| {};
+    let (model, warnings) = train(&s.data, &data_path, &opts, &quiet)?;
+    let bytes = model.to_bytes(ScalarKind::F32)?;
+    let mpath = out.join("model.asvm");
+    write_atomic(&mpath, &bytes)?;
+    files.push(mpath.clone());
+    let fit_report = model.report_json();
+    let rpath = out.join("model.asvm.report.json");
+    write_atomic(&rpath, serde_json::to_string_pretty(&fit_report).expect("serialises").as_bytes())?;
+    files.push(rpath);
+    let t_fit = t0.elapsed().as_secs_f64() - t_search;
+    let field = field_from_bytes(&bytes, &mpath)?;
+    let ro = ReportOptions { progress, title: s.name.clone(), ..ReportOptions::default() };
+    let rep = report(field.as_ref(), &s.data, None, Some(&fit_report), &out, &ro)?;
+    files.extend(rep.files);
+    let mut text = format!(
+        "== {}: {} points, {} classes, N = {}\ngrid search σ ∈ {:?}: best σ = {} (mean test e_m {:.2}%) [{:.0} s]; fit [{:.0} s]; report [{:.0} s]\n",
+        s.name,
+        s.data.len(),
+        s.data.classes.len(),
+        s.data.dim,
+        s.sigmas,
+        gs.best_sigma,
+        gs.best_test_em,
+        t_search,
+        t_fit,
+        t0.elapsed().as_secs_f64() - t_search - t_fit
+    );
+    text += "test e_m at best σ: ";
+    for r in gs.at(gs.best_sigma, gs.best_c) {
+        text += &format!("{} {:.2}%  ", r.class, r.test_em);
+    }
+    text.push('\n');
+    text += &summary(&rep.json);
+    for w in warnings {
+        text += &format!("warning: class '{}': {}\n", w.class, w.msg);
+    }
+    Ok((files, text))
+}
+
+/// Runs every scenario of [`scenarios`] into `dir`.
+pub fn run_demo(dir: &Path, progress: bool) -> Result<(Vec<PathBuf>, String)> {
+    let mut files = vec![];
+    let mut text = String::new();
+    for s in scenarios() {
+        let (f, t) = run_scenario(&s, dir, progress)?;
+        if progress {
+            eprintln!("finished scenario {}", s.name);
+        }
+        files.extend(f);
+        text += &t;
+    }
+    Ok((files, text))
+}

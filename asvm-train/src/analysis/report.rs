@@ -1,0 +1,216 @@
+//! `asvm report`: the paper's quantities for a model and its data (JSON) plus figures.
+
+use std::path::{Path, PathBuf};
+
+use rayon::prelude::*;
+use serde_json::{json, Value};
+
+use super::plot::{plot_3d, plot_flow_2d, plot_planes, Overlay};
+use super::{
+    find_spurious, grid_convergence, hessian_eigenvalues, load_field, model_scale, roa, velocity_error, Field, Region,
+    RoaOptions, SimOptions,
+};
+use crate::data::Dataset;
+use crate::error::{Result, TrainError};
+use crate::model_io::write_atomic;
+
+/// Report settings.
+#[derive(Debug, Clone)]
+pub struct ReportOptions {
+    /// Starts per axis of the convergence grid over 1.5× the data's bounding box (default: 41 in
+    /// 2-D, 13 in 3-D, 5 above).
+    pub grid: usize,
+    /// Region-of-attraction settings.
+    pub roa: RoaOptions,
+    /// Simulation settings of the grid.
+    pub sim: SimOptions,
+    /// Show progress bars.
+    pub progress: bool,
+    /// A title prefix for the figures.
+    pub title: String,
+}
+
+impl Default for ReportOptions {
+    fn default() -> Self {
+        ReportOptions {
+            grid: 0,
+            roa: RoaOptions::default(),
+            sim: SimOptions { stop_rel: 1.0, ..SimOptions::default() },
+            progress: true,
+            title: String::new(),
+        }
+    }
+}
+
+/// What [`report`] produced.
+#[derive(Debug, Clone)]
+pub struct ReportOutput {
+    /// The report (also written to `DIR/report.json`).
+    pub json: Value,
+    /// Every file written.
+    pub files: Vec<PathBuf>,
+}
+
+/// Analyses `f` on `data` (and `test`), writes `dir/report.json` and the figures.
+pub fn report(
+    f: &dyn Field,
+    data: &Dataset,
+    test: Option<&Dataset>,
+    fit_report: Option<&Value>,
+    dir: &Path,
+    o: &ReportOptions,
+) -> Result<ReportOutput> {
+    if data.dim != f.dim() {
+        return Err(TrainError::Parameter(format!("the data have dimension {}, the model {}", data.dim, f.dim())));
+    }
+    std::fs::create_dir_all(dir).map_err(|e| TrainError::io(dir, e))?;
+    let n = f.dim();
+    let region = Region::around(Some(data), f, 1.5);
+    let k = if o.grid > 0 { o.grid } else if n == 2 { 41 } else if n == 3 { 13 } else { 5 };
+    let starts = region.grid(k);
+    let (conv, trajs) = grid_convergence(f, &starts, &o.sim, o.progress);
+    let spurious = find_spurious(f, &trajs);
+    let train_em = velocity_error(f, data);
+    let test_em = test.map(|t| velocity_error(f, t));
+    let b = super::bar(f.classes() as u64, "r_ROA", o.progress);
+    let roas: Vec<_> = (0..f.classes())
+        .into_par_iter()
+        .map(|m| {
+            let r = roa(f, m, &o.roa);
+            b.inc(1);
+            r
+        })
+        .collect();
+    b.finish_and_clear();
+    let total_points: usize = data.len();
+    let classes: Vec<Value> = (0..f.classes())
+        .map(|m| {
+            let label = f.label(m);
+            let svs = f.support_vectors(m);
+            let na = svs.iter().filter(|s| s.1).count();
+            let nb = svs.iter().filter(|s| s.2).count();
+            let xs = f.attractor(m);
+            let ev = hessian_eigenvalues(f, m, &xs);
+            let di = data.classes.iter().position(|c| c.label == label);
+            let checks = fit_report
+                .and_then(|r| r["classes"].as_array())
+                .and_then(|a| a.iter().find(|c| c["label"].as_str() == Some(label.as_str())))
+                .map(|c| c["checks"].clone());
+            json!({
+                "label": label,
+                "attractor": xs,
+                "points": di.map(|i| data.classes[i].len()),
+                "support_vectors": {
+                    "total": svs.len(),
+                    "alpha": na,
+                    "beta": nb,
+                    "fraction_of_all_training_points": svs.len() as f64 / total_points.max(1) as f64,
+                },
+                "train_em_percent": di.map(|i| train_em[i]),
+                "test_em_percent": test_em.as_ref().and_then(|t| test.and_then(|d| d.classes.iter().position(|c| c.label == label)).map(|i| t[i])),
+                "roa": roas[m],
+                "hessian_eigenvalues_at_attractor": ev,
+                "strict_maximum": ev.iter().all(|e| *e < 0.0),
+                "grid_starts_won": conv.starts[m],
+                "grid_converged_own": conv.converged_own[m],
+                "grid_fraction": conv.fraction[m],
+                "spurious_attractors": spurious.iter().filter(|s| s.class == label).collect::<Vec<_>>(),
+                "fit_checks": checks,
+            })
+        })
+        .collect();
+    let total_svs: usize = (0..f.classes()).map(|m| f.support_vectors(m).len()).sum();
+    let json = json!({
+        "dim": n,
+        "scalar": format!("{:?}", f.scalar()).to_lowercase(),
+        "scale": model_scale(f),
+        "training_points": total_points,
+        "support_vectors_total": total_svs,
+        "support_vector_fraction": total_svs as f64 / total_points.max(1) as f64,
+        "grid": {
+            "per_axis": k,
+            "region": {"lo": region.lo, "hi": region.hi},
+            "dt": o.sim.dt,
+            "steps": o.sim.steps,
+            "tolerance": o.sim.tol_rel * model_scale(f),
+            "starts": conv.total,
+            "non_finite": conv.non_finite,
+            "converged_own_total": conv.converged_own.iter().sum::<usize>(),
+        },
+        "spurious_attractors": spurious,
+        "classes": classes,
+    });
+    let mut files = vec![];
+    let rp = dir.join("report.json");
+    write_atomic(&rp, serde_json::to_string_pretty(&json).expect("serialises").as_bytes())?;
+    files.push(rp);
+    let ov = Overlay { data: Some(data), spurious: spurious.iter().map(|s| s.position.clone()).collect(), near: None };
+    let prefix = if o.title.is_empty() { String::new() } else { format!("{}: ", o.title) };
+    if n == 2 {
+        let p = dir.join("flow.png");
+        plot_flow_2d(f, &region.lo, &region.hi, &ov, &p, &format!("{prefix}A-SVM flow, max h_m and regions"))?;
+        files.push(p);
+    } else if n >= 3 {
+        let near = 0.15 * model_scale(f);
+        for m in 0..f.classes() {
+            let p = dir.join(format!("planes_{}.png", sanitize(&f.label(m))));
+            let ovm = Overlay { near: Some(near), ..Overlay { data: Some(data), spurious: ov.spurious.clone(), near: None } };
+            plot_planes(f, &f.attractor(m), &region.lo, &region.hi, &ovm, &p, &format!("{prefix}planes through attractor {}", f.label(m)))?;
+            files.push(p);
+        }
+        // Trajectories from the demonstrations' starts and a coarse grid.
+        let mut tstarts: Vec<Vec<f64>> = data.classes.iter().flat_map(|c| c.demos.iter().filter_map(|d| d.positions.first().cloned())).collect();
+        tstarts.extend(region.grid(4));
+        let sim = SimOptions { record_every: 5, ..o.sim.clone() };
+        let trajs: Vec<_> = tstarts.par_iter().map(|s| super::simulate(f, s, &sim)).collect();
+        let p = dir.join("trajectories_3d.png");
+        plot_3d(f, Some(data), &trajs, &region.lo, &region.hi, &p, &format!("{prefix}simulated trajectories (3-D)"))?;
+        files.push(p);
+    }
+    Ok(ReportOutput { json, files })
+}
+
+fn sanitize(s: &str) -> String {
+    s.chars().map(|c| if c.is_ascii_alphanumeric() || c == '-' || c == '_' { c } else { '_' }).collect()
+}
+
+/// `asvm report MODEL DATA [--test DATA2] -o DIR`: reads the files (and `MODEL.report.json` if
+/// present) and writes the report.
+pub fn report_files(model: &Path, data: &Path, test: Option<&Path>, dir: &Path, o: &ReportOptions) -> Result<ReportOutput> {
+    let f = load_field(model)?;
+    let d = Dataset::load(data)?;
+    let t = test.map(Dataset::load).transpose()?;
+    let mut rp = model.as_os_str().to_owned();
+    rp.push(".report.json");
+    let fit: Option<Value> = std::fs::read_to_string(PathBuf::from(rp)).ok().and_then(|s| serde_json::from_str(&s).ok());
+    report(f.as_ref(), &d, t.as_ref(), fit.as_ref(), dir, o)
+}
+
+/// A short human summary of a report.
+pub fn summary(json: &Value) -> String {
+    let mut s = format!(
+        "support vectors: {} of {} training points ({:.1}%); grid: {} starts, {} non-finite\n",
+        json["support_vectors_total"],
+        json["training_points"],
+        100.0 * json["support_vector_fraction"].as_f64().unwrap_or(f64::NAN),
+        json["grid"]["starts"],
+        json["grid"]["non_finite"],
+    );
+    s += &format!("{:>8} {:>6} {:>5} {:>5} {:>9} {:>9} {:>8} {:>12} {:>9}\n", "class", "points", "α-SV", "β-SV", "train e_m", "test e_m", "r_ROA", "grid conv.", "spurious");
+    for c in json["classes"].as_array().into_iter().flatten() {
+        let pct = |v: &Value| v.as_f64().map_or("-".to_string(), |x| format!("{x:.2}%"));
+        s += &format!(
+            "{:>8} {:>6} {:>5} {:>5} {:>9} {:>9} {:>8.3} {:>12} {:>9}\n",
+            c["label"].as_str().unwrap_or(""),
+            c["points"],
+            c["support_vectors"]["alpha"],
+            c["support_vectors"]["beta"],
+            pct(&c["train_em_percent"]),
+            pct(&c["test_em_percent"]),
+            c["roa"]["r_roa"].as_f64().unwrap_or(f64::NAN),
+            format!("{}/{}", c["grid_converged_own"], c["grid_starts_won"]),
+            c["spurious_attractors"].as_array().map_or(0, |a| a.len()),
+        );
+    }
+    s
+}

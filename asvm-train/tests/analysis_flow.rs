@@ -1,0 +1,133 @@
+//! The analysis module: grid convergence of a small trained model, a planted spurious attractor,
+//! r_ROA, e_m, the grid search and the PNG figures.
+
+use asvm_core::profile::Standard;
+use asvm_core::{BaseDs, Centre, Class, ScalarKind};
+use asvm_train::analysis::gridsearch::{grid_search, GridOptions};
+use asvm_train::analysis::plot::{plot_gridsearch, Overlay, plot_flow_2d};
+use asvm_train::analysis::report::{report, ReportOptions};
+use asvm_train::analysis::{
+    field_from_trained, find_spurious, grid_convergence, roa, velocity_error, CoreField, Field, Region, RoaOptions,
+    SimOptions,
+};
+use asvm_train::examples::{generate, ExampleKind, ExampleOptions};
+use asvm_train::train::{train, TrainOptions};
+use std::path::Path;
+
+fn small_2d() -> asvm_train::data::Dataset {
+    generate(ExampleKind::Curved2d, &ExampleOptions { demos: 3, samples: 40, ..ExampleOptions::default() })
+}
+
+fn assert_png(path: &Path, min_bytes: u64) {
+    let meta = std::fs::metadata(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    assert!(meta.len() > min_bytes, "{} is only {} bytes", path.display(), meta.len());
+    let head = std::fs::read(path).unwrap();
+    assert_eq!(&head[1..4], b"PNG");
+}
+
+#[test]
+fn trained_model_grid_converges_and_report_writes_figures() {
+    let data = small_2d();
+    let quiet = |_: &str, _: String| {};
+    let (model, _) = train(&data, Path::new("small.csv"), &TrainOptions::default(), &quiet).unwrap();
+    let f = field_from_trained(&model, ScalarKind::F32).unwrap();
+    let region = Region::around(Some(&data), f.as_ref(), 1.5);
+    let starts = region.grid(21);
+    let o = SimOptions { stop_rel: 1.0, ..SimOptions::default() };
+    let (g, trajs) = grid_convergence(f.as_ref(), &starts, &o, false);
+    assert_eq!(g.non_finite, 0);
+    assert!(trajs.iter().all(|t| t.end.iter().all(|v| v.is_finite())));
+    for m in 0..f.classes() {
+        assert!(g.starts[m] > 0);
+        assert!(g.fraction[m] >= 0.99, "class {m}: {}/{} converged", g.converged_own[m], g.starts[m]);
+    }
+    // e_m is finite and modest on the training data.
+    let em = velocity_error(f.as_ref(), &data);
+    assert!(em.iter().all(|e| e.is_finite() && *e < 100.0), "{em:?}");
+    // r_ROA of every class.
+    let ro = RoaOptions { levels: 8, rays: 16, ..RoaOptions::default() };
+    for m in 0..f.classes() {
+        let r = roa(f.as_ref(), m, &ro);
+        assert!(r.h_star > 0.0 && (0.0..=1.0).contains(&r.r_roa), "{r:?}");
+    }
+    // The report with its figure.
+    let dir = tempfile::tempdir().unwrap();
+    let opts = ReportOptions {
+        grid: 11,
+        roa: RoaOptions { levels: 5, rays: 12, ..RoaOptions::default() },
+        progress: false,
+        ..ReportOptions::default()
+    };
+    let out = report(f.as_ref(), &data, Some(&data), Some(&model.report_json()), dir.path(), &opts).unwrap();
+    let js: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("report.json")).unwrap()).unwrap();
+    assert_eq!(js["classes"].as_array().unwrap().len(), 4);
+    assert!(js["classes"][0]["roa"]["r_roa"].is_number());
+    assert!(js["classes"][0]["fit_checks"]["hessian_eigenvalues"].is_array());
+    assert!(out.files.iter().any(|p| p.ends_with("flow.png")));
+    assert_png(&dir.path().join("flow.png"), 30_000);
+}
+
+/// One class at the origin whose h has a second bump at (3, 0): the base DS ẋ = −x pushes
+/// trajectories from the right into the bump, where the flow (which must climb h) is trapped.
+fn planted() -> CoreField<f64, 2> {
+    let mut m: Standard<f64, 2> = Standard::new(0.05, 0.05);
+    let base = BaseDs::linear([[-1.0, 0.0], [0.0, -1.0]], [[1.0, 0.0], [0.0, 1.0]]).unwrap();
+    let mut c = Class::new("a", [0.0, 0.0], 2.0, -0.5, [0.0, 0.0], base).unwrap();
+    c.set_centres(&[Centre::new([0.0, 0.0], 1.0, 0.0, [1.0, 0.0]), Centre::new([3.0, 0.0], 1.0, 0.0, [1.0, 0.0])])
+        .unwrap();
+    m.push_class(c).unwrap();
+    m.validate().unwrap();
+    CoreField(Box::new(m))
+}
+
+#[test]
+fn planted_spurious_attractor_is_found() {
+    let f = planted();
+    let region = Region { lo: vec![-1.0, -1.5], hi: vec![4.5, 1.5] };
+    let starts = region.grid(15);
+    let o = SimOptions { stop_rel: 1.0, ..SimOptions::default() };
+    let (g, trajs) = grid_convergence(&f, &starts, &o, false);
+    assert_eq!(g.non_finite, 0);
+    let sp = find_spurious(&f, &trajs);
+    assert!(!sp.is_empty(), "no spurious attractor found");
+    let near: Vec<_> = sp.iter().filter(|s| (s.position[0] - 3.0).abs() < 0.05 && s.position[1].abs() < 0.05).collect();
+    assert_eq!(near.len(), 1, "{sp:?}");
+    assert!(near[0].starts > 5);
+    assert!(near[0].grad_norm < 1e-6);
+    // No spurious point at the real attractor.
+    assert!(sp.iter().all(|s| s.position[0].abs() > 0.5));
+    // Level sets around x* (first crossings along rays) all lead to x*.
+    let r = roa(&f, 0, &RoaOptions { levels: 10, rays: 16, reach: 1.5, ..RoaOptions::default() });
+    assert!(r.r_roa > 0.9 && r.r_roa <= 1.0, "{r:?}");
+    // And it is drawn.
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("planted.png");
+    let ov = Overlay { spurious: sp.iter().map(|s| s.position.clone()).collect(), ..Overlay::default() };
+    plot_flow_2d(&f, &region.lo, &region.hi, &ov, &p, "planted spurious attractor").unwrap();
+    assert_png(&p, 30_000);
+}
+
+#[test]
+fn gridsearch_splits_by_demo_and_plots() {
+    let data = generate(ExampleKind::Curved2d, &ExampleOptions { demos: 3, samples: 20, ..ExampleOptions::default() });
+    let go = GridOptions { sigmas: vec![0.25, 0.4], cs: vec![10.0], folds: 3, train: TrainOptions::default(), progress: false };
+    let gs = grid_search(&data, Path::new("g.csv"), &go).unwrap();
+    assert_eq!(gs.folds.len(), 2 * 3 * 4);
+    assert!(gs.folds.iter().all(|r| r.error.is_none() && r.test_em.is_finite() && r.train_em.is_finite()));
+    assert!(gs.sigmas_ok());
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("gs.png");
+    plot_gridsearch(&gs, &p, "e_m vs σ").unwrap();
+    assert_png(&p, 10_000);
+    assert!(gs.summary_csv().lines().count() == 1 + 2 * 4);
+}
+
+trait Ok2 {
+    fn sigmas_ok(&self) -> bool;
+}
+impl Ok2 for asvm_train::analysis::gridsearch::GridSearch {
+    fn sigmas_ok(&self) -> bool {
+        [0.25, 0.4].contains(&self.best_sigma) && self.best_test_em.is_finite()
+    }
+}

@@ -1,0 +1,75 @@
+//! The robot scenarios with the built-in pitcher model (trained once, cached under
+//! `target/asvm-cache/`): seeded random starts with the flange 0.4–0.8 m from the object.
+//!
+//! A run succeeds when the flange reaches a grasp point (< 5 mm) within `TIME_LIMIT_S`, no joint
+//! crosses a limit, no command exceeds a velocity limit, no command is non-finite; in `static`
+//! the winner never changes; in `moved` and `rotated` the grasp point reached is the one whose
+//! region the flange is in once the object has stopped moving.
+//!
+//! `ROBOT_SEEDS` sets the seeds per scenario (default 10); `ROBOT_MIN_SUCCESS` the required
+//! success fraction (default 0.9). The acceptance figure (50 seeds, ≥ 98%):
+//! `ROBOT_SEEDS=50 ROBOT_MIN_SUCCESS=0.98 cargo test -p asvm-train --test robot_scenarios -- --nocapture`.
+
+use asvm_train::robot::{load_model, pitcher_model, run_scenario, PitcherParams, Start};
+use firmware_sim::plant::Scenario;
+
+const TIME_LIMIT_S: f64 = 10.0;
+
+fn env<T: std::str::FromStr>(k: &str, d: T) -> T {
+    std::env::var(k).ok().and_then(|s| s.parse().ok()).unwrap_or(d)
+}
+
+#[test]
+fn scenarios_reach_a_grasp_point() {
+    let seeds: u64 = env("ROBOT_SEEDS", 10);
+    let min_success: f64 = env("ROBOT_MIN_SUCCESS", 0.9);
+    let (bytes, path) = pitcher_model(&PitcherParams::default()).expect("pitcher model");
+    let model = load_model(&bytes, &path).expect("loads");
+    let mut report = Vec::new();
+    let mut hard = Vec::new();
+    for (name, sc) in Scenario::ALL {
+        let (mut ok, mut times, mut wall, mut sim) = (0u64, Vec::new(), 0.0, 0.0);
+        let mut fails = Vec::new();
+        for seed in 0..seeds {
+            let run = run_scenario(&model, sc, seed, &Start::Random, false).expect("runs");
+            let o = run.outcome;
+            wall += run.wall_s;
+            sim += o.cycles as f64 * 0.001;
+            // Safety properties must hold in every run.
+            if o.min_joint_limit_margin_rad <= 0.0 || o.max_velocity_ratio > 1.0 + 1e-6 || o.nonfinite_commands > 0 {
+                hard.push(format!("{name} seed {seed}: {o:?}"));
+            }
+            let region_ok = match sc {
+                Scenario::Static => o.winner_changes == 0,
+                Scenario::Moved | Scenario::Rotated => o.reached.is_some() && o.reached == o.winner_after_event,
+                _ => true,
+            };
+            if o.reached.is_some() && o.time_s <= TIME_LIMIT_S && region_ok {
+                ok += 1;
+                times.push(o.time_s);
+            } else {
+                fails.push(format!(
+                    "seed {seed}: reached {:?} after-event {:?} first {:?} err {:.4} t {:.2} changes {}",
+                    o.reached, o.winner_after_event, o.first_winner, o.final_error_m, o.time_s, o.winner_changes
+                ));
+            }
+        }
+        times.sort_by(f64::total_cmp);
+        let med = times.get(times.len() / 2).copied().unwrap_or(f64::NAN);
+        let max = times.last().copied().unwrap_or(f64::NAN);
+        let rate = ok as f64 / seeds as f64;
+        println!(
+            "{name:>8}: {ok}/{seeds} ({:.0}%), time to reach median {med:.2} s max {max:.2} s, sim {:.0}× real time",
+            100.0 * rate,
+            sim / wall.max(1e-9)
+        );
+        for f in &fails {
+            println!("          fail {f}");
+        }
+        if rate < min_success {
+            report.push(format!("{name}: {ok}/{seeds} < {min_success}: {}", fails.join("; ")));
+        }
+    }
+    assert!(hard.is_empty(), "safety violations:\n{}", hard.join("\n"));
+    assert!(report.is_empty(), "{}", report.join("\n"));
+}

@@ -1,0 +1,481 @@
+//! The A-SVM reaching controller: one [`Controller::step`] per 1 ms cycle, joint feedback and the
+//! object pose in, joint-velocity commands out.
+//!
+//! Per cycle (state [`State::Running`]):
+//! 1. check the inputs: a joint whose feedback is not fresh for [`ControllerConfig::stale_cycles`]
+//!    cycles, a non-finite joint position or object pose, or an E-stop starts the coordinated stop;
+//! 2. FK and Jacobian at the measured `q`; the flange position in the object frame
+//!    `x_rel = R_objᵀ(x_ee − p_obj)`;
+//! 3. the A-SVM model (`asvm-core`, f32) gives the winning class and the modulated velocity
+//!    `ẋ_rel`, mapped back to the world `ẋ = R_obj ẋ_rel` and capped at
+//!    [`ControllerConfig::max_speed`];
+//! 4. plus the object's velocity at the flange (feed-forward), estimated from successive poses:
+//!    `v_obj + ω_obj × (x_ee − p_obj)`; a pose that jumps faster than
+//!    [`ControllerConfig::jump_speed`] is a relocation, not a motion, and adds nothing;
+//! 5. the orientation is held at the flange orientation latched by [`Controller::start`];
+//! 6. the velocity IK ([`crate::robot::ik_step_with_jacobian`]) applies the position, velocity
+//!    and acceleration limits.
+//!
+//! Stopping: every `q̇` is scaled to zero by one common factor that falls linearly over
+//! [`ControllerConfig::stop_time`] (longer if the acceleration limits need it), so the joint-space
+//! path and hence the flange path are kept. A fault-triggered stop latches [`State::Fault`];
+//! only [`Controller::reset`] leaves it. Nothing here reads a clock or allocates: time is the
+//! `now` argument.
+
+use asvm_core::{modulate, Model};
+use nalgebra::{Rotation3, Vector3};
+
+use crate::robot::orientation::{hold_orientation_twist, log_map};
+use crate::robot::{
+    ik_step_with_jacobian, pose_and_jacobian, IkConfig, IkError, JointVector, RobotParams, DOF,
+};
+
+/// The firmware scalar.
+pub type Real = f32;
+
+/// The controller's state.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum State {
+    /// Not moving; commands are zero. [`Controller::start`] → Running.
+    Idle,
+    /// Following the DS.
+    Running,
+    /// The coordinated stop ramp; ends in Idle (requested stop) or Fault (fault stop).
+    Stopping,
+    /// Latched after a fault stop; commands are zero until [`Controller::reset`].
+    Fault,
+}
+
+/// Why the controller stopped with a fault.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FaultReason {
+    /// Joint `.0`'s feedback was stale for the configured number of cycles.
+    StaleFeedback(usize),
+    /// E-stop.
+    EStop,
+    /// A joint position, the object pose or the time is NaN or infinite.
+    NonFiniteInput,
+    /// The time did not advance.
+    BadTime,
+    /// The velocity IK refused the step.
+    Ik(IkError),
+    /// The model could not be evaluated.
+    Model,
+}
+
+/// Joint feedback of one cycle.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct JointFeedback {
+    /// Measured joint positions (m for base x, y; rad otherwise).
+    pub q: JointVector<Real>,
+    /// Whether each joint's feedback arrived this cycle.
+    pub fresh: [bool; DOF],
+}
+
+impl JointFeedback {
+    /// Feedback with every joint fresh.
+    pub fn fresh(q: JointVector<Real>) -> Self {
+        Self { q, fresh: [true; DOF] }
+    }
+}
+
+/// The object's pose in the world.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ObjectPose {
+    /// Orientation (columns: the object's axes in world coordinates).
+    pub rotation: Rotation3<Real>,
+    /// Origin (m).
+    pub position: Vector3<Real>,
+}
+
+/// Controller settings.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ControllerConfig {
+    /// Cycle time used by the IK's limits (s), default 0.001.
+    pub dt: Real,
+    /// Consecutive cycles without fresh feedback of one joint that trigger the stop (default 3).
+    pub stale_cycles: u8,
+    /// Duration of the coordinated stop ramp (s, default 0.2); longer if the acceleration limits
+    /// need it.
+    pub stop_time: Real,
+    /// Largest commanded DS speed of the flange (m/s, default 0.4), before the feed-forward.
+    pub max_speed: Real,
+    /// Gain on the DS velocity (default 1).
+    pub ds_gain: Real,
+    /// Orientation-hold gain (1/s, default 2).
+    pub orientation_gain: Real,
+    /// Object speeds above this (m/s, default 3) are relocations: no feed-forward.
+    pub jump_speed: Real,
+    /// Low-pass factor of the object-velocity estimate per cycle (0..1, default 0.2; 1 = raw).
+    pub velocity_filter: Real,
+    /// Winner hysteresis: another class takes over only when its h exceeds the current winner's
+    /// by this much (default 0: exactly the evaluator's argmax).
+    pub hysteresis: Real,
+}
+
+impl Default for ControllerConfig {
+    fn default() -> Self {
+        Self {
+            dt: 0.001,
+            stale_cycles: 3,
+            stop_time: 0.2,
+            max_speed: 0.4,
+            ds_gain: 1.0,
+            orientation_gain: 2.0,
+            jump_speed: 3.0,
+            velocity_filter: 0.2,
+            hysteresis: 0.0,
+        }
+    }
+}
+
+/// What one step produced.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepOutput {
+    /// The joint-velocity command (always finite; zero in Idle and Fault).
+    pub qdot: JointVector<Real>,
+    /// State after the step.
+    pub state: State,
+    /// The winning class (Running only).
+    pub winner: Option<usize>,
+    /// Flange position in the object frame (m; Running only, else zeros).
+    pub x_rel: [Real; 3],
+    /// The world-frame flange velocity asked of the IK (m/s; Running only).
+    pub xdot: [Real; 3],
+}
+
+/// The controller; borrows a model of dimension 3 with capacities `M`, `S`, `K`.
+pub struct Controller<'m, const M: usize, const S: usize, const K: usize> {
+    model: &'m Model<Real, 3, M, S, K>,
+    params: RobotParams<Real>,
+    ik: IkConfig<Real>,
+    config: ControllerConfig,
+    state: State,
+    fault: Option<FaultReason>,
+    /// A fault stop latches Fault at the end of the ramp; a requested stop goes to Idle.
+    stop_faulted: bool,
+    prev_qdot: JointVector<Real>,
+    stop_from: JointVector<Real>,
+    stop_start: Real,
+    stop_duration: Real,
+    stale: [u8; DOF],
+    last_now: Option<Real>,
+    last_object: Option<ObjectPose>,
+    object_velocity: Vector3<Real>,
+    object_omega: Vector3<Real>,
+    hold: Rotation3<Real>,
+    hold_set: bool,
+    winner: Option<usize>,
+}
+
+fn finite3(v: &Vector3<Real>) -> bool {
+    v.iter().all(|x| x.is_finite())
+}
+
+impl<'m, const M: usize, const S: usize, const K: usize> Controller<'m, M, S, K> {
+    /// A controller in Idle.
+    pub fn new(
+        model: &'m Model<Real, 3, M, S, K>,
+        params: RobotParams<Real>,
+        ik: IkConfig<Real>,
+        config: ControllerConfig,
+    ) -> Self {
+        Self {
+            model,
+            params,
+            ik,
+            config,
+            state: State::Idle,
+            fault: None,
+            stop_faulted: false,
+            prev_qdot: JointVector::zeros(),
+            stop_from: JointVector::zeros(),
+            stop_start: 0.0,
+            stop_duration: 0.0,
+            stale: [0; DOF],
+            last_now: None,
+            last_object: None,
+            object_velocity: Vector3::zeros(),
+            object_omega: Vector3::zeros(),
+            hold: Rotation3::identity(),
+            hold_set: false,
+            winner: None,
+        }
+    }
+
+    /// The current state.
+    pub fn state(&self) -> State {
+        self.state
+    }
+
+    /// The latched fault, if any.
+    pub fn fault(&self) -> Option<FaultReason> {
+        self.fault
+    }
+
+    /// The settings.
+    pub fn config(&self) -> &ControllerConfig {
+        &self.config
+    }
+
+    /// The current estimate of the object's linear velocity (m/s, world).
+    pub fn object_velocity(&self) -> Vector3<Real> {
+        self.object_velocity
+    }
+
+    /// Idle → Running; the flange orientation is latched at the first running step. Returns
+    /// whether the state changed.
+    pub fn start(&mut self) -> bool {
+        if self.state == State::Idle {
+            self.state = State::Running;
+            self.hold_set = false;
+            self.winner = None;
+            self.stale = [0; DOF];
+            true
+        } else {
+            false
+        }
+    }
+
+    /// Running → Stopping (ramp, then Idle). Returns whether the state changed.
+    pub fn request_stop(&mut self, now: Real) -> bool {
+        if self.state == State::Running {
+            self.begin_stop(now, false);
+            true
+        } else {
+            false
+        }
+    }
+
+    /// E-stop: from any state but Fault, a fault stop (latched).
+    pub fn estop(&mut self, now: Real) {
+        self.trigger_fault(now, FaultReason::EStop);
+    }
+
+    /// Fault → Idle (commands stay zero until [`Controller::start`]). Returns whether the state
+    /// changed; a stop ramp in progress is not cut short.
+    pub fn reset(&mut self) -> bool {
+        if self.state == State::Fault {
+            self.state = State::Idle;
+            self.fault = None;
+            self.prev_qdot = JointVector::zeros();
+            self.stale = [0; DOF];
+            self.last_object = None;
+            self.object_velocity = Vector3::zeros();
+            self.object_omega = Vector3::zeros();
+            true
+        } else {
+            false
+        }
+    }
+
+    fn trigger_fault(&mut self, now: Real, reason: FaultReason) {
+        match self.state {
+            State::Fault => {}
+            State::Stopping if self.stop_faulted => {}
+            State::Stopping => {
+                // A requested stop already ramps; make it latch the fault.
+                self.stop_faulted = true;
+                self.fault = Some(reason);
+            }
+            State::Idle => {
+                self.fault = Some(reason);
+                self.state = State::Fault;
+                self.prev_qdot = JointVector::zeros();
+            }
+            State::Running => {
+                self.fault = Some(reason);
+                self.begin_stop(now, true);
+            }
+        }
+    }
+
+    fn begin_stop(&mut self, now: Real, faulted: bool) {
+        self.state = State::Stopping;
+        self.stop_faulted = faulted;
+        let now = if now.is_finite() { now } else { self.last_now.unwrap_or(0.0) };
+        self.stop_start = now;
+        self.stop_from = self.prev_qdot;
+        // Linear ramp: the deceleration of joint i is |q̇_i|/T; T covers every joint's limit.
+        let mut t = self.config.stop_time;
+        for i in 0..DOF {
+            let need = self.stop_from[i].abs() / self.params.limits.acceleration[i];
+            if need > t {
+                t = need;
+            }
+        }
+        self.stop_duration = t;
+        self.winner = None;
+    }
+
+    fn stop_command(&mut self, now: Real) -> JointVector<Real> {
+        let elapsed = if now.is_finite() { now - self.stop_start } else { self.stop_duration };
+        let f = if self.stop_duration > 0.0 {
+            1.0 - elapsed / self.stop_duration
+        } else {
+            0.0
+        };
+        if !(f > 0.0) {
+            self.state = if self.stop_faulted { State::Fault } else { State::Idle };
+            JointVector::zeros()
+        } else {
+            self.stop_from * f.min(1.0)
+        }
+    }
+
+    fn output(&mut self, qdot: JointVector<Real>) -> StepOutput {
+        self.prev_qdot = qdot;
+        StepOutput {
+            qdot,
+            state: self.state,
+            winner: None,
+            x_rel: [0.0; 3],
+            xdot: [0.0; 3],
+        }
+    }
+
+    /// Updates the object-velocity estimate from a new pose.
+    fn track_object(&mut self, now: Real, object: &ObjectPose) {
+        if let (Some(prev), Some(t0)) = (self.last_object, self.last_now) {
+            let dt = now - t0;
+            if dt > 0.0 {
+                let v = (object.position - prev.position) / dt;
+                let w = log_map(&(object.rotation * prev.rotation.inverse())) / dt;
+                let speed = v.norm() + w.norm() * 0.2;
+                if speed > self.config.jump_speed || !finite3(&v) || !finite3(&w) {
+                    self.object_velocity = Vector3::zeros();
+                    self.object_omega = Vector3::zeros();
+                } else {
+                    let a = self.config.velocity_filter;
+                    self.object_velocity += (v - self.object_velocity) * a;
+                    self.object_omega += (w - self.object_omega) * a;
+                }
+            }
+        }
+        self.last_object = Some(*object);
+    }
+
+    /// Evaluates the model at `x` with the winner hysteresis; returns (winner, ẋ_rel).
+    fn evaluate(&mut self, x: &[Real; 3]) -> Option<(usize, [Real; 3])> {
+        let classes = &self.model.classes;
+        if classes.is_empty() {
+            return None;
+        }
+        let mut best = 0usize;
+        let mut best_h = Real::NEG_INFINITY;
+        let mut best_g = [0.0; 3];
+        let mut cur_h = Real::NEG_INFINITY;
+        let mut cur_g = [0.0; 3];
+        let mut g = [0.0; 3];
+        for (m, c) in classes.iter().enumerate() {
+            let h = c.value_and_gradient(x, &mut g);
+            if !h.is_finite() {
+                return None;
+            }
+            if h > best_h {
+                best_h = h;
+                best = m;
+                best_g = g;
+            }
+            if Some(m) == self.winner {
+                cur_h = h;
+                cur_g = g;
+            }
+        }
+        let (m, grad) = match self.winner {
+            Some(w) if w < classes.len() && best_h <= cur_h + self.config.hysteresis => (w, cur_g),
+            _ => (best, best_g),
+        };
+        self.winner = Some(m);
+        let class = &classes[m];
+        let mut v0 = [0.0; 3];
+        class.base.velocity(x, &class.attractor, &mut v0);
+        let eps = self.model.effective_epsilon(x, &class.attractor);
+        Some((m, modulate(&v0, &grad, eps)))
+    }
+
+    /// One control cycle at time `now` (s).
+    pub fn step(&mut self, now: Real, feedback: &JointFeedback, object: &ObjectPose) -> StepOutput {
+        // Time and inputs.
+        if !now.is_finite() {
+            self.trigger_fault(now, FaultReason::NonFiniteInput);
+        } else if let Some(t0) = self.last_now {
+            if now <= t0 {
+                self.trigger_fault(now, FaultReason::BadTime);
+            }
+        }
+        for i in 0..DOF {
+            if feedback.fresh[i] {
+                self.stale[i] = 0;
+            } else {
+                self.stale[i] = self.stale[i].saturating_add(1);
+                if self.stale[i] >= self.config.stale_cycles {
+                    self.trigger_fault(now, FaultReason::StaleFeedback(i));
+                }
+            }
+        }
+        let inputs_finite = feedback.q.iter().all(|v| v.is_finite())
+            && object.rotation.matrix().iter().all(|v| v.is_finite())
+            && finite3(&object.position);
+        if !inputs_finite {
+            self.trigger_fault(now, FaultReason::NonFiniteInput);
+        } else if self.state == State::Running || self.state == State::Idle {
+            self.track_object(now, object);
+        }
+
+        let out = match self.state {
+            State::Idle | State::Fault => self.output(JointVector::zeros()),
+            State::Stopping => {
+                let q = self.stop_command(now);
+                self.output(q)
+            }
+            State::Running => self.run(now, feedback, object),
+        };
+        if now.is_finite() {
+            self.last_now = Some(now);
+        }
+        out
+    }
+
+    fn run(&mut self, now: Real, feedback: &JointFeedback, object: &ObjectPose) -> StepOutput {
+        let q = feedback.q;
+        let (pose, j) = pose_and_jacobian(&self.params, &q);
+        if !self.hold_set {
+            self.hold = pose.rotation;
+            self.hold_set = true;
+        }
+        let r = object.rotation;
+        let d = pose.position - object.position;
+        let rel = r.inverse() * d;
+        let x = [rel.x, rel.y, rel.z];
+        let Some((winner, v_rel)) = self.evaluate(&x) else {
+            self.trigger_fault(now, FaultReason::Model);
+            let q = self.stop_command(now);
+            return self.output(q);
+        };
+        let mut v = r * Vector3::new(v_rel[0], v_rel[1], v_rel[2]) * self.config.ds_gain;
+        let speed = v.norm();
+        if speed > self.config.max_speed {
+            v *= self.config.max_speed / speed;
+        }
+        v += self.object_velocity + self.object_omega.cross(&d);
+        let twist = hold_orientation_twist(&v, &self.hold, &pose.rotation, self.config.orientation_gain);
+        match ik_step_with_jacobian(&self.params, &self.ik, &q, &j, &twist, &self.prev_qdot, self.config.dt) {
+            Ok(o) => {
+                self.prev_qdot = o.qdot;
+                StepOutput {
+                    qdot: o.qdot,
+                    state: self.state,
+                    winner: Some(winner),
+                    x_rel: x,
+                    xdot: [v.x, v.y, v.z],
+                }
+            }
+            Err(e) => {
+                self.trigger_fault(now, FaultReason::Ik(e));
+                let q = self.stop_command(now);
+                self.output(q)
+            }
+        }
+    }
+}

@@ -1,0 +1,319 @@
+//! The controller side of the flash transfer (`docs/can-protocol.md` §7, `docs/model-flash.md`):
+//! consumes `FlashBegin` / `FlashData` / `FlashEnd` one frame at a time, writes each segment to
+//! the inactive slot as it arrives, verifies the complete image and stages it; the controller
+//! switches to it with [`FlashReceiver::activate`] between two control cycles. Every answer is a
+//! [`FlashStatusRepr`]; the running model is never touched by a refused or interrupted transfer.
+
+use super::image::{check_prefix, verify_image, ModelProfile};
+use super::storage::FlashStorage;
+use super::store::{ModelStore, SlotState};
+use crate::can::message::Message;
+use crate::can::msg::flash::{
+    Crc32, FlashAction, FlashBeginRepr, FlashDataRepr, FlashEndRepr, FlashPhase, FlashReason,
+    FlashStatusRepr, Slot, SEGMENT_PAYLOAD,
+};
+
+/// A transfer is dropped after this long without a flash frame (ms).
+pub const SESSION_TIMEOUT_MS: u64 = 1000;
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+struct Session {
+    slot: Slot,
+    size: u32,
+    announced_crc: u32,
+    next_seq: u16,
+    crc: Crc32,
+    last_ms: u64,
+}
+
+impl Session {
+    fn segments(&self) -> u32 {
+        self.size.div_ceil(SEGMENT_PAYLOAD as u32)
+    }
+    fn segment_len(&self, seq: u16) -> usize {
+        let start = usize::from(seq) * SEGMENT_PAYLOAD;
+        (self.size as usize).saturating_sub(start).min(SEGMENT_PAYLOAD)
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum State {
+    Idle,
+    Receiving(Session),
+    /// Verified and written to `slot`; `activate` = waiting for the cycle boundary.
+    Verified { slot: Slot, size: u32, crc: u32, activate: bool },
+    Activated,
+}
+
+/// The flash-transfer state machine. Holds no flash itself: every call takes the store.
+#[derive(Clone, Debug)]
+pub struct FlashReceiver {
+    state: State,
+}
+
+impl Default for FlashReceiver {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl FlashReceiver {
+    /// Idle.
+    #[must_use]
+    pub const fn new() -> Self {
+        FlashReceiver { state: State::Idle }
+    }
+
+    /// The current phase.
+    #[must_use]
+    pub fn phase(&self) -> FlashPhase {
+        match self.state {
+            State::Idle => FlashPhase::Idle,
+            State::Receiving(_) => FlashPhase::Receiving,
+            State::Verified { .. } => FlashPhase::Verified,
+            State::Activated => FlashPhase::Activated,
+        }
+    }
+
+    /// Next segment expected (0 when not receiving).
+    #[must_use]
+    pub fn next_seq(&self) -> u16 {
+        match self.state {
+            State::Receiving(s) => s.next_seq,
+            _ => 0,
+        }
+    }
+
+    /// The slot holding a verified image waiting for activation, if any.
+    #[must_use]
+    pub fn staged_slot(&self) -> Option<Slot> {
+        match self.state {
+            State::Verified { slot, activate: true, .. } => Some(slot),
+            _ => None,
+        }
+    }
+
+    /// True if the controller should call [`activate`](Self::activate) at the next cycle boundary.
+    #[must_use]
+    pub fn activation_pending(&self) -> bool {
+        self.staged_slot().is_some()
+    }
+
+    fn status<F: FlashStorage, P: ModelProfile>(&self, store: &ModelStore<F, P>, reason: FlashReason) -> FlashStatusRepr {
+        FlashStatusRepr { reason, phase: self.phase(), next_seq: self.next_seq(), active_slot: store.active_slot() }
+    }
+
+    /// Drops any transfer (keeps a staged activation) and answers `reason`, phase Idle.
+    fn refuse<F: FlashStorage, P: ModelProfile>(&mut self, store: &ModelStore<F, P>, reason: FlashReason) -> FlashStatusRepr {
+        self.state = State::Idle;
+        self.status(store, reason)
+    }
+
+    /// Handles any decoded CAN message; `None` for messages that are not flash requests.
+    pub fn on_message<F: FlashStorage, P: ModelProfile>(
+        &mut self,
+        store: &mut ModelStore<F, P>,
+        msg: &Message,
+        scratch: &mut [u8],
+        now_ms: u64,
+    ) -> Option<FlashStatusRepr> {
+        Some(match msg {
+            Message::FlashBegin(b) => self.on_begin(store, b, now_ms),
+            Message::FlashData(d) => self.on_data(store, d, now_ms),
+            Message::FlashEnd(e) => self.on_end(store, e, scratch, now_ms),
+            _ => return None,
+        })
+    }
+
+    /// `FlashBegin`.
+    pub fn on_begin<F: FlashStorage, P: ModelProfile>(
+        &mut self,
+        store: &mut ModelStore<F, P>,
+        b: &FlashBeginRepr,
+        now_ms: u64,
+    ) -> FlashStatusRepr {
+        match self.state {
+            State::Receiving(mut s) => {
+                let same = b.resume
+                    && b.image_size == s.size
+                    && b.image_crc == s.announced_crc
+                    && b.slot.is_none_or(|x| x == s.slot);
+                if !same {
+                    return self.status(store, FlashReason::Busy);
+                }
+                s.last_ms = now_ms;
+                self.state = State::Receiving(s);
+                return self.status(store, FlashReason::Ok);
+            }
+            State::Verified { activate: true, .. } => return self.status(store, FlashReason::Busy),
+            _ => {}
+        }
+        if b.format_version != asvm_core::format::FORMAT_VERSION {
+            return self.refuse(store, FlashReason::UnsupportedVersion);
+        }
+        let slot = b.slot.unwrap_or_else(|| store.inactive_slot());
+        if Some(slot) == store.active_slot() {
+            return self.refuse(store, FlashReason::BadSlot);
+        }
+        if b.image_size == 0 || b.image_size as usize > store.slot_capacity() {
+            return self.refuse(store, FlashReason::OverCapacity);
+        }
+        if let Err(r) = store.begin_write(slot) {
+            return self.refuse(store, r);
+        }
+        self.state = State::Receiving(Session {
+            slot,
+            size: b.image_size,
+            announced_crc: b.image_crc,
+            next_seq: 0,
+            crc: Crc32::new(),
+            last_ms: now_ms,
+        });
+        self.status(store, FlashReason::Ok)
+    }
+
+    /// `FlashData`.
+    pub fn on_data<F: FlashStorage, P: ModelProfile>(
+        &mut self,
+        store: &mut ModelStore<F, P>,
+        d: &FlashDataRepr,
+        now_ms: u64,
+    ) -> FlashStatusRepr {
+        let State::Receiving(mut s) = self.state else {
+            return self.status(store, FlashReason::NotInProgress);
+        };
+        s.last_ms = now_ms;
+        self.state = State::Receiving(s);
+        let data = d.data();
+        let seq = d.seq();
+        if u32::from(seq) >= s.segments() {
+            return self.status(store, FlashReason::BadLength);
+        }
+        if seq > s.next_seq {
+            return self.status(store, FlashReason::BadSequence);
+        }
+        let offset = usize::from(seq) * SEGMENT_PAYLOAD;
+        if data.len() != s.segment_len(seq) {
+            return self.status(store, FlashReason::BadLength);
+        }
+        if seq < s.next_seq {
+            // A retry after a lost answer: not written again. Same bytes → Ok; different bytes
+            // are a protocol error.
+            let mut old = [0u8; SEGMENT_PAYLOAD];
+            let old = &mut old[..data.len()];
+            return match store.read_raw(s.slot, offset, old) {
+                Ok(()) if old == data => self.status(store, FlashReason::Ok),
+                Ok(()) => self.status(store, FlashReason::BadSequence),
+                Err(r) => self.refuse(store, r),
+            };
+        }
+        if seq == 0 {
+            if let Err(r) = check_prefix::<P>(data, s.size as usize) {
+                return self.refuse(store, r);
+            }
+        }
+        if let Err(r) = store.write_image(s.slot, offset, data) {
+            return self.refuse(store, r);
+        }
+        s.crc.update(data);
+        s.next_seq += 1;
+        self.state = State::Receiving(s);
+        self.status(store, FlashReason::Ok)
+    }
+
+    /// `FlashEnd`: verify the image (reading it back from flash into `scratch`, which must hold a
+    /// whole image), write the slot's metadata, and stage it for activation if asked.
+    pub fn on_end<F: FlashStorage, P: ModelProfile>(
+        &mut self,
+        store: &mut ModelStore<F, P>,
+        e: &FlashEndRepr,
+        scratch: &mut [u8],
+        now_ms: u64,
+    ) -> FlashStatusRepr {
+        let s = match self.state {
+            State::Receiving(s) => s,
+            State::Verified { slot, size, crc, .. } => {
+                // A verified image may be activated (or discarded) by a second end.
+                let count = size.div_ceil(SEGMENT_PAYLOAD as u32);
+                return match e.action {
+                    FlashAction::Abort => self.refuse(store, FlashReason::Aborted),
+                    _ if e.image_crc != crc || u32::from(e.segment_count) != count => {
+                        self.status(store, FlashReason::BadHeader)
+                    }
+                    FlashAction::VerifyAndActivate => {
+                        self.state = State::Verified { slot, size, crc, activate: true };
+                        self.status(store, FlashReason::Ok)
+                    }
+                    FlashAction::VerifyOnly => self.status(store, FlashReason::Ok),
+                };
+            }
+            _ => return self.status(store, FlashReason::NotInProgress),
+        };
+        let _ = now_ms;
+        if e.action == FlashAction::Abort {
+            return self.refuse(store, FlashReason::Aborted);
+        }
+        if e.image_crc != s.announced_crc {
+            return self.refuse(store, FlashReason::BadHeader);
+        }
+        if u32::from(e.segment_count) != s.segments() || u32::from(s.next_seq) != s.segments() {
+            return self.refuse(store, FlashReason::BadLength);
+        }
+        if s.crc.finish() != s.announced_crc {
+            return self.refuse(store, FlashReason::BadCrc);
+        }
+        let size = s.size as usize;
+        if scratch.len() < size {
+            return self.refuse(store, FlashReason::OverCapacity);
+        }
+        let image = &mut scratch[..size];
+        if let Err(r) = store.read_raw(s.slot, 0, image) {
+            return self.refuse(store, r);
+        }
+        if Crc32::of(image) != s.announced_crc {
+            return self.refuse(store, FlashReason::WriteFailed); // flash does not hold what was sent
+        }
+        if let Err(r) = verify_image::<P>(image, store.key()) {
+            return self.refuse(store, r);
+        }
+        if let Err(r) = store.commit_written(s.slot, s.size, s.announced_crc) {
+            return self.refuse(store, r);
+        }
+        self.state = State::Verified {
+            slot: s.slot,
+            size: s.size,
+            crc: s.announced_crc,
+            activate: e.action == FlashAction::VerifyAndActivate,
+        };
+        self.status(store, FlashReason::Ok)
+    }
+
+    /// Call once per control cycle: drops a stalled transfer after [`SESSION_TIMEOUT_MS`] and
+    /// returns the unsolicited `Timeout` status to send.
+    pub fn poll<F: FlashStorage, P: ModelProfile>(&mut self, store: &ModelStore<F, P>, now_ms: u64) -> Option<FlashStatusRepr> {
+        match self.state {
+            State::Receiving(s) if now_ms.saturating_sub(s.last_ms) >= SESSION_TIMEOUT_MS => {
+                Some(self.refuse(store, FlashReason::Timeout))
+            }
+            _ => None,
+        }
+    }
+
+    /// At a cycle boundary: switches the store to the staged image with one metadata write.
+    /// Returns the status to send (`Ok`, phase Activated, the new `ActiveSlot`), or `None` if
+    /// nothing is staged. On a write failure the old model stays active (`WriteFailed`). After
+    /// `Ok` the controller swaps in the new model (see [`ModelStore::active_model_file`]).
+    pub fn activate<F: FlashStorage, P: ModelProfile>(&mut self, store: &mut ModelStore<F, P>) -> Option<FlashStatusRepr> {
+        let slot = self.staged_slot()?;
+        if store.slot_meta(slot).state != SlotState::Written {
+            return Some(self.refuse(store, FlashReason::NotInProgress));
+        }
+        Some(match store.confirm(slot) {
+            Ok(()) => {
+                self.state = State::Activated;
+                self.status(store, FlashReason::Ok)
+            }
+            Err(r) => self.refuse(store, r),
+        })
+    }
+}

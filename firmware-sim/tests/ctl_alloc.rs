@@ -1,0 +1,83 @@
+//! The controller's step (and the whole lock-step simulation) never allocates: a counting
+//! global allocator sees no allocation during the loop.
+#![allow(unsafe_code)]
+
+mod ctl_common;
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+use firmware_sim::controller::{Controller, ControllerConfig, JointFeedback, ObjectPose, State};
+use firmware_sim::plant::{simulate, Scenario, SceneConfig, ServoConfig};
+use firmware_sim::robot::{IkConfig, JointVector, RobotParams};
+use nalgebra::{Rotation3, Vector3};
+
+struct Counting;
+
+static ALLOCS: AtomicUsize = AtomicUsize::new(0);
+
+// SAFETY: forwards to the system allocator unchanged; only counts calls.
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        ALLOCS.fetch_add(1, Ordering::SeqCst);
+        // SAFETY: same contract as the caller's.
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        // SAFETY: same contract as the caller's.
+        unsafe { System.dealloc(ptr, layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        ALLOCS.fetch_add(1, Ordering::SeqCst);
+        // SAFETY: same contract as the caller's.
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+// One test only: other test threads would allocate concurrently.
+#[test]
+fn step_and_simulation_do_not_allocate() {
+    let m = ctl_common::model();
+    let params = RobotParams::<f32>::lwr4_omnirob();
+    let mut c = Controller::new(&m, params, IkConfig::lwr4_omnirob(), ControllerConfig::default());
+    let mut q: JointVector<f32> = JointVector::from_column_slice(&[0.0, 0.0, 0.0, 0.3, 0.6, -0.2, -1.2, 0.1, 0.8, 0.0]);
+    let mut outputs = [JointVector::<f32>::zeros(); 4];
+
+    let before = ALLOCS.load(Ordering::SeqCst);
+    c.start();
+    for k in 0..2000u32 {
+        let t = k as f32 * 0.001;
+        let obj = ObjectPose {
+            rotation: Rotation3::from_axis_angle(&Vector3::z_axis(), 0.3 * t),
+            position: Vector3::new(1.0 + 0.05 * t, 0.2, 0.87),
+        };
+        let mut fb = JointFeedback::fresh(q);
+        if k == 1500 {
+            fb.q[3] = f32::NAN; // fault path too
+        }
+        let o = c.step(t, &fb, &obj);
+        q += o.qdot * 0.001;
+        outputs[(k % 4) as usize] = o.qdot;
+    }
+    c.estop(2.0);
+    c.reset();
+    let during_controller = ALLOCS.load(Ordering::SeqCst) - before;
+    assert_eq!(c.state(), State::Idle);
+
+    let p64 = RobotParams::<f64>::lwr4_omnirob();
+    let q0 = JointVector::from_column_slice(&[0.0, 0.0, 0.0, 0.3, 0.6, -0.2, -1.2, 0.1, 0.8, 0.0]);
+    let mut scene = SceneConfig::default();
+    scene.max_time = 1.5;
+    let before = ALLOCS.load(Ordering::SeqCst);
+    let mut cycles = 0u64;
+    let out = simulate(&m, &p64, ServoConfig::default(), scene, Scenario::Rotated, q0, ControllerConfig::default(), |_| cycles += 1);
+    let during_sim = ALLOCS.load(Ordering::SeqCst) - before;
+
+    assert_eq!(during_controller, 0, "controller steps allocated");
+    assert_eq!(during_sim, 0, "simulation allocated");
+    assert!(cycles > 100 && out.cycles == cycles);
+    assert!(outputs.iter().all(|o| o.iter().all(|v| v.is_finite())));
+}
