@@ -221,10 +221,7 @@ impl<T: Scalar, const N: usize, const M: usize, const S: usize, const K: usize> 
             ctx.item = Some(ki);
             ctx.finite(k.prior, "component")?;
             ctx.finite(k.log_norm, "component")?;
-            ctx.all_finite(
-                k.mean.iter().chain(k.chol.iter().flatten()).chain(k.a.iter().flatten()),
-                "component",
-            )?;
+            ctx.all_finite(k.mean.iter().chain(k.chol.iter().flatten()).chain(k.a.iter().flatten()), "component")?;
             if !(k.prior > T::ZERO) || k.prior > T::ONE + T::from_f64(1e-6) {
                 return Err(ctx.err(Invalid::BadPrior, "component"));
             }

@@ -28,13 +28,7 @@ pub struct Evaluation<T, const N: usize, const M: usize> {
 
 impl<T: Scalar, const N: usize, const M: usize> Default for Evaluation<T, N, M> {
     fn default() -> Self {
-        Self {
-            h: [T::ZERO; M],
-            winner: 0,
-            grad: [T::ZERO; N],
-            base_velocity: [T::ZERO; N],
-            velocity: [T::ZERO; N],
-        }
+        Self { h: [T::ZERO; M], winner: 0, grad: [T::ZERO; N], base_velocity: [T::ZERO; N], velocity: [T::ZERO; N] }
     }
 }
 

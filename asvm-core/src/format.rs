@@ -174,9 +174,8 @@ pub struct Header {
 impl Header {
     /// Reads the header from the start of `bytes` (checks length and magic only).
     pub fn parse(bytes: &[u8]) -> Result<Header, FormatError> {
-        let h = bytes
-            .get(..HEADER_LEN)
-            .ok_or(FormatError::Truncated { needed: HEADER_LEN + CRC_LEN, got: bytes.len() })?;
+        let h =
+            bytes.get(..HEADER_LEN).ok_or(FormatError::Truncated { needed: HEADER_LEN + CRC_LEN, got: bytes.len() })?;
         if h[field::MAGIC] != MAGIC {
             return Err(FormatError::BadMagic);
         }
@@ -307,8 +306,7 @@ impl<T: Scalar, const N: usize, const M: usize, const S: usize, const K: usize> 
     pub fn from_bytes(bytes: &[u8]) -> Result<Self, FormatError> {
         let (h, body) = Header::check_framing(bytes)?;
         h.check_fits::<T, N, M, S, K>()?;
-        let (model, rest): (Self, &[u8]) =
-            postcard::take_from_bytes(body).map_err(|_| FormatError::MalformedBody)?;
+        let (model, rest): (Self, &[u8]) = postcard::take_from_bytes(body).map_err(|_| FormatError::MalformedBody)?;
         if !rest.is_empty() {
             return Err(FormatError::MalformedBody);
         }

@@ -207,9 +207,11 @@ impl<T: Scalar, const N: usize, const K: usize> BaseDs<T, N, K> {
             row[i] = T::ONE;
         }
         let mut components = Vec::new();
-        components
-            .push(Component::new(T::ONE, [T::ZERO; N], eye, a))
-            .map_err(|_| CapacityError { what: Capacity::Components, needed: 1, capacity: K })?;
+        components.push(Component::new(T::ONE, [T::ZERO; N], eye, a)).map_err(|_| CapacityError {
+            what: Capacity::Components,
+            needed: 1,
+            capacity: K,
+        })?;
         Ok(Self { kind: BaseDsKind::Linear, p, components })
     }
 
@@ -263,9 +265,7 @@ impl<T: Scalar, const N: usize, const M: usize, const S: usize, const K: usize> 
     /// Adds a class; the `M + 1`-th is an error.
     pub fn push_class(&mut self, class: Class<T, N, S, K>) -> Result<(), CapacityError> {
         let needed = self.classes.len() + 1;
-        self.classes
-            .push(class)
-            .map_err(|_| CapacityError { what: Capacity::Classes, needed, capacity: M })
+        self.classes.push(class).map_err(|_| CapacityError { what: Capacity::Classes, needed, capacity: M })
     }
 
     /// The same model in another scalar type (f64 → f32 for the target, or back for tests).

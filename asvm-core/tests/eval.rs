@@ -57,9 +57,8 @@ fn value_and_gradient_match_reference_and_f32_bound() {
                 let mut g = [0.0; 3];
                 let h = c.value_and_gradient(&x, &mut g);
                 let gscale = 1.0 + gr.iter().map(|v| v.abs()).fold(0.0, f64::max);
-                let e64 = ((h - hr).abs() / (1.0 + scale)).max(
-                    g.iter().zip(&gr).map(|(a, b)| (a - b).abs() / gscale).fold(0.0, f64::max),
-                );
+                let e64 = ((h - hr).abs() / (1.0 + scale))
+                    .max(g.iter().zip(&gr).map(|(a, b)| (a - b).abs() / gscale).fold(0.0, f64::max));
                 worst64 = worst64.max(e64);
                 assert!(e64 < 1e-12, "f64 mismatch seed {seed}: {h} vs {hr}");
 
@@ -148,7 +147,8 @@ fn winning_model<T: Scalar>(seed: u64) -> M3<T> {
     let mut m: M3<f64> = random_model(seed, 3, (seed % 3) as usize);
     for i in 0..m.classes.len() {
         let x = m.classes[i].attractor;
-        let others = m.classes.iter().enumerate().filter(|(j, _)| *j != i).map(|(_, c)| c.value(&x)).fold(f64::MIN, f64::max);
+        let others =
+            m.classes.iter().enumerate().filter(|(j, _)| *j != i).map(|(_, c)| c.value(&x)).fold(f64::MIN, f64::max);
         let own = m.classes[i].value(&x);
         if own <= others {
             m.classes[i].bias += others - own + 0.5;
@@ -162,7 +162,11 @@ fn check_invariants<T: Scalar + Into<f64>>(m: &M3<T>, x: [T; 3]) -> Result<(), T
     let e = m.evaluate(&x).unwrap();
     let to = |v: &[T; 3]| v.map(|a| a.into());
     let (v, v0, g) = (to(&e.velocity), to(&e.base_velocity), to(&e.grad));
-    prop_assert!(v.iter().chain(&g).chain(&e.h[..3].iter().map(|a| (*a).into()).collect::<Vec<f64>>()).all(|a| a.is_finite()), "non-finite at {:?}", x);
+    prop_assert!(
+        v.iter().chain(&g).chain(&e.h[..3].iter().map(|a| (*a).into()).collect::<Vec<f64>>()).all(|a| a.is_finite()),
+        "non-finite at {:?}",
+        x
+    );
     let gn = g.iter().map(|a| a * a).sum::<f64>().sqrt();
     let vn = v.iter().chain(&v0).map(|a| a * a).sum::<f64>().sqrt();
     let tol = 16.0 * T::EPSILON.into() * (1.0 + vn) * gn + 1e-300;

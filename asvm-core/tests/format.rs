@@ -20,7 +20,8 @@ fn tiny() -> Tiny {
 }
 
 const GOLDEN: &str = concat!(
-    "4153564d", "0100", "01", "02", "01", "01", "0100", "7e000000", // header: magic, v1, f32, N=2, M=1, K=1, S=1, 126 B
+    "4153564d", "0100", "01", "02", "01", "01", "0100",
+    "7e000000", // header: magic, v1, f32, N=2, M=1, K=1, S=1, 126 B
     "0000803e", "0000003f", // epsilon 0.25, fade radius 0.5
     "01",       // 1 class
     "0161",     // label "a"
@@ -142,15 +143,27 @@ fn capacity_errors_say_which_and_by_how_much() {
     // Building a model past its capacity is an error value too.
     let mut small: Model<f32, 3, 1, 2, 1> = Model::new(0.1, 0.1);
     let c = m.classes[0].clone();
-    let mut c2: Class<f32, 3, 2, 1> =
-        Class::new("x", c.attractor, c.precision, c.bias, c.gamma, BaseDs::linear(c.base.components[0].a, c.base.p).unwrap()).unwrap();
-    assert_eq!(
-        c2.set_centres(&c.centres[..3]),
-        Err(CapacityError { what: Capacity::Centres, needed: 3, capacity: 2 })
-    );
+    let mut c2: Class<f32, 3, 2, 1> = Class::new(
+        "x",
+        c.attractor,
+        c.precision,
+        c.bias,
+        c.gamma,
+        BaseDs::linear(c.base.components[0].a, c.base.p).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(c2.set_centres(&c.centres[..3]), Err(CapacityError { what: Capacity::Centres, needed: 3, capacity: 2 }));
     small.push_class(c2.clone()).unwrap();
     assert_eq!(small.push_class(c2), Err(CapacityError { what: Capacity::Classes, needed: 2, capacity: 1 }));
-    assert!(Class::<f32, 3, 2, 1>::new("a-label-over-16-bytes", c.attractor, 1.0, 0.0, c.gamma, BaseDs::linear(c.base.components[0].a, c.base.p).unwrap()).is_err());
+    assert!(Class::<f32, 3, 2, 1>::new(
+        "a-label-over-16-bytes",
+        c.attractor,
+        1.0,
+        0.0,
+        c.gamma,
+        BaseDs::linear(c.base.components[0].a, c.base.p).unwrap()
+    )
+    .is_err());
 }
 
 #[test]
@@ -183,7 +196,10 @@ fn invalid_contents_are_refused() {
     let g = hex(GOLDEN);
     let bias_at = HEADER_LEN + 8 + 1 + 2 + 8 + 4;
     let e = Tiny::from_bytes(&patch_f32(&g, bias_at, f32::NAN)).unwrap_err();
-    assert!(matches!(e, FormatError::Invalid(i) if i.reason == Invalid::NonFinite && i.class == Some(0) && i.field == "bias"), "{e:?}");
+    assert!(
+        matches!(e, FormatError::Invalid(i) if i.reason == Invalid::NonFinite && i.class == Some(0) && i.field == "bias"),
+        "{e:?}"
+    );
     let e = Tiny::from_bytes(&patch_f32(&g, bias_at, 3e38)).unwrap_err();
     assert!(matches!(e, FormatError::Invalid(i) if i.reason == Invalid::OutOfRange && i.field == "bias"), "{e:?}");
     let prec_at = bias_at - 4;
@@ -192,8 +208,14 @@ fn invalid_contents_are_refused() {
     // A[0][0] = +1: unstable.
     let a00 = g.len() - 4 - 16;
     let e = Tiny::from_bytes(&patch_f32(&g, a00, 1.0)).unwrap_err();
-    assert!(matches!(e, FormatError::Invalid(i) if i.reason == Invalid::UnstableComponent && i.item == Some(0)), "{e:?}");
-    assert_eq!(e.to_string(), "invalid model: class 0: component 0: A'P + PA is not negative definite (unstable base DS)");
+    assert!(
+        matches!(e, FormatError::Invalid(i) if i.reason == Invalid::UnstableComponent && i.item == Some(0)),
+        "{e:?}"
+    );
+    assert_eq!(
+        e.to_string(),
+        "invalid model: class 0: component 0: A'P + PA is not negative definite (unstable base DS)"
+    );
     // P not positive definite.
     let p00 = HEADER_LEN + 8 + 1 + 2 + 8 + 8 + 8 + 1 + 24 + 1;
     let e = Tiny::from_bytes(&patch_f32(&g, p00, -1.0)).unwrap_err();
