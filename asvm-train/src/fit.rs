@@ -150,8 +150,7 @@ pub fn h_from_solution(p: &ClassProblem, sol: &QpSolution, sv_threshold: f64) ->
     let mut alpha: Vec<f64> =
         sol.alpha.iter().map(|&a| if a > sv_threshold * amax.max(1e-300) { a } else { 0.0 }).collect();
     let beta: Vec<f64> = sol.beta.iter().map(|&b| if b > sv_threshold * p.c_beta { b } else { 0.0 }).collect();
-    let (sum_ay, sum_a): (f64, f64) =
-        alpha.iter().zip(&p.ay).fold((0.0, 0.0), |(s, t), (a, y)| (s + a * y, t + a));
+    let (sum_ay, sum_a): (f64, f64) = alpha.iter().zip(&p.ay).fold((0.0, 0.0), |(s, t), (a, y)| (s + a * y, t + a));
     if sum_a > 0.0 {
         for (a, y) in alpha.iter_mut().zip(&p.ay) {
             *a -= sum_ay * y * *a / sum_a;
@@ -433,8 +432,7 @@ fn kkt_violators(
     va.sort_by(|a, b| margins[*a].total_cmp(&margins[*b]));
     let vb: Vec<usize> = (0..lyap.len())
         .filter(|j| {
-            !in_f.contains(j)
-                && if in_u.contains(j) { lyap[*j] > 1e-9 * gmax } else { lyap[*j] < -1e-9 * gmax }
+            !in_f.contains(j) && if in_u.contains(j) { lyap[*j] > 1e-9 * gmax } else { lyap[*j] < -1e-9 * gmax }
         })
         .collect();
     if va.is_empty() && vb.is_empty() {
@@ -496,9 +494,7 @@ pub fn check_fit(p: &ClassProblem, h: &HFunction) -> FitChecks {
     let (margins, lyap, max_grad) = kkt_values(p, h);
     let worst_margin = margins.iter().cloned().fold(f64::INFINITY, f64::min);
     let scale = max_grad.max(1e-300);
-    let at_c = |j: usize| {
-        h.centres.iter().any(|c| c.2 >= p.c_beta * (1.0 - 1e-6) && c.0.as_slice() == p.b_pos(j))
-    };
+    let at_c = |j: usize| h.centres.iter().any(|c| c.2 >= p.c_beta * (1.0 - 1e-6) && c.0.as_slice() == p.b_pos(j));
     // A violation is a value below −1e-9 relative to max‖∇h‖: rounding, not the optimum, is below.
     let viol: Vec<usize> = (0..lyap.len()).filter(|&j| lyap[j] < -1e-9 * scale).collect();
     let below_c = viol.iter().filter(|&&j| !at_c(j)).count();

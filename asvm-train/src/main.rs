@@ -198,7 +198,8 @@ enum Cmd {
 fn parse_attractor(s: &str) -> Result<(String, Vec<f64>)> {
     let bad = || TrainError::Parameter(format!("--attractor '{s}': expected LABEL=x,y,... with numbers"));
     let (label, coords) = s.split_once('=').ok_or_else(bad)?;
-    let v: Vec<f64> = coords.split(',').map(|c| c.trim().parse::<f64>()).collect::<std::result::Result<_, _>>().map_err(|_| bad())?;
+    let v: Vec<f64> =
+        coords.split(',').map(|c| c.trim().parse::<f64>()).collect::<std::result::Result<_, _>>().map_err(|_| bad())?;
     if label.is_empty() || v.iter().any(|x| !x.is_finite()) {
         return Err(bad());
     }
@@ -243,7 +244,8 @@ fn read_points(path: &Path) -> Result<Vec<Vec<f64>>> {
 }
 
 fn fit_cmd(cmd: Cmd) -> Result<()> {
-    let Cmd::Fit { data, output, sigma, c, epsilon, fade_radius, attractors, base_ds, solver, scalar, strict, report } = cmd
+    let Cmd::Fit { data, output, sigma, c, epsilon, fade_radius, attractors, base_ds, solver, scalar, strict, report } =
+        cmd
     else {
         unreachable!()
     };
@@ -311,7 +313,17 @@ fn fit_cmd(cmd: Cmd) -> Result<()> {
     );
     println!(
         "{:>8} {:>6} {:>6} {:>6} {:>5} {:>8} {:>11} {:>10} {:>10} {:>10} {:>8}",
-        "class", "points", "α-SVs", "β-SVs", "β=C", "time s", "min margin", "Lyap viol", "|∇h(x*)|", "max eig H", "base DS"
+        "class",
+        "points",
+        "α-SVs",
+        "β-SVs",
+        "β=C",
+        "time s",
+        "min margin",
+        "Lyap viol",
+        "|∇h(x*)|",
+        "max eig H",
+        "base DS"
     );
     for c in &model.classes {
         println!(

@@ -67,7 +67,8 @@ pub fn core_base<T: Scalar, const N: usize, const K: usize>(b: &BaseDsFit) -> Re
         .components
         .iter()
         .map(|c| {
-            let l = c.cov.clone().cholesky().ok_or_else(|| model_err("a component covariance is not positive definite"))?;
+            let l =
+                c.cov.clone().cholesky().ok_or_else(|| model_err("a component covariance is not positive definite"))?;
             Ok(Component::new(T::from_f64(c.prior), arr(c.mean.as_slice()), mat(&l.l()), mat(&c.a)))
         })
         .collect::<Result<_>>()?;
@@ -94,11 +95,14 @@ fn core_model<T: Scalar, const N: usize>(m: &TrainedModel) -> Result<Box<Standar
             core_base(&c.base)?,
         )
         .map_err(|e| model_err(format!("class '{}': {e}", c.label)))?;
-        let centres: Vec<Centre<T, N>> =
-            h.centres.iter().map(|(x, ay, b, v)| Centre::new(arr(x), T::from_f64(*ay), T::from_f64(*b), arr(v))).collect();
-        class.set_centres(&centres).map_err(|e| {
-            model_err(format!("class '{}' exceeds the evaluator's capacity: {e}", c.label))
-        })?;
+        let centres: Vec<Centre<T, N>> = h
+            .centres
+            .iter()
+            .map(|(x, ay, b, v)| Centre::new(arr(x), T::from_f64(*ay), T::from_f64(*b), arr(v)))
+            .collect();
+        class
+            .set_centres(&centres)
+            .map_err(|e| model_err(format!("class '{}' exceeds the evaluator's capacity: {e}", c.label)))?;
         out.push_class(class).map_err(|e| model_err(format!("exceeds the evaluator's capacity: {e}")))?;
     }
     Ok(out)
@@ -187,16 +191,16 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
 /// Reads a model file's bytes and its header.
 pub fn read_model(path: &Path) -> Result<(Vec<u8>, Header)> {
     let bytes = std::fs::read(path).map_err(|e| TrainError::io(path, e))?;
-    let (h, _) = Header::check_framing(&bytes).map_err(|e| TrainError::Dataset { path: path.into(), msg: e.to_string() })?;
+    let (h, _) =
+        Header::check_framing(&bytes).map_err(|e| TrainError::Dataset { path: path.into(), msg: e.to_string() })?;
     Ok((bytes, h))
 }
 
 /// Parses a model of the standard capacity.
 pub fn parse_standard<T: Scalar, const N: usize>(bytes: &[u8], path: &Path) -> Result<Box<Standard<T, N>>> {
-    Standard::<T, N>::from_bytes(bytes).map(Box::new).map_err(|e: FormatError| TrainError::Dataset {
-        path: path.into(),
-        msg: e.to_string(),
-    })
+    Standard::<T, N>::from_bytes(bytes)
+        .map(Box::new)
+        .map_err(|e: FormatError| TrainError::Dataset { path: path.into(), msg: e.to_string() })
 }
 
 fn inspect_n<T: Scalar, const N: usize>(bytes: &[u8], path: &Path) -> Result<Value> {

@@ -98,7 +98,10 @@ impl TrainingSet {
     pub fn build(data: &Dataset, attractors: &[(String, Vec<f64>)], path: &Path) -> Result<TrainingSet> {
         for (label, a) in attractors {
             if !data.classes.iter().any(|c| &c.label == label) {
-                return Err(TrainError::Parameter(format!("--attractor {label}=…: no class '{label}' in {}", path.display())));
+                return Err(TrainError::Parameter(format!(
+                    "--attractor {label}=…: no class '{label}' in {}",
+                    path.display()
+                )));
             }
             if a.len() != data.dim {
                 return Err(TrainError::Parameter(format!(

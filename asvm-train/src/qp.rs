@@ -173,12 +173,8 @@ pub fn solve_subset(p: &ClassProblem, ia: &[usize], ib: &[usize], label: &str, s
     let t0 = Instant::now();
     let e = Entries::new(p);
     let (na, nb, ng) = (ia.len(), ib.len(), p.dim);
-    let vars: Vec<Var> = ia
-        .iter()
-        .map(|&i| Var::A(i))
-        .chain(ib.iter().map(|&j| Var::B(j)))
-        .chain((0..ng).map(Var::G))
-        .collect();
+    let vars: Vec<Var> =
+        ia.iter().map(|&i| Var::A(i)).chain(ib.iter().map(|&j| Var::B(j))).chain((0..ng).map(Var::G)).collect();
     let n = vars.len();
     let q_mat = upper_q(&e, &vars);
     let mut q = vec![0.0; n];

@@ -4,18 +4,17 @@
 use asvm_core::profile::Standard;
 use asvm_core::{BaseDs, Centre, Class, ScalarKind};
 use asvm_train::analysis::gridsearch::{grid_search, GridOptions};
-use asvm_train::analysis::plot::{plot_gridsearch, Overlay, plot_flow_2d};
+use asvm_train::analysis::plot::{plot_flow_2d, plot_gridsearch, Overlay};
 use asvm_train::analysis::report::{report, ReportOptions};
 use asvm_train::analysis::{
-    field_from_trained, find_spurious, grid_convergence, roa, velocity_error, CoreField, Field, Region, RoaOptions,
-    SimOptions,
+    field_from_trained, find_spurious, grid_convergence, roa, velocity_error, CoreField, Region, RoaOptions, SimOptions,
 };
 use asvm_train::examples::{generate, ExampleKind, ExampleOptions};
 use asvm_train::train::{train, TrainOptions};
 use std::path::Path;
 
 fn small_2d() -> asvm_train::data::Dataset {
-    generate(ExampleKind::Curved2d, &ExampleOptions { demos: 3, samples: 40, ..ExampleOptions::default() })
+    generate(ExampleKind::Curved2d, &ExampleOptions { demos: 5, samples: 30, ..ExampleOptions::default() })
 }
 
 fn assert_png(path: &Path, min_bytes: u64) {
@@ -29,9 +28,11 @@ fn assert_png(path: &Path, min_bytes: u64) {
 fn trained_model_grid_converges_and_report_writes_figures() {
     let data = small_2d();
     let quiet = |_: &str, _: String| {};
-    let (model, _) = train(&data, Path::new("small.csv"), &TrainOptions::default(), &quiet).unwrap();
+    // A wide kernel: with σ = 1 every start of the data's bounding box reaches its own attractor.
+    let opts = TrainOptions { sigma: 1.0, ..TrainOptions::default() };
+    let (model, _) = train(&data, Path::new("small.csv"), &opts, &quiet).unwrap();
     let f = field_from_trained(&model, ScalarKind::F32).unwrap();
-    let region = Region::around(Some(&data), f.as_ref(), 1.5);
+    let region = Region::around(Some(&data), f.as_ref(), 1.0);
     let starts = region.grid(21);
     let o = SimOptions { stop_rel: 1.0, ..SimOptions::default() };
     let (g, trajs) = grid_convergence(f.as_ref(), &starts, &o, false);
@@ -111,7 +112,13 @@ fn planted_spurious_attractor_is_found() {
 #[test]
 fn gridsearch_splits_by_demo_and_plots() {
     let data = generate(ExampleKind::Curved2d, &ExampleOptions { demos: 3, samples: 20, ..ExampleOptions::default() });
-    let go = GridOptions { sigmas: vec![0.25, 0.4], cs: vec![10.0], folds: 3, train: TrainOptions::default(), progress: false };
+    let go = GridOptions {
+        sigmas: vec![0.25, 0.4],
+        cs: vec![10.0],
+        folds: 3,
+        train: TrainOptions::default(),
+        progress: false,
+    };
     let gs = grid_search(&data, Path::new("g.csv"), &go).unwrap();
     assert_eq!(gs.folds.len(), 2 * 3 * 4);
     assert!(gs.folds.iter().all(|r| r.error.is_none() && r.test_em.is_finite() && r.train_em.is_finite()));

@@ -7,7 +7,11 @@ use asvm_train::base_ds::{fit_linear, fit_lpv, velocity_error_percent, BaseDsOpt
 use asvm_train::examples::{generate, ExampleKind, ExampleOptions};
 use base_ds_common::convergence;
 
-fn split(kind: ExampleKind, class: usize, held: usize) -> (Vec<Vec<f64>>, Vec<Vec<f64>>, Vec<Vec<f64>>, Vec<Vec<f64>>, Vec<f64>) {
+fn split(
+    kind: ExampleKind,
+    class: usize,
+    held: usize,
+) -> (Vec<Vec<f64>>, Vec<Vec<f64>>, Vec<Vec<f64>>, Vec<Vec<f64>>, Vec<f64>) {
     let data = generate(kind, &ExampleOptions::default());
     let c = &data.classes[class];
     let (mut xt, mut vt, mut xh, mut vh) = (vec![], vec![], vec![], vec![]);
@@ -31,7 +35,10 @@ fn lpv_beats_linear_on_held_out_curved_demos() {
             let lin = fit_linear(&xt, &vt, &att, &o).unwrap();
             let lpv = fit_lpv(&xt, &vt, &att, &o).unwrap();
             let (el, ep) = (velocity_error_percent(&lin, &xh, &vh, &att), velocity_error_percent(&lpv, &xh, &vh, &att));
-            println!("{name} class {class}: held-out e_m linear {el:.2} %, LPV (K = {}) {ep:.2} %", lpv.components.len());
+            println!(
+                "{name} class {class}: held-out e_m linear {el:.2} %, LPV (K = {}) {ep:.2} %",
+                lpv.components.len()
+            );
             lin_sum += el;
             lpv_sum += ep;
         }
@@ -51,7 +58,10 @@ fn every_base_ds_of_every_builtin_example_converges() {
             let att = c.mean_endpoint(data.dim);
             let (lo, hi) = base_ds_common::bbox(&x);
             let extent = lo.iter().zip(&hi).map(|(a, b)| (b - a) * (b - a)).sum::<f64>().sqrt();
-            for fit in [fit_linear(&x, &v, &att, &BaseDsOptions::default()).unwrap(), fit_lpv(&x, &v, &att, &BaseDsOptions::default()).unwrap()] {
+            for fit in [
+                fit_linear(&x, &v, &att, &BaseDsOptions::default()).unwrap(),
+                fit_lpv(&x, &v, &att, &BaseDsOptions::default()).unwrap(),
+            ] {
                 let (ok, worst, steps) = convergence(&fit, &x, &att, 1000, 3.0, 1e-3 * extent, 11 + ci as u64);
                 println!("{name} class {ci} {:?} K={}: {ok}/1000 converged, worst final distance {worst:.2e}, max steps {steps}", fit.kind, fit.components.len());
                 assert_eq!(ok, 1000, "{name} class {ci}");

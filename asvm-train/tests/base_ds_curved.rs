@@ -3,9 +3,7 @@
 
 mod base_ds_common;
 
-use asvm_train::base_ds::{
-    fit_linear, fit_lpv, velocity_error_percent, BaseDsFit, BaseDsOptions, KChoice, PEstimate,
-};
+use asvm_train::base_ds::{fit_linear, fit_lpv, velocity_error_percent, BaseDsFit, BaseDsOptions, KChoice, PEstimate};
 use base_ds_common::{bbox, convergence, stack, Demo};
 
 fn split(demos: &[Demo]) -> (Vec<&Demo>, Vec<&Demo>) {
@@ -27,16 +25,9 @@ fn describe(name: &str, fit: &BaseDsFit) {
         a.iterations,
         a.solve_time * 1e3,
         a.wall_time * 1e3,
-        l.map(|l| format!(
-            "{:?} {} it {:.2} ms",
-            l.status,
-            l.iterations,
-            l.solve_time * 1e3
-        ))
-        .unwrap_or_else(|| "-".into()),
-        nalgebra::SymmetricEigen::new(fit.p.clone())
-            .eigenvalues
-            .as_slice(),
+        l.map(|l| format!("{:?} {} it {:.2} ms", l.status, l.iterations, l.solve_time * 1e3))
+            .unwrap_or_else(|| "-".into()),
+        nalgebra::SymmetricEigen::new(fit.p.clone()).eigenvalues.as_slice(),
     );
 }
 
@@ -44,40 +35,18 @@ fn run(name: &str, demos: &[Demo], attractor: &[f64]) -> (BaseDsFit, f64) {
     let (train, test) = split(demos);
     let (x, v) = stack(&train);
     let (xt, vt) = stack(&test);
-    println!(
-        "{name}: {} training samples, {} held-out",
-        x.len(),
-        xt.len()
-    );
+    println!("{name}: {} training samples, {} held-out", x.len(), xt.len());
     let t0 = std::time::Instant::now();
     let lin = fit_linear(&x, &v, attractor, &BaseDsOptions::default()).unwrap();
     let t_lin = t0.elapsed().as_secs_f64();
     let t0 = std::time::Instant::now();
-    let lpv = fit_lpv(
-        &x,
-        &v,
-        attractor,
-        &BaseDsOptions {
-            k: KChoice::Bic { max: 8 },
-            ..BaseDsOptions::default()
-        },
-    )
-    .unwrap();
+    let lpv =
+        fit_lpv(&x, &v, attractor, &BaseDsOptions { k: KChoice::Bic { max: 8 }, ..BaseDsOptions::default() }).unwrap();
     let t_lpv = t0.elapsed().as_secs_f64();
     describe(&format!("{name} linear"), &lin);
     describe(&format!("{name} LPV"), &lpv);
-    println!(
-        "{name}: BIC {:?}",
-        lpv.info
-            .bic
-            .iter()
-            .map(|b| (b.0, b.1.round()))
-            .collect::<Vec<_>>()
-    );
-    println!(
-        "{name}: fit times linear {:.3} s, LPV (incl. EM/BIC) {:.3} s",
-        t_lin, t_lpv
-    );
+    println!("{name}: BIC {:?}", lpv.info.bic.iter().map(|b| (b.0, b.1.round())).collect::<Vec<_>>());
+    println!("{name}: fit times linear {:.3} s, LPV (incl. EM/BIC) {:.3} s", t_lin, t_lpv);
 
     let e_lin = velocity_error_percent(&lin, &xt, &vt, attractor);
     let e_lpv = velocity_error_percent(&lpv, &xt, &vt, attractor);
@@ -87,14 +56,8 @@ fn run(name: &str, demos: &[Demo], attractor: &[f64]) -> (BaseDsFit, f64) {
         "{name}: e_m held-out: linear {e_lin:.2} %, LPV {e_lpv:.2} %   (training: linear \
          {e_lin_tr:.2} %, LPV {e_lpv_tr:.2} %)"
     );
-    assert!(
-        lpv.components.len() > 1,
-        "BIC should pick K > 1 on curved data"
-    );
-    assert!(
-        e_lpv < e_lin,
-        "LPV ({e_lpv:.2} %) not better than linear ({e_lin:.2} %)"
-    );
+    assert!(lpv.components.len() > 1, "BIC should pick K > 1 on curved data");
+    assert!(e_lpv < e_lin, "LPV ({e_lpv:.2} %) not better than linear ({e_lin:.2} %)");
 
     // exact zero at the attractor
     let zero = vec![0.0; attractor.len()];
@@ -114,10 +77,7 @@ fn run(name: &str, demos: &[Demo], attractor: &[f64]) -> (BaseDsFit, f64) {
              max RK4 steps {steps}, {:.2} s",
             t0.elapsed().as_secs_f64()
         );
-        assert_eq!(
-            ok, 1000,
-            "{which}: only {ok}/1000 starts converged (worst {worst:e})"
-        );
+        assert_eq!(ok, 1000, "{which}: only {ok}/1000 starts converged (worst {worst:e})");
     }
     (lpv, e_lpv)
 }
@@ -128,11 +88,7 @@ fn curved_2d_converges_and_lpv_beats_linear() {
     let (lpv, e_lpv) = run("2-D", &demos, &att);
     // these demos move away from x* in Euclidean distance for a while: the Lyapunov-fitting
     // step must find P ≠ I and fit better than P = I with the same GMM size
-    assert!(
-        (&lpv.p - nalgebra::DMatrix::identity(2, 2)).amax() > 0.1,
-        "P = {}",
-        lpv.p
-    );
+    assert!((&lpv.p - nalgebra::DMatrix::identity(2, 2)).amax() > 0.1, "P = {}", lpv.p);
     let (train, test) = split(&demos);
     let (x, v) = stack(&train);
     let (xt, vt) = stack(&test);

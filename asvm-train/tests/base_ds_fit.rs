@@ -3,19 +3,14 @@
 mod base_ds_common;
 
 use asvm_train::base_ds::{
-    fit_linear, fit_lpv, BaseDsError, BaseDsFit, BaseDsKind, BaseDsOptions, Component, FitInfo,
-    KChoice, Margin, PEstimate,
+    fit_linear, fit_lpv, BaseDsError, BaseDsFit, BaseDsKind, BaseDsOptions, Component, FitInfo, KChoice, Margin,
+    PEstimate,
 };
 use base_ds_common::Rng;
 use clarabel::solver::SolverStatus;
 use nalgebra::{DMatrix, DVector};
 
-fn linear_data(
-    a: &DMatrix<f64>,
-    attractor: &[f64],
-    n: usize,
-    seed: u64,
-) -> (Vec<Vec<f64>>, Vec<Vec<f64>>) {
+fn linear_data(a: &DMatrix<f64>, attractor: &[f64], n: usize, seed: u64) -> (Vec<Vec<f64>>, Vec<Vec<f64>>) {
     let dim = attractor.len();
     let mut rng = Rng::new(seed);
     let mut xs = Vec::new();
@@ -41,10 +36,7 @@ fn linear_known_answer_noise_free() {
     let att = [0.3, -0.7];
     let (x, v) = linear_data(&a, &att, 200, 1);
     for p_est in [PEstimate::Identity, BaseDsOptions::default().p_estimate] {
-        let opts = BaseDsOptions {
-            p_estimate: p_est.clone(),
-            ..BaseDsOptions::default()
-        };
+        let opts = BaseDsOptions { p_estimate: p_est.clone(), ..BaseDsOptions::default() };
         let fit = fit_linear(&x, &v, &att, &opts).unwrap();
         assert_eq!(fit.kind, BaseDsKind::Linear);
         assert_eq!(fit.components.len(), 1);
@@ -57,16 +49,8 @@ fn linear_known_answer_noise_free() {
             info.iterations,
             info.solve_time * 1e3
         );
-        assert!(
-            err < 1e-6,
-            "A not recovered: rel err {err:e}\n{}",
-            fit.components[0].a
-        );
-        assert!(
-            (&fit.p - DMatrix::identity(2, 2)).amax() < 1e-6,
-            "P = {}",
-            fit.p
-        );
+        assert!(err < 1e-6, "A not recovered: rel err {err:e}\n{}", fit.components[0].a);
+        assert!((&fit.p - DMatrix::identity(2, 2)).amax() < 1e-6, "P = {}", fit.p);
         assert!(fit.info.train_mse < 1e-10);
     }
 }
@@ -77,10 +61,7 @@ fn lpv_known_answer_on_linear_3d_data() {
     let a = DMatrix::from_row_slice(3, 3, &[-1.0, -1.5, 0.2, 1.5, -1.2, 0.0, -0.2, 0.0, -0.6]);
     let att = [1.0, 2.0, 3.0];
     let (x, v) = linear_data(&a, &att, 300, 2);
-    let opts = BaseDsOptions {
-        k: KChoice::Fixed(3),
-        ..BaseDsOptions::default()
-    };
+    let opts = BaseDsOptions { k: KChoice::Fixed(3), ..BaseDsOptions::default() };
     let fit = fit_lpv(&x, &v, &att, &opts).unwrap();
     assert_eq!(fit.components.len(), 3);
     let info = fit.info.a_solve.unwrap();
@@ -103,20 +84,14 @@ fn unstable_data_gives_stable_fit_on_the_margin() {
     let a_u = DMatrix::from_row_slice(2, 2, &[0.5, -1.0, 1.0, 0.2]);
     let att = [0.0, 0.0];
     let (x, v) = linear_data(&a_u, &att, 200, 3);
-    let opts = BaseDsOptions {
-        p_estimate: PEstimate::Identity,
-        delta: Margin::Absolute(0.1),
-        ..BaseDsOptions::default()
-    };
+    let opts =
+        BaseDsOptions { p_estimate: PEstimate::Identity, delta: Margin::Absolute(0.1), ..BaseDsOptions::default() };
     let fit = fit_linear(&x, &v, &att, &opts).unwrap();
     let rep = fit.check_stability().unwrap();
     println!("unstable data: {:?}, A = {}", rep, fit.components[0].a);
     assert!((fit.info.delta - 0.1).abs() < 1e-15);
     let m = rep.component_max_eig[0];
-    assert!(
-        (m + 0.1).abs() < 1e-6,
-        "λ_max(AᵀP + PA) = {m}, expected −δ = −0.1"
-    );
+    assert!((m + 0.1).abs() < 1e-6, "λ_max(AᵀP + PA) = {m}, expected −δ = −0.1");
     // the skew (rotational) part is only coupled to the clipped symmetric part through the
     // sample's (nearly isotropic) second moment, so it stays close to A_u's
     let aa = &fit.components[0].a;
@@ -127,8 +102,7 @@ fn unstable_data_gives_stable_fit_on_the_margin() {
     let w = (&a_u - a_u.transpose()) * 0.5;
     let eig = nalgebra::SymmetricEigen::new(s);
     let clipped = eig.eigenvalues.map(|l| l.min(-0.05));
-    let cand =
-        &eig.eigenvectors * DMatrix::from_diagonal(&clipped) * eig.eigenvectors.transpose() + w;
+    let cand = &eig.eigenvectors * DMatrix::from_diagonal(&clipped) * eig.eigenvectors.transpose() + w;
     let mse = |a: &DMatrix<f64>| {
         x.iter()
             .zip(&v)
@@ -140,14 +114,8 @@ fn unstable_data_gives_stable_fit_on_the_margin() {
             / x.len() as f64
     };
     let (m_fit, m_cand) = (mse(aa), mse(&cand));
-    println!(
-        "mse fit {m_fit:.6e}, clipped candidate {m_cand:.6e}, reported {:.6e}",
-        fit.info.train_mse
-    );
-    assert!(
-        m_fit <= m_cand * (1.0 + 1e-9),
-        "fit {m_fit} worse than candidate {m_cand}"
-    );
+    println!("mse fit {m_fit:.6e}, clipped candidate {m_cand:.6e}, reported {:.6e}", fit.info.train_mse);
+    assert!(m_fit <= m_cand * (1.0 + 1e-9), "fit {m_fit} worse than candidate {m_cand}");
     assert!((fit.info.train_mse - m_fit).abs() < 1e-12 * m_fit.max(1.0));
 }
 
@@ -155,11 +123,7 @@ fn hand_fit(p: DMatrix<f64>, a: Vec<DMatrix<f64>>) -> BaseDsFit {
     let n = p.nrows();
     let k = a.len();
     BaseDsFit {
-        kind: if k == 1 {
-            BaseDsKind::Linear
-        } else {
-            BaseDsKind::Lpv
-        },
+        kind: if k == 1 { BaseDsKind::Linear } else { BaseDsKind::Lpv },
         components: a
             .into_iter()
             .enumerate()
@@ -180,26 +144,14 @@ fn hand_fit(p: DMatrix<f64>, a: Vec<DMatrix<f64>>) -> BaseDsFit {
 fn stability_check_rejects_unstable_models() {
     let i2 = DMatrix::<f64>::identity(2, 2);
     // a stable pair passes
-    let good = hand_fit(
-        i2.clone(),
-        vec![
-            DMatrix::from_row_slice(2, 2, &[-1.0, 3.0, -3.0, -1.0]),
-            -i2.clone() * 0.5,
-        ],
-    );
+    let good = hand_fit(i2.clone(), vec![DMatrix::from_row_slice(2, 2, &[-1.0, 3.0, -3.0, -1.0]), -i2.clone() * 0.5]);
     let rep = good.check_stability().unwrap();
     assert!((rep.component_max_eig[0] + 2.0).abs() < 1e-12);
     assert!((rep.component_max_eig[1] + 1.0).abs() < 1e-12);
     assert!((rep.decay_rate - 1.0).abs() < 1e-12);
 
     // second component has a positive eigenvalue
-    let bad = hand_fit(
-        i2.clone(),
-        vec![
-            -i2.clone(),
-            DMatrix::from_row_slice(2, 2, &[0.1, 0.0, 0.0, -1.0]),
-        ],
-    );
+    let bad = hand_fit(i2.clone(), vec![-i2.clone(), DMatrix::from_row_slice(2, 2, &[0.1, 0.0, 0.0, -1.0])]);
     match bad.check_stability() {
         Err(BaseDsError::ComponentUnstable { component, max_eig }) => {
             assert_eq!(component, 1);
@@ -209,35 +161,17 @@ fn stability_check_rejects_unstable_models() {
     }
 
     // Hurwitz (eigenvalues −1, −1) but AᵀP + PA is indefinite for P = I
-    let shear = hand_fit(
-        i2.clone(),
-        vec![DMatrix::from_row_slice(2, 2, &[-1.0, 10.0, 0.0, -1.0])],
-    );
+    let shear = hand_fit(i2.clone(), vec![DMatrix::from_row_slice(2, 2, &[-1.0, 10.0, 0.0, -1.0])]);
     let err = shear.check_stability().unwrap_err();
-    assert!(
-        matches!(err, BaseDsError::ComponentUnstable { component: 0, .. }),
-        "{err}"
-    );
+    assert!(matches!(err, BaseDsError::ComponentUnstable { component: 0, .. }), "{err}");
     println!("{err}");
 
     // P indefinite
-    let p_bad = hand_fit(
-        DMatrix::from_row_slice(2, 2, &[1.0, 0.0, 0.0, -0.1]),
-        vec![-i2.clone()],
-    );
-    assert!(matches!(
-        p_bad.check_stability(),
-        Err(BaseDsError::PNotPositiveDefinite { .. })
-    ));
+    let p_bad = hand_fit(DMatrix::from_row_slice(2, 2, &[1.0, 0.0, 0.0, -0.1]), vec![-i2.clone()]);
+    assert!(matches!(p_bad.check_stability(), Err(BaseDsError::PNotPositiveDefinite { .. })));
     // P not symmetric
-    let p_asym = hand_fit(
-        DMatrix::from_row_slice(2, 2, &[1.0, 0.5, 0.0, 1.0]),
-        vec![-i2],
-    );
-    assert!(matches!(
-        p_asym.check_stability(),
-        Err(BaseDsError::PNotSymmetric(_))
-    ));
+    let p_asym = hand_fit(DMatrix::from_row_slice(2, 2, &[1.0, 0.5, 0.0, 1.0]), vec![-i2]);
+    assert!(matches!(p_asym.check_stability(), Err(BaseDsError::PNotSymmetric(_))));
 }
 
 #[test]
@@ -246,16 +180,7 @@ fn zero_velocity_at_attractor_exactly() {
     let att = [0.123_456_789, -9.87];
     let (x, v) = linear_data(&a, &att, 100, 4);
     let lin = fit_linear(&x, &v, &att, &BaseDsOptions::default()).unwrap();
-    let lpv = fit_lpv(
-        &x,
-        &v,
-        &att,
-        &BaseDsOptions {
-            k: KChoice::Fixed(3),
-            ..BaseDsOptions::default()
-        },
-    )
-    .unwrap();
+    let lpv = fit_lpv(&x, &v, &att, &BaseDsOptions { k: KChoice::Fixed(3), ..BaseDsOptions::default() }).unwrap();
     for fit in [&lin, &lpv] {
         assert_eq!(fit.velocity(&att, &att), vec![0.0, 0.0]);
         // the model only sees x − x*, so a moved attractor is a zero too
@@ -277,8 +202,7 @@ fn direct_posteriors(fit: &BaseDsFit, x: &[f64]) -> Vec<f64> {
             let inv = c.cov.clone().try_inverse().unwrap();
             let d = &xv - &c.mean;
             let m2 = (d.transpose() * inv * &d)[(0, 0)];
-            c.prior * (-0.5 * m2).exp()
-                / ((2.0 * std::f64::consts::PI).powi(n as i32) * c.cov.determinant()).sqrt()
+            c.prior * (-0.5 * m2).exp() / ((2.0 * std::f64::consts::PI).powi(n as i32) * c.cov.determinant()).sqrt()
         })
         .collect();
     let s: f64 = dens.iter().sum();
@@ -290,16 +214,7 @@ fn posteriors_match_direct_densities() {
     let (demos, att) = base_ds_common::curved_2d();
     let refs: Vec<_> = demos.iter().collect();
     let (x, v) = base_ds_common::stack(&refs);
-    let fit = fit_lpv(
-        &x,
-        &v,
-        &att,
-        &BaseDsOptions {
-            k: KChoice::Fixed(4),
-            ..BaseDsOptions::default()
-        },
-    )
-    .unwrap();
+    let fit = fit_lpv(&x, &v, &att, &BaseDsOptions { k: KChoice::Fixed(4), ..BaseDsOptions::default() }).unwrap();
     assert_eq!(fit.components.len(), 4);
     let mut max_err: f64 = 0.0;
     for p in x.iter().step_by(7) {
@@ -338,10 +253,7 @@ fn bic_picks_one_for_a_blob_and_more_for_separated_blobs() {
     let att = [0.0, 0.0];
     // velocities do not matter for the GMM; a stable linear field keeps the SDP happy
     let vel = |x: &[Vec<f64>]| -> Vec<Vec<f64>> { x.iter().map(|p| vec![-p[0], -p[1]]).collect() };
-    let opts = BaseDsOptions {
-        k: KChoice::Bic { max: 6 },
-        ..BaseDsOptions::default()
-    };
+    let opts = BaseDsOptions { k: KChoice::Bic { max: 6 }, ..BaseDsOptions::default() };
     let one = blobs(&[[1.0, 1.0]], 400, 0.3, 5);
     let fit1 = fit_lpv(&one, &vel(&one), &att, &opts).unwrap();
     println!("single blob BIC: {:?}", fit1.info.bic);
@@ -360,20 +272,8 @@ fn errors_are_reported() {
     let x = vec![vec![1.0, 0.0], vec![1.0, 0.0], vec![0.0, 1.0]];
     let v = vec![vec![-1.0, 0.0], vec![-1.0, 0.0], vec![0.0, -1.0]];
     // K above the number of distinct points
-    let e = fit_lpv(
-        &x,
-        &v,
-        &att,
-        &BaseDsOptions {
-            k: KChoice::Fixed(3),
-            ..BaseDsOptions::default()
-        },
-    )
-    .unwrap_err();
-    assert!(
-        matches!(e, BaseDsError::TooManyComponents { k: 3, distinct: 2 }),
-        "{e}"
-    );
+    let e = fit_lpv(&x, &v, &att, &BaseDsOptions { k: KChoice::Fixed(3), ..BaseDsOptions::default() }).unwrap_err();
+    assert!(matches!(e, BaseDsError::TooManyComponents { k: 3, distinct: 2 }), "{e}");
     // BIC caps K_max at the distinct count instead
     let f = fit_lpv(&x, &v, &att, &BaseDsOptions::default()).unwrap();
     assert!(f.components.len() <= 2);
@@ -388,30 +288,10 @@ fn errors_are_reported() {
     ));
     let mut vn = v.clone();
     vn[1][0] = f64::NAN;
-    assert!(matches!(
-        fit_linear(&x, &vn, &att, &BaseDsOptions::default()),
-        Err(BaseDsError::NonFinite(_))
-    ));
+    assert!(matches!(fit_linear(&x, &vn, &att, &BaseDsOptions::default()), Err(BaseDsError::NonFinite(_))));
     // a clarabel status other than Solved is an error naming it (here: out of time)
-    let e = fit_linear(
-        &x,
-        &v,
-        &att,
-        &BaseDsOptions {
-            solver_time_limit: 1e-12,
-            ..BaseDsOptions::default()
-        },
-    )
-    .unwrap_err();
+    let e =
+        fit_linear(&x, &v, &att, &BaseDsOptions { solver_time_limit: 1e-12, ..BaseDsOptions::default() }).unwrap_err();
     println!("{e}");
-    assert!(
-        matches!(
-            e,
-            BaseDsError::Solver {
-                status: SolverStatus::MaxTime,
-                ..
-            }
-        ),
-        "{e}"
-    );
+    assert!(matches!(e, BaseDsError::Solver { status: SolverStatus::MaxTime, .. }), "{e}");
 }

@@ -103,7 +103,8 @@ fn one_class_only() {
 #[test]
 fn class_with_one_point() {
     let c = Case::new();
-    let text: String = GOOD.lines().filter(|l| !l.starts_with("b,1,-1") && !l.starts_with("b,1,-0.5")).collect::<Vec<_>>().join("\n");
+    let text: String =
+        GOOD.lines().filter(|l| !l.starts_with("b,1,-1") && !l.starts_with("b,1,-0.5")).collect::<Vec<_>>().join("\n");
     let f = c.file("d.csv", &text);
     let e = c.fit_fails(&f, &[]);
     assert!(e.contains("class 'b' has 1 point; needs at least 2"), "{e}");

@@ -65,10 +65,12 @@ fn q_is_positive_semidefinite() {
     let ax: Vec<f64> = (0..2 * na).map(|_| r()).collect();
     let ay: Vec<f64> = (0..na).map(|i| if i % 3 == 0 { 1.0 } else { -1.0 }).collect();
     let bx: Vec<f64> = (0..2 * nb).map(|_| r()).collect();
-    let bv: Vec<f64> = (0..nb).flat_map(|_| {
-        let a = r() * 3.14;
-        [a.cos(), a.sin()]
-    }).collect();
+    let bv: Vec<f64> = (0..nb)
+        .flat_map(|_| {
+            let a = r() * 3.14;
+            [a.cos(), a.sin()]
+        })
+        .collect();
     let p = problem(ax, ay, bx, bv, vec![0.1, -0.1], 3.0);
     let e = Entries::new(&p);
     let n = na + nb + 2;

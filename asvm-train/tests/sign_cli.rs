@@ -82,13 +82,19 @@ fn keygen_and_sign_commands() {
     let image = std::fs::read(&signed).unwrap();
     let pk = read_public(&public_path(&key)).unwrap();
     assert_eq!(verify_signed(&image, &pk), Ok(model_file().len()));
-    assert_eq!(verify_image::<StandardProfile>(&image, &TrustedKey::from_bytes(public.try_into().unwrap())), Ok(model_file().len()));
+    assert_eq!(
+        verify_image::<StandardProfile>(&image, &TrustedKey::from_bytes(public.try_into().unwrap())),
+        Ok(model_file().len())
+    );
 
     // Errors: one line, exit 2, nothing written.
     let none = dir.path().join("none");
     let cases: [(&[&str], &str); 4] = [
         (&["sign", none.to_str().unwrap(), "--key", k, "-o", none.to_str().unwrap()], "none"),
-        (&["sign", model.to_str().unwrap(), "--key", model.to_str().unwrap(), "-o", none.to_str().unwrap()], "secret key"),
+        (
+            &["sign", model.to_str().unwrap(), "--key", model.to_str().unwrap(), "-o", none.to_str().unwrap()],
+            "secret key",
+        ),
         (&["sign", signed.to_str().unwrap(), "--key", k, "-o", none.to_str().unwrap()], "already signed"),
         (&["sign", key.to_str().unwrap(), "--key", k, "-o", none.to_str().unwrap()], "m"),
     ];

@@ -59,7 +59,8 @@ fn working_set_matches_the_full_solve() {
     assert!(data.len() >= 1500);
     let set = TrainingSet::build(&data, &[], Path::new("curved-2d")).unwrap();
     let p = set.class_problem(1, 0.3, 10.0);
-    let full = fit_class(&p, "b", &ClassFitOptions { solver: SolverKind::Full, ..Default::default() }, &|_| {}).unwrap();
+    let full =
+        fit_class(&p, "b", &ClassFitOptions { solver: SolverKind::Full, ..Default::default() }, &|_| {}).unwrap();
     let ws = fit_class(
         &p,
         "b",

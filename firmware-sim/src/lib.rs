@@ -4,7 +4,7 @@
 #![deny(missing_docs)]
 
 pub mod can;
-pub mod flash;
 pub mod controller;
+pub mod flash;
 pub mod plant;
 pub mod robot;

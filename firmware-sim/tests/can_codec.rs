@@ -12,8 +12,8 @@ use firmware_sim::can::msg::emcy::EmcyRepr;
 use firmware_sim::can::msg::estop::{EStopAction, EStopRepr};
 use firmware_sim::can::msg::feedback::{FeedbackFrame, FeedbackRepr};
 use firmware_sim::can::msg::flash::{
-    FlashAction, FlashBeginRepr, FlashDataRepr, FlashEndRepr, FlashPhase, FlashReason,
-    FlashStatusRepr, Slot, MAX_IMAGE_SIZE,
+    FlashAction, FlashBeginRepr, FlashDataRepr, FlashEndRepr, FlashPhase, FlashReason, FlashStatusRepr, Slot,
+    MAX_IMAGE_SIZE,
 };
 use firmware_sim::can::msg::heartbeat::HeartbeatRepr;
 use firmware_sim::can::msg::nmt::NmtRepr;
@@ -25,24 +25,18 @@ use firmware_sim::can::{decode, encode, ids, CanFrame, DecodeError, Joint, Messa
 // ------------------------------------------------------------------------------------------
 // A valid frame of each kind to mutate (bytes from the golden cases).
 
-const FEEDBACK_A3: [u8; 12] = [
-    0x87, 0xD6, 0x12, 0x00, 0x3C, 0xF6, 0x69, 0x02, 0x37, 0x06, 0x34, 0x00,
-];
+const FEEDBACK_A3: [u8; 12] = [0x87, 0xD6, 0x12, 0x00, 0x3C, 0xF6, 0x69, 0x02, 0x37, 0x06, 0x34, 0x00];
 const ARM_CMD: [u8; 20] = [
-    0x34, 0x12, 0x98, 0x3A, 0x68, 0xC5, 0x01, 0x00, 0xFF, 0xFF, 0xFF, 0x7F, 0x01, 0x80, 0x00, 0x00,
-    0xFF, 0x67, 0x02, 0x0F,
+    0x34, 0x12, 0x98, 0x3A, 0x68, 0xC5, 0x01, 0x00, 0xFF, 0xFF, 0xFF, 0x7F, 0x01, 0x80, 0x00, 0x00, 0xFF, 0x67, 0x02,
+    0x0F,
 ];
-const BASE_CMD: [u8; 12] = [
-    0xFF, 0xFF, 0xC4, 0x09, 0x78, 0xEC, 0x88, 0x13, 0xFF, 0x0F, 0x00, 0x00,
-];
+const BASE_CMD: [u8; 12] = [0xFF, 0xFF, 0xC4, 0x09, 0x78, 0xEC, 0x88, 0x13, 0xFF, 0x0F, 0x00, 0x00];
 const POSE: [u8; 24] = [
-    0x02, 0x01, 0x01, 0x00, 0x60, 0xE3, 0x16, 0x00, 0x70, 0x2F, 0xFC, 0xFF, 0x00, 0x35, 0x0C, 0x00,
-    0x82, 0x5A, 0x00, 0x00, 0x00, 0x00, 0x82, 0x5A,
+    0x02, 0x01, 0x01, 0x00, 0x60, 0xE3, 0x16, 0x00, 0x70, 0x2F, 0xFC, 0xFF, 0x00, 0x35, 0x0C, 0x00, 0x82, 0x5A, 0x00,
+    0x00, 0x00, 0x00, 0x82, 0x5A,
 ];
 const EMCY: [u8; 8] = [0x50, 0x82, 0x11, 0x03, 0x34, 0x12, 0x00, 0x00];
-const BEGIN: [u8; 12] = [
-    0x10, 0x27, 0x00, 0x00, 0xEF, 0xBE, 0xAD, 0xDE, 0x00, 0x00, 0x01, 0x00,
-];
+const BEGIN: [u8; 12] = [0x10, 0x27, 0x00, 0x00, 0xEF, 0xBE, 0xAD, 0xDE, 0x00, 0x00, 0x01, 0x00];
 const END: [u8; 8] = [0xA4, 0x00, 0xEF, 0xBE, 0xAD, 0xDE, 0x01, 0x00];
 const STATUS: [u8; 5] = [0x02, 0x00, 0xA4, 0x00, 0x01];
 
@@ -63,77 +57,32 @@ fn out_of_range(id: u16, data: &[u8]) -> &'static str {
 }
 
 fn reserved(id: u16, data: &[u8]) {
-    assert_eq!(
-        decode(id, data),
-        Err(DecodeError::Reserved { id }),
-        "0x{id:03X} {data:02X?}"
-    );
+    assert_eq!(decode(id, data), Err(DecodeError::Reserved { id }), "0x{id:03X} {data:02X?}");
 }
 
 #[test]
 fn unknown_identifiers_are_refused() {
     for id in [
-        0x002, 0x012, 0x080, 0x082, 0x098, 0x180, 0x198, 0x1A4, 0x201, 0x700, 0x731, 0x7BF, 0x7C4,
-        0x7FF, 0x800, 0xFFFF,
+        0x002, 0x012, 0x080, 0x082, 0x098, 0x180, 0x198, 0x1A4, 0x201, 0x700, 0x731, 0x7BF, 0x7C4, 0x7FF, 0x800, 0xFFFF,
     ] {
-        assert_eq!(
-            decode(id, &[0; 8]),
-            Err(DecodeError::UnknownId { id }),
-            "0x{id:03X}"
-        );
+        assert_eq!(decode(id, &[0; 8]), Err(DecodeError::UnknownId { id }), "0x{id:03X}");
     }
 }
 
 #[test]
 fn message_parsers_refuse_other_identifiers() {
-    assert_eq!(
-        FeedbackRepr::decode(0x010, &FEEDBACK_A3),
-        Err(DecodeError::WrongId { id: 0x010 })
-    );
-    assert_eq!(
-        CommandRepr::<7>::decode(0x011, &ARM_CMD),
-        Err(DecodeError::WrongId { id: 0x011 })
-    );
-    assert_eq!(
-        CommandRepr::<3>::decode(0x010, &BASE_CMD),
-        Err(DecodeError::WrongId { id: 0x010 })
-    );
-    assert_eq!(
-        EmcyRepr::decode(0x197, &EMCY),
-        Err(DecodeError::WrongId { id: 0x197 })
-    );
-    assert_eq!(
-        HeartbeatRepr::decode(0x097, &[5, 0, 0]),
-        Err(DecodeError::WrongId { id: 0x097 })
-    );
-    assert_eq!(
-        EStopRepr::decode(0x001, &[1, 1]),
-        Err(DecodeError::WrongId { id: 0x001 })
-    );
-    assert_eq!(
-        NmtRepr::decode(0x000, &[1, 0]),
-        Err(DecodeError::WrongId { id: 0x000 })
-    );
-    assert_eq!(
-        ObjectPoseRepr::decode(0x201, &POSE),
-        Err(DecodeError::WrongId { id: 0x201 })
-    );
-    assert_eq!(
-        FlashBeginRepr::decode(0x7C2, &BEGIN),
-        Err(DecodeError::WrongId { id: 0x7C2 })
-    );
-    assert_eq!(
-        FlashEndRepr::decode(0x7C1, &END),
-        Err(DecodeError::WrongId { id: 0x7C1 })
-    );
-    assert_eq!(
-        FlashStatusRepr::decode(0x7C3, &STATUS),
-        Err(DecodeError::WrongId { id: 0x7C3 })
-    );
-    assert_eq!(
-        FlashDataRepr::decode(0x7C0, &[0; 64]),
-        Err(DecodeError::WrongId { id: 0x7C0 })
-    );
+    assert_eq!(FeedbackRepr::decode(0x010, &FEEDBACK_A3), Err(DecodeError::WrongId { id: 0x010 }));
+    assert_eq!(CommandRepr::<7>::decode(0x011, &ARM_CMD), Err(DecodeError::WrongId { id: 0x011 }));
+    assert_eq!(CommandRepr::<3>::decode(0x010, &BASE_CMD), Err(DecodeError::WrongId { id: 0x010 }));
+    assert_eq!(EmcyRepr::decode(0x197, &EMCY), Err(DecodeError::WrongId { id: 0x197 }));
+    assert_eq!(HeartbeatRepr::decode(0x097, &[5, 0, 0]), Err(DecodeError::WrongId { id: 0x097 }));
+    assert_eq!(EStopRepr::decode(0x001, &[1, 1]), Err(DecodeError::WrongId { id: 0x001 }));
+    assert_eq!(NmtRepr::decode(0x000, &[1, 0]), Err(DecodeError::WrongId { id: 0x000 }));
+    assert_eq!(ObjectPoseRepr::decode(0x201, &POSE), Err(DecodeError::WrongId { id: 0x201 }));
+    assert_eq!(FlashBeginRepr::decode(0x7C2, &BEGIN), Err(DecodeError::WrongId { id: 0x7C2 }));
+    assert_eq!(FlashEndRepr::decode(0x7C1, &END), Err(DecodeError::WrongId { id: 0x7C1 }));
+    assert_eq!(FlashStatusRepr::decode(0x7C3, &STATUS), Err(DecodeError::WrongId { id: 0x7C3 }));
+    assert_eq!(FlashDataRepr::decode(0x7C0, &[0; 64]), Err(DecodeError::WrongId { id: 0x7C0 }));
 }
 
 #[test]
@@ -159,11 +108,7 @@ fn wrong_lengths_are_refused() {
             }
             assert_eq!(
                 decode(id, &vec![0; actual]),
-                Err(DecodeError::Length {
-                    id,
-                    expected: len,
-                    actual
-                }),
+                Err(DecodeError::Length { id, expected: len, actual }),
                 "0x{id:03X} with {actual} bytes"
             );
         }
@@ -192,31 +137,13 @@ fn out_of_range_values_are_refused_with_the_signal_name() {
         "Yaw_Velocity"
     );
     // feedback
-    assert_eq!(
-        out_of_range(
-            0x193,
-            &with(&with(&with(&with(&FEEDBACK_A3, 0, 0), 1, 0), 2, 0), 3, 0x80)
-        ),
-        "Position"
-    );
-    assert_eq!(
-        out_of_range(0x193, &with(&with(&FEEDBACK_A3, 4, 0), 5, 0x80)),
-        "Velocity"
-    );
-    assert_eq!(
-        out_of_range(0x193, &with(&with(&FEEDBACK_A3, 6, 0), 7, 0x80)),
-        "Effort"
-    );
-    assert_eq!(
-        out_of_range(0x193, &with(&with(&FEEDBACK_A3, 8, 0x01), 9, 0x00)),
-        "Statusword"
-    );
+    assert_eq!(out_of_range(0x193, &with(&with(&with(&with(&FEEDBACK_A3, 0, 0), 1, 0), 2, 0), 3, 0x80)), "Position");
+    assert_eq!(out_of_range(0x193, &with(&with(&FEEDBACK_A3, 4, 0), 5, 0x80)), "Velocity");
+    assert_eq!(out_of_range(0x193, &with(&with(&FEEDBACK_A3, 6, 0), 7, 0x80)), "Effort");
+    assert_eq!(out_of_range(0x193, &with(&with(&FEEDBACK_A3, 8, 0x01), 9, 0x00)), "Statusword");
     assert_eq!(out_of_range(0x193, &with(&FEEDBACK_A3, 11, 22)), "Fault");
     // EMCY, heartbeat
-    assert_eq!(
-        out_of_range(0x097, &with(&with(&EMCY, 0, 0x34), 1, 0x12)),
-        "ErrorCode"
-    );
+    assert_eq!(out_of_range(0x097, &with(&with(&EMCY, 0, 0x34), 1, 0x12)), "ErrorCode");
     assert_eq!(out_of_range(0x097, &with(&EMCY, 2, 0x40)), "ErrorRegister");
     assert_eq!(out_of_range(0x701, &[0x03, 0, 0]), "State");
     assert_eq!(out_of_range(0x701, &[0x05, 0, 0x41]), "ErrorRegister");
@@ -227,28 +154,13 @@ fn out_of_range_values_are_refused_with_the_signal_name() {
     assert_eq!(out_of_range(0x001, &[0x03, 0]), "Command");
     assert_eq!(out_of_range(0x001, &[0x01, 0x18]), "Target");
     // object pose: quaternion far from unit length while valid; reserved raw value
-    assert_eq!(
-        out_of_range(0x200, &with(&with(&POSE, 16, 0), 17, 0x10)),
-        "Qw,Qx,Qy,Qz"
-    );
-    assert_eq!(
-        out_of_range(0x200, &with(&with(&POSE, 18, 0x00), 19, 0x80)),
-        "Qx"
-    );
-    assert_eq!(
-        out_of_range(
-            0x200,
-            &with(&with(&with(&with(&POSE, 4, 0), 5, 0), 6, 0), 7, 0x80)
-        ),
-        "X"
-    );
+    assert_eq!(out_of_range(0x200, &with(&with(&POSE, 16, 0), 17, 0x10)), "Qw,Qx,Qy,Qz");
+    assert_eq!(out_of_range(0x200, &with(&with(&POSE, 18, 0x00), 19, 0x80)), "Qx");
+    assert_eq!(out_of_range(0x200, &with(&with(&with(&with(&POSE, 4, 0), 5, 0), 6, 0), 7, 0x80)), "X");
     // a lost pose may carry any quaternion
     assert!(decode(0x200, &with(&with(&with(&POSE, 2, 0), 16, 0), 17, 0x10)).is_ok());
     // flash
-    assert_eq!(
-        out_of_range(0x7C1, &with(&with(&BEGIN, 0, 0), 1, 0)),
-        "ImageSize"
-    );
+    assert_eq!(out_of_range(0x7C1, &with(&with(&BEGIN, 0, 0), 1, 0)), "ImageSize");
     let too_big = (MAX_IMAGE_SIZE + 1).to_le_bytes();
     assert_eq!(
         out_of_range(0x7C1, &{
@@ -321,10 +233,8 @@ fn cmd_velocity() -> impl Strategy<Value = CmdVelocity> {
     (-32767i16..=32767).prop_map(|r| CmdVelocity::from_raw(r).unwrap())
 }
 fn axis() -> impl Strategy<Value = AxisCommand> {
-    (cmd_velocity(), 0u8..16).prop_map(|(velocity, c)| AxisCommand {
-        velocity,
-        control: ControlWord::from_bits(c).unwrap(),
-    })
+    (cmd_velocity(), 0u8..16)
+        .prop_map(|(velocity, c)| AxisCommand { velocity, control: ControlWord::from_bits(c).unwrap() })
 }
 fn state() -> impl Strategy<Value = DriveState> {
     prop::sample::select(vec![
@@ -353,10 +263,7 @@ fn slot() -> impl Strategy<Value = Option<Slot>> {
 
 fn message() -> impl Strategy<Value = Message> {
     prop_oneof![
-        (
-            prop::sample::select(vec![EStopAction::Engage, EStopAction::Release]),
-            1u8..=0x7F
-        )
+        (prop::sample::select(vec![EStopAction::Engage, EStopAction::Release]), 1u8..=0x7F)
             .prop_map(|(a, s)| EStopRepr::new(a, s).unwrap().into()),
         (
             prop::sample::select(vec![
@@ -371,26 +278,11 @@ fn message() -> impl Strategy<Value = Message> {
             prop::option::of(node())
         )
             .prop_map(|(command, target)| NmtRepr { command, target }.into()),
-        (any::<u16>(), prop::array::uniform7(axis())).prop_map(|(seq, axes)| CommandRepr::<7> {
-            seq,
-            axes
-        }
-        .into()),
-        (any::<u16>(), prop::array::uniform3(axis())).prop_map(|(seq, axes)| CommandRepr::<3> {
-            seq,
-            axes
-        }
-        .into()),
+        (any::<u16>(), prop::array::uniform7(axis())).prop_map(|(seq, axes)| CommandRepr::<7> { seq, axes }.into()),
+        (any::<u16>(), prop::array::uniform3(axis())).prop_map(|(seq, axes)| CommandRepr::<3> { seq, axes }.into()),
         (node(), fault(), error_register(), any::<u8>(), any::<u32>()).prop_map(
             |(node, fault, error_register, counter, detail)| {
-                EmcyRepr {
-                    node,
-                    fault,
-                    error_register,
-                    counter,
-                    detail,
-                }
-                .into()
+                EmcyRepr { node, fault, error_register, counter, detail }.into()
             }
         ),
         (
@@ -415,15 +307,8 @@ fn message() -> impl Strategy<Value = Message> {
                 }
                 .into()
             }),
-        (
-            any::<u16>(),
-            prop::array::uniform3(-2000.0f64..2000.0),
-            prop::array::uniform4(-1.0f64..1.0)
-        )
-            .prop_filter_map("nonzero quaternion", |(seq, p, q)| ObjectPoseRepr::new(
-                seq, p, q
-            )
-            .map(Into::into)),
+        (any::<u16>(), prop::array::uniform3(-2000.0f64..2000.0), prop::array::uniform4(-1.0f64..1.0))
+            .prop_filter_map("nonzero quaternion", |(seq, p, q)| ObjectPoseRepr::new(seq, p, q).map(Into::into)),
         any::<u16>().prop_map(|seq| ObjectPoseRepr::lost(seq).into()),
         (
             node(),
@@ -437,46 +322,21 @@ fn message() -> impl Strategy<Value = Message> {
             error_register()
         )
             .prop_map(|(node, state, counter, error_register)| {
-                HeartbeatRepr {
-                    node,
-                    state,
-                    counter,
-                    error_register,
-                }
-                .into()
+                HeartbeatRepr { node, state, counter, error_register }.into()
             }),
-        (
-            1u32..=MAX_IMAGE_SIZE,
-            any::<u32>(),
-            slot(),
-            any::<bool>(),
-            1u16..
+        (1u32..=MAX_IMAGE_SIZE, any::<u32>(), slot(), any::<bool>(), 1u16..).prop_map(
+            |(image_size, image_crc, slot, resume, format_version)| {
+                FlashBeginRepr { image_size, image_crc, slot, resume, format_version }.into()
+            }
+        ),
+        (any::<u16>(), prop::collection::vec(any::<u8>(), 1..=61)).prop_map(|(seq, data)| FlashDataRepr::new(
+            seq, &data
         )
-            .prop_map(|(image_size, image_crc, slot, resume, format_version)| {
-                FlashBeginRepr {
-                    image_size,
-                    image_crc,
-                    slot,
-                    resume,
-                    format_version,
-                }
-                .into()
-            }),
-        (any::<u16>(), prop::collection::vec(any::<u8>(), 1..=61))
-            .prop_map(|(seq, data)| FlashDataRepr::new(seq, &data).unwrap().into()),
-        (
-            any::<u16>(),
-            any::<u32>(),
-            prop::sample::select(FlashAction::ALL.to_vec())
-        )
-            .prop_map(|(segment_count, image_crc, action)| {
-                FlashEndRepr {
-                    segment_count,
-                    image_crc,
-                    action,
-                }
-                .into()
-            }),
+        .unwrap()
+        .into()),
+        (any::<u16>(), any::<u32>(), prop::sample::select(FlashAction::ALL.to_vec())).prop_map(
+            |(segment_count, image_crc, action)| { FlashEndRepr { segment_count, image_crc, action }.into() }
+        ),
         (
             prop::sample::select(FlashReason::ALL.to_vec()),
             prop::sample::select(FlashPhase::ALL.to_vec()),
@@ -484,13 +344,7 @@ fn message() -> impl Strategy<Value = Message> {
             slot()
         )
             .prop_map(|(reason, phase, next_seq, active_slot)| {
-                FlashStatusRepr {
-                    reason,
-                    phase,
-                    next_seq,
-                    active_slot,
-                }
-                .into()
+                FlashStatusRepr { reason, phase, next_seq, active_slot }.into()
             }),
     ]
 }

@@ -16,8 +16,7 @@ use firmware_sim::can::msg::emcy::EmcyRepr;
 use firmware_sim::can::msg::estop::{EStopAction, EStopRepr};
 use firmware_sim::can::msg::feedback::FeedbackRepr;
 use firmware_sim::can::msg::flash::{
-    FlashAction, FlashBeginRepr, FlashDataRepr, FlashEndRepr, FlashPhase, FlashReason,
-    FlashStatusRepr, Slot,
+    FlashAction, FlashBeginRepr, FlashDataRepr, FlashEndRepr, FlashPhase, FlashReason, FlashStatusRepr, Slot,
 };
 use firmware_sim::can::msg::heartbeat::HeartbeatRepr;
 use firmware_sim::can::msg::nmt::NmtRepr;
@@ -33,10 +32,7 @@ struct Case {
 }
 
 fn axis(v: f64, c: DriveCommand) -> AxisCommand {
-    AxisCommand {
-        velocity: CmdVelocity::from_si(v).unwrap(),
-        control: c.controlword(),
-    }
+    AxisCommand { velocity: CmdVelocity::from_si(v).unwrap(), control: c.controlword() }
 }
 
 fn sw(state: DriveState, flags: u16) -> StatusWord {
@@ -47,48 +43,19 @@ fn sw(state: DriveState, flags: u16) -> StatusWord {
 fn cases() -> Vec<Case> {
     use DriveCommand::*;
     let mut v = Vec::new();
-    let mut add = |name, msg: Message, id, bytes: &[u8]| {
-        v.push(Case {
-            name,
-            msg,
-            id,
-            bytes: bytes.to_vec(),
-        })
-    };
+    let mut add = |name, msg: Message, id, bytes: &[u8]| v.push(Case { name, msg, id, bytes: bytes.to_vec() });
 
-    add(
-        "estop_engage",
-        EStopRepr::new(EStopAction::Engage, ids::SAFETY_NODE)
-            .unwrap()
-            .into(),
-        0x000,
-        &[0x01, 0x7F],
-    );
+    add("estop_engage", EStopRepr::new(EStopAction::Engage, ids::SAFETY_NODE).unwrap().into(), 0x000, &[0x01, 0x7F]);
     add(
         "estop_release",
-        EStopRepr::new(EStopAction::Release, ids::CONTROLLER_NODE)
-            .unwrap()
-            .into(),
+        EStopRepr::new(EStopAction::Release, ids::CONTROLLER_NODE).unwrap().into(),
         0x000,
         &[0x02, 0x01],
     );
-    add(
-        "nmt_start_all",
-        NmtRepr {
-            command: NmtCommand::Start,
-            target: None,
-        }
-        .into(),
-        0x001,
-        &[0x01, 0x00],
-    );
+    add("nmt_start_all", NmtRepr { command: NmtCommand::Start, target: None }.into(), 0x001, &[0x01, 0x00]);
     add(
         "nmt_fault_reset_controller",
-        NmtRepr {
-            command: NmtCommand::FaultReset,
-            target: Some(Node::Controller),
-        }
-        .into(),
+        NmtRepr { command: NmtCommand::FaultReset, target: Some(Node::Controller) }.into(),
         0x001,
         &[0x90, 0x01],
     );
@@ -127,11 +94,7 @@ fn cases() -> Vec<Case> {
         "base_command",
         CommandRepr::<3> {
             seq: 0xFFFF,
-            axes: [
-                axis(0.25, EnableOperation),
-                axis(-0.5, EnableOperation),
-                axis(0.5, EnableOperation),
-            ],
+            axes: [axis(0.25, EnableOperation), axis(-0.5, EnableOperation), axis(0.5, EnableOperation)],
         }
         .into(),
         0x011,
@@ -258,9 +221,7 @@ fn cases() -> Vec<Case> {
     let h = core::f64::consts::FRAC_1_SQRT_2;
     add(
         "object_pose",
-        ObjectPoseRepr::new(0x0102, [1.5, -0.25, 0.8], [h, 0.0, 0.0, h])
-            .unwrap()
-            .into(),
+        ObjectPoseRepr::new(0x0102, [1.5, -0.25, 0.8], [h, 0.0, 0.0, h]).unwrap().into(),
         0x200,
         &[
             0x02, 0x01, // Seq
@@ -274,77 +235,39 @@ fn cases() -> Vec<Case> {
             0x82, 0x5A, // Qz 23170
         ],
     );
-    add(
-        "object_pose_lost",
-        ObjectPoseRepr::lost(7).into(),
-        0x200,
-        &{
-            let mut b = [0u8; 24];
-            b[0] = 0x07;
-            b
-        },
-    );
+    add("object_pose_lost", ObjectPoseRepr::lost(7).into(), 0x200, &{
+        let mut b = [0u8; 24];
+        b[0] = 0x07;
+        b
+    });
     add(
         "flash_begin",
-        FlashBeginRepr {
-            image_size: 10_000,
-            image_crc: 0xDEAD_BEEF,
-            slot: None,
-            resume: false,
-            format_version: 1,
-        }
-        .into(),
+        FlashBeginRepr { image_size: 10_000, image_crc: 0xDEAD_BEEF, slot: None, resume: false, format_version: 1 }
+            .into(),
         0x7C1,
-        &[
-            0x10, 0x27, 0x00, 0x00, 0xEF, 0xBE, 0xAD, 0xDE, 0x00, 0x00, 0x01, 0x00,
-        ],
+        &[0x10, 0x27, 0x00, 0x00, 0xEF, 0xBE, 0xAD, 0xDE, 0x00, 0x00, 0x01, 0x00],
     );
     add(
         "flash_begin_resume_slot_b",
-        FlashBeginRepr {
-            image_size: 61,
-            image_crc: 0x1234_5678,
-            slot: Some(Slot::B),
-            resume: true,
-            format_version: 2,
-        }
-        .into(),
+        FlashBeginRepr { image_size: 61, image_crc: 0x1234_5678, slot: Some(Slot::B), resume: true, format_version: 2 }
+            .into(),
         0x7C1,
-        &[
-            0x3D, 0x00, 0x00, 0x00, 0x78, 0x56, 0x34, 0x12, 0x02, 0x01, 0x02, 0x00,
-        ],
+        &[0x3D, 0x00, 0x00, 0x00, 0x78, 0x56, 0x34, 0x12, 0x02, 0x01, 0x02, 0x00],
     );
     let payload: Vec<u8> = (0u8..61).collect();
-    add(
-        "flash_data",
-        FlashDataRepr::new(5, &payload).unwrap().into(),
-        0x7C3,
-        &{
-            let mut b = vec![0x05, 0x00, 0x3D];
-            b.extend(0u8..=0x3C);
-            b
-        },
-    );
-    add(
-        "flash_data_last",
-        FlashDataRepr::new(0x0100, &[0xAA, 0xBB, 0xCC])
-            .unwrap()
-            .into(),
-        0x7C3,
-        &{
-            let mut b = vec![0x00, 0x01, 0x03, 0xAA, 0xBB, 0xCC];
-            b.resize(64, 0);
-            b
-        },
-    );
+    add("flash_data", FlashDataRepr::new(5, &payload).unwrap().into(), 0x7C3, &{
+        let mut b = vec![0x05, 0x00, 0x3D];
+        b.extend(0u8..=0x3C);
+        b
+    });
+    add("flash_data_last", FlashDataRepr::new(0x0100, &[0xAA, 0xBB, 0xCC]).unwrap().into(), 0x7C3, &{
+        let mut b = vec![0x00, 0x01, 0x03, 0xAA, 0xBB, 0xCC];
+        b.resize(64, 0);
+        b
+    });
     add(
         "flash_end_activate",
-        FlashEndRepr {
-            segment_count: 164,
-            image_crc: 0xDEAD_BEEF,
-            action: FlashAction::VerifyAndActivate,
-        }
-        .into(),
+        FlashEndRepr { segment_count: 164, image_crc: 0xDEAD_BEEF, action: FlashAction::VerifyAndActivate }.into(),
         0x7C2,
         &[0xA4, 0x00, 0xEF, 0xBE, 0xAD, 0xDE, 0x01, 0x00],
     );
@@ -391,15 +314,8 @@ fn json_path() -> PathBuf {
 
 #[test]
 fn every_message_kind_has_a_golden_case() {
-    let kinds: std::collections::HashSet<_> = cases()
-        .iter()
-        .map(|c| std::mem::discriminant(&c.msg))
-        .collect();
-    assert_eq!(
-        kinds.len(),
-        12,
-        "one golden case per Message variant at least"
-    );
+    let kinds: std::collections::HashSet<_> = cases().iter().map(|c| std::mem::discriminant(&c.msg)).collect();
+    assert_eq!(kinds.len(), 12, "one golden case per Message variant at least");
 }
 
 #[test]
@@ -408,11 +324,7 @@ fn encoder_produces_the_golden_bytes() {
         let f = encode(&c.msg);
         assert_eq!(f.id(), c.id, "{}: id", c.name);
         assert_eq!(hex(f.data()), hex(&c.bytes), "{}: bytes", c.name);
-        assert!(
-            f.is_fd() && f.is_brs(),
-            "{}: sent as CAN FD with BRS",
-            c.name
-        );
+        assert!(f.is_fd() && f.is_brs(), "{}: sent as CAN FD with BRS", c.name);
         assert_eq!(c.msg.len(), c.bytes.len(), "{}: len", c.name);
     }
 }
@@ -440,25 +352,13 @@ fn golden_json_matches_the_cases() {
         assert_eq!(j["message"], c.msg.name(), "{}", c.name);
         assert_eq!(j["id"].as_u64(), Some(u64::from(c.id)), "{}", c.name);
         let data_hex = j["data_hex"].as_str().unwrap();
-        assert_eq!(
-            data_hex,
-            hex(&c.bytes),
-            "{}: JSON bytes vs hand-written",
-            c.name
-        );
-        assert_eq!(
-            data_hex,
-            hex(encode(&c.msg).data()),
-            "{}: JSON bytes vs encoder",
-            c.name
-        );
+        assert_eq!(data_hex, hex(&c.bytes), "{}: JSON bytes vs hand-written", c.name);
+        assert_eq!(data_hex, hex(encode(&c.msg).data()), "{}: JSON bytes vs encoder", c.name);
         let sig = j["signals"].as_object().unwrap();
         let expected = signals(&c.msg);
         assert_eq!(sig.len(), expected.len(), "{}: signal count", c.name);
         for (name, value) in expected {
-            let got = sig[name]
-                .as_f64()
-                .unwrap_or_else(|| panic!("{}: {name}", c.name));
+            let got = sig[name].as_f64().unwrap_or_else(|| panic!("{}: {name}", c.name));
             assert!(
                 (got - value).abs() <= 1e-12 * value.abs().max(1.0),
                 "{}: {name} = {got}, decoder says {value}",
@@ -484,11 +384,7 @@ fn render_json(cases: &[Case]) -> String {
         let sig = signals(&c.msg);
         for (k, (name, value)) in sig.iter().enumerate() {
             let sep = if k + 1 < sig.len() { "," } else { "" };
-            let _ = write!(
-                s,
-                "\n        \"{name}\": {}{sep}",
-                serde_json::Number::from_f64(*value).unwrap()
-            );
+            let _ = write!(s, "\n        \"{name}\": {}{sep}", serde_json::Number::from_f64(*value).unwrap());
         }
         let sep = if i + 1 < cases.len() { "," } else { "" };
         let _ = write!(s, "\n      }}\n    }}{sep}\n");

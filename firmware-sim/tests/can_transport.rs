@@ -9,8 +9,7 @@ use firmware_sim::can::msg::command::{AxisCommand, CommandRepr};
 use firmware_sim::can::msg::feedback::{self, FeedbackRepr};
 use firmware_sim::can::units::{CmdVelocity, Effort, FbVelocity, Position};
 use firmware_sim::can::{
-    decode_frame, encode, Budget, BusError, CanBus, CanFrame, FaultConfig, FaultInjector, Joint,
-    Message, SimBus,
+    decode_frame, encode, Budget, BusError, CanBus, CanFrame, FaultConfig, FaultInjector, Joint, Message, SimBus,
 };
 
 fn frame(id: u16, tag: u8) -> CanFrame {
@@ -56,14 +55,8 @@ fn receive_queue_overflow_is_counted_and_reported_once() {
     assert_eq!(rx.stats().rx_lost, 2);
     assert_eq!(bus.pending(1), 4);
     assert_eq!(rx.receive(), Err(BusError::Overrun));
-    let ids: Vec<u16> = std::iter::from_fn(|| rx.receive().unwrap())
-        .map(|f| f.id())
-        .collect();
-    assert_eq!(
-        ids,
-        vec![0x100, 0x101, 0x102, 0x103],
-        "the oldest frames are kept"
-    );
+    let ids: Vec<u16> = std::iter::from_fn(|| rx.receive().unwrap()).map(|f| f.id()).collect();
+    assert_eq!(ids, vec![0x100, 0x101, 0x102, 0x103], "the oldest frames are kept");
     assert_eq!(rx.receive(), Ok(None));
 }
 
@@ -84,19 +77,11 @@ fn a_down_bus_fails_every_call_with_network_down() {
 #[test]
 fn bus_time_budget_refuses_frames_that_do_not_fit_with_enobufs() {
     let bus: SimBus<2, 64> = SimBus::new();
-    bus.set_budget(Some(Budget {
-        rates: BitRates::FD_1M_5M,
-        window_ns: 1_000_000,
-    }));
+    bus.set_budget(Some(Budget { rates: BitRates::FD_1M_5M, window_ns: 1_000_000 }));
     let mut a = bus.attach().unwrap();
     let _b = bus.attach().unwrap();
     let big = CanFrame::new_fd(0x7C3, &[0xAA; 64]).unwrap();
-    let t = frame_time_ns(
-        FrameFormat::FdBrs,
-        64,
-        BitRates::FD_1M_5M,
-        Stuffing::WorstCase,
-    );
+    let t = frame_time_ns(FrameFormat::FdBrs, 64, BitRates::FD_1M_5M, Stuffing::WorstCase);
     assert_eq!(t, 168_800);
     let fits = (1_000_000 / t) as usize; // 5
     for _ in 0..fits {
@@ -137,11 +122,7 @@ impl Drive {
             velocity: FbVelocity::from_si(v).unwrap(),
             effort: Effort::ZERO,
             status: StatusWord::new(
-                if enabled {
-                    DriveState::OperationEnabled
-                } else {
-                    DriveState::SwitchedOn
-                },
+                if enabled { DriveState::OperationEnabled } else { DriveState::SwitchedOn },
                 StatusWord::VOLTAGE_ENABLED | StatusWord::REMOTE,
             ),
             cmd_seq: cmd.seq as u8,
@@ -156,14 +137,8 @@ fn lock_step_controller_and_seven_drives() {
     let bus: SimBus<8, 16> = SimBus::new();
     let mut controller = bus.attach().unwrap();
     let mut endpoints: Vec<_> = (0..7).map(|_| bus.attach().unwrap()).collect();
-    let mut drives: Vec<Drive> = Joint::ARM
-        .iter()
-        .map(|&joint| Drive {
-            joint,
-            position: 0.0,
-            last_seq: None,
-        })
-        .collect();
+    let mut drives: Vec<Drive> =
+        Joint::ARM.iter().map(|&joint| Drive { joint, position: 0.0, last_seq: None }).collect();
 
     let cycles = 100u16;
     let start = 0xFFC0u16; // wraps through 0 during the run
@@ -174,9 +149,7 @@ fn lock_step_controller_and_seven_drives() {
             velocity: CmdVelocity::from_si(0.1 * (i as f64 + 1.0)).unwrap(),
             control: DriveCommand::EnableOperation.controlword(),
         });
-        controller
-            .transmit(&encode(&CommandRepr::<7> { seq, axes }.into()))
-            .unwrap();
+        controller.transmit(&encode(&CommandRepr::<7> { seq, axes }.into())).unwrap();
         for (ep, drive) in endpoints.iter_mut().zip(&mut drives) {
             while let Some(f) = ep.receive().unwrap() {
                 if let Some(reply) = drive.on_frame(&f) {
@@ -186,53 +159,34 @@ fn lock_step_controller_and_seven_drives() {
         }
         let mut seen = [false; 7];
         while let Some(f) = controller.receive().unwrap() {
-            let Message::Feedback(fb) = decode_frame(&f).unwrap() else {
-                panic!("{f:?}")
-            };
+            let Message::Feedback(fb) = decode_frame(&f).unwrap() else { panic!("{f:?}") };
             assert_eq!(f.id(), feedback::id_of(fb.joint));
-            assert_eq!(
-                fb.cmd_seq, seq as u8,
-                "fresh feedback echoes this cycle's command"
-            );
+            assert_eq!(fb.cmd_seq, seq as u8, "fresh feedback echoes this cycle's command");
             seen[fb.joint.slot()] = true;
         }
         assert_eq!(seen, [true; 7], "cycle {k}");
         // the simulated bus time of one cycle equals the layout's command + 7 feedback frames
         let used = bus.begin_window();
         let per_cycle = |f: &firmware_sim::can::busload::Flow| {
-            frame_time_ns(f.format, f.len, BitRates::FD_1M_5M, Stuffing::WorstCase)
-                * u64::from(f.count)
+            frame_time_ns(f.format, f.len, BitRates::FD_1M_5M, Stuffing::WorstCase) * u64::from(f.count)
         };
-        let cyclic: u64 = layout::ARM_FLOWS
-            .iter()
-            .filter(|f| f.per_second == 1000)
-            .map(per_cycle)
-            .sum();
+        let cyclic: u64 = layout::ARM_FLOWS.iter().filter(|f| f.per_second == 1000).map(per_cycle).sum();
         assert_eq!(used, cyclic);
         expected_bus_ns.get_or_insert(used);
     }
     for d in &drives {
         let v = 0.1 * (d.joint.slot() as f64 + 1.0);
-        assert!(
-            (d.position - v * f64::from(cycles) * 1e-3).abs() < 1e-9,
-            "{:?}",
-            d.joint
-        );
+        assert!((d.position - v * f64::from(cycles) * 1e-3).abs() < 1e-9, "{:?}", d.joint);
     }
     // a repeated (non-advancing) command is ignored by the drives
     let axes = [AxisCommand::default(); 7];
     let last = start.wrapping_add(cycles - 1);
-    controller
-        .transmit(&encode(&CommandRepr::<7> { seq: last, axes }.into()))
-        .unwrap();
+    controller.transmit(&encode(&CommandRepr::<7> { seq: last, axes }.into())).unwrap();
     for (ep, drive) in endpoints.iter_mut().zip(&mut drives) {
         let f = ep.receive().unwrap().unwrap();
         assert!(drive.on_frame(&f).is_none());
     }
-    println!(
-        "arm bus time per cycle (worst case): {} ns",
-        expected_bus_ns.unwrap()
-    );
+    println!("arm bus time per cycle (worst case): {} ns", expected_bus_ns.unwrap());
 }
 
 #[test]
@@ -241,12 +195,8 @@ fn fault_injector_is_deterministic_and_counts() {
         let bus: SimBus<2, 256> = SimBus::new();
         let a = bus.attach().unwrap();
         let b = bus.attach().unwrap();
-        let cfg = FaultConfig {
-            drop_tx_ppm: 100_000,
-            enobufs_tx_ppm: 50_000,
-            drop_rx_ppm: 100_000,
-            corrupt_rx_ppm: 200_000,
-        };
+        let cfg =
+            FaultConfig { drop_tx_ppm: 100_000, enobufs_tx_ppm: 50_000, drop_rx_ppm: 100_000, corrupt_rx_ppm: 200_000 };
         let mut tx = FaultInjector::new(a, seed, cfg);
         let mut rx = FaultInjector::new(b, seed ^ 0x55, cfg);
         let mut refused = 0;
@@ -259,20 +209,14 @@ fn fault_injector_is_deterministic_and_counts() {
         while let Some(f) = rx.receive().unwrap() {
             got.push(f);
         }
-        let corrupted = got
-            .iter()
-            .filter(|f| f.data().iter().any(|&x| x != f.data()[11]))
-            .count();
+        let corrupted = got.iter().filter(|f| f.data().iter().any(|&x| x != f.data()[11])).count();
         (tx.stats(), rx.stats(), refused, got.len(), corrupted)
     };
     let (txs, rxs, refused, received, _) = run(7);
     assert_eq!(run(7), run(7), "same seed, same faults");
     assert_ne!(run(7).3, run(8).3, "another seed, other faults");
     assert_eq!(txs.tx_refused, refused);
-    assert_eq!(
-        200 - txs.tx_refused - txs.tx_dropped - rxs.rx_dropped,
-        received as u64
-    );
+    assert_eq!(200 - txs.tx_refused - txs.tx_dropped - rxs.rx_dropped, received as u64);
     assert!(txs.tx_dropped > 0 && txs.tx_refused > 0 && rxs.rx_dropped > 0 && rxs.rx_corrupted > 0);
 
     // always-corrupt: every received frame differs from the sent one in exactly one bit
@@ -281,19 +225,11 @@ fn fault_injector_is_deterministic_and_counts() {
     let mut rx = FaultInjector::new(
         bus.attach().unwrap(),
         1,
-        FaultConfig {
-            corrupt_rx_ppm: 1_000_000,
-            ..FaultConfig::default()
-        },
+        FaultConfig { corrupt_rx_ppm: 1_000_000, ..FaultConfig::default() },
     );
     let sent = frame(0x193, 0x5A);
     a.transmit(&sent).unwrap();
     let got = rx.receive().unwrap().unwrap();
-    let flipped: u32 = sent
-        .data()
-        .iter()
-        .zip(got.data())
-        .map(|(x, y)| (x ^ y).count_ones())
-        .sum();
+    let flipped: u32 = sent.data().iter().zip(got.data()).map(|(x, y)| (x ^ y).count_ones()).sum();
     assert_eq!(flipped, 1);
 }

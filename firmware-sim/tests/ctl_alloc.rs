@@ -69,11 +69,20 @@ fn step_and_simulation_do_not_allocate() {
 
     let p64 = RobotParams::<f64>::lwr4_omnirob();
     let q0 = JointVector::from_column_slice(&[0.0, 0.0, 0.0, 0.3, 0.6, -0.2, -1.2, 0.1, 0.8, 0.0]);
-    let mut scene = SceneConfig::default();
-    scene.max_time = 1.5;
+    let scene = SceneConfig { max_time: 1.5, ..SceneConfig::default() };
     let before = ALLOCS.load(Ordering::SeqCst);
     let mut cycles = 0u64;
-    let out = simulate(&m, &p64, ServoConfig::default(), scene, Scenario::Rotated, q0, ControllerConfig::default(), |_| cycles += 1);
+    let out = simulate(
+        &m,
+        &p64,
+        ServoConfig::default(),
+        scene,
+        Scenario::Rotated,
+        q0,
+        ControllerConfig::default(),
+        IkConfig::lwr4_omnirob(),
+        |_| cycles += 1,
+    );
     let during_sim = ALLOCS.load(Ordering::SeqCst) - before;
 
     assert_eq!(during_controller, 0, "controller steps allocated");

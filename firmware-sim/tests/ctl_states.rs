@@ -114,7 +114,8 @@ fn stale_feedback_three_cycles_stops() {
 fn non_finite_inputs_and_bad_time_fault() {
     for case in 0..4 {
         let (m, mut q, mut t) = running();
-        let mut c = Controller::new(&m, RobotParams::lwr4_omnirob(), IkConfig::lwr4_omnirob(), ControllerConfig::default());
+        let mut c =
+            Controller::new(&m, RobotParams::lwr4_omnirob(), IkConfig::lwr4_omnirob(), ControllerConfig::default());
         c.start();
         run(&mut c, &mut q, &mut t, 100);
         let mut fb = JointFeedback::fresh(q);

@@ -51,7 +51,8 @@ fn firmware_sim_transfer<F: firmware_sim::flash::FlashStorage>(
             return st.reason;
         }
     }
-    let st = rx.on_end(store, &end_for(image, firmware_sim::can::msg::flash::FlashAction::VerifyAndActivate), scratch, 0);
+    let st =
+        rx.on_end(store, &end_for(image, firmware_sim::can::msg::flash::FlashAction::VerifyAndActivate), scratch, 0);
     if st.reason != FlashReason::Ok {
         return st.reason;
     }

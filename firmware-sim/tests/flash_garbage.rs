@@ -4,9 +4,7 @@
 mod flash_support;
 use flash_support::*;
 
-use firmware_sim::can::msg::flash::{
-    FlashAction, FlashBeginRepr, FlashDataRepr, FlashEndRepr, FlashReason, Slot,
-};
+use firmware_sim::can::msg::flash::{FlashAction, FlashBeginRepr, FlashDataRepr, FlashEndRepr, FlashReason, Slot};
 use firmware_sim::flash::{FlashReceiver, Region, SlotMeta};
 use proptest::prelude::*;
 use proptest::test_runner::{Config, TestRunner};
@@ -142,13 +140,23 @@ fn receiver_survives_garbage_frames() {
                     let st = match f {
                         F::B(size, crc, resume, ver) => rx.on_begin(
                             &mut store,
-                            &FlashBeginRepr { image_size: size + 1, image_crc: *crc, slot: None, resume: *resume, format_version: *ver },
+                            &FlashBeginRepr {
+                                image_size: size + 1,
+                                image_crc: *crc,
+                                slot: None,
+                                resume: *resume,
+                                format_version: *ver,
+                            },
                             t,
                         ),
                         F::D(seq, d) => rx.on_data(&mut store, &FlashDataRepr::new(*seq, d).unwrap(), t),
                         F::E(n, crc, a) => rx.on_end(
                             &mut store,
-                            &FlashEndRepr { segment_count: *n, image_crc: *crc, action: FlashAction::from_u8(*a).unwrap() },
+                            &FlashEndRepr {
+                                segment_count: *n,
+                                image_crc: *crc,
+                                action: FlashAction::from_u8(*a).unwrap(),
+                            },
                             &mut scratch,
                             t,
                         ),

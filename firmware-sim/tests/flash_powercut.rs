@@ -74,7 +74,11 @@ fn power_cut_sweep(prior: usize, torn: bool) -> usize {
 }
 
 fn other(s: Slot) -> Slot {
-    if s == Slot::A { Slot::B } else { Slot::A }
+    if s == Slot::A {
+        Slot::B
+    } else {
+        Slot::A
+    }
 }
 
 #[test]

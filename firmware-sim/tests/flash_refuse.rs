@@ -4,9 +4,7 @@
 mod flash_support;
 use flash_support::*;
 
-use firmware_sim::can::msg::flash::{
-    Crc32, FlashAction, FlashBeginRepr, FlashDataRepr, FlashPhase, FlashReason, Slot,
-};
+use firmware_sim::can::msg::flash::{Crc32, FlashAction, FlashBeginRepr, FlashDataRepr, FlashPhase, FlashReason, Slot};
 use firmware_sim::flash::{FlashReceiver, Region, SlotState};
 
 /// A device running `old` in slot A.
@@ -60,7 +58,14 @@ fn a_good_image_is_accepted() {
         let mut store = running(&old, &mut scratch);
         let mut rx = FlashReceiver::new();
         // Verify only: staged, not switched.
-        let st = transfer_with(&mut store, &mut rx, begin_for(&new), &new, end_for(&new, FlashAction::VerifyOnly), &mut scratch);
+        let st = transfer_with(
+            &mut store,
+            &mut rx,
+            begin_for(&new),
+            &new,
+            end_for(&new, FlashAction::VerifyOnly),
+            &mut scratch,
+        );
         assert_eq!((st.reason, st.phase, st.active_slot), (FlashReason::Ok, FlashPhase::Verified, Some(Slot::A)));
         assert!(!rx.activation_pending());
         assert_eq!(store.slot_meta(Slot::B).state, SlotState::Written);
@@ -206,7 +211,10 @@ fn requests_for_the_active_slot_or_without_begin_are_refused() {
         let mut store = running(&old, &mut scratch);
         let mut rx = FlashReceiver::new();
         assert_eq!(rx.on_data(&mut store, &segment(&new, 0), 0).reason, FlashReason::NotInProgress);
-        assert_eq!(rx.on_end(&mut store, &end_for(&new, FlashAction::VerifyOnly), &mut scratch, 0).reason, FlashReason::NotInProgress);
+        assert_eq!(
+            rx.on_end(&mut store, &end_for(&new, FlashAction::VerifyOnly), &mut scratch, 0).reason,
+            FlashReason::NotInProgress
+        );
         let mut begin = begin_for(&new);
         begin.slot = Some(Slot::A);
         assert_eq!(rx.on_begin(&mut store, &begin, 0).reason, FlashReason::BadSlot);

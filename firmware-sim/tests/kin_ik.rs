@@ -6,8 +6,7 @@ mod kin_common;
 use firmware_sim::robot::limits::{self, AccelShaping};
 use firmware_sim::robot::orientation::hold_orientation_twist;
 use firmware_sim::robot::{
-    forward_kinematics, ik_step, jacobian, stop_step, IkConfig, IkError, JointVector, RobotParams,
-    Twist, DOF,
+    forward_kinematics, ik_step, jacobian, stop_step, IkConfig, IkError, JointVector, RobotParams, Twist, DOF,
 };
 use kin_common::{cases, max_abs_diff, Rng};
 use proptest::prelude::*;
@@ -34,12 +33,7 @@ fn check_limits(
     let l = &p.limits;
     for i in 0..DOF {
         prop_assert!(qdot[i].is_finite());
-        prop_assert!(
-            qdot[i].abs() <= l.velocity[i],
-            "joint {i}: |{}| > {}",
-            qdot[i],
-            l.velocity[i]
-        );
+        prop_assert!(qdot[i].abs() <= l.velocity[i], "joint {i}: |{}| > {}", qdot[i], l.velocity[i]);
         let step = l.acceleration[i] * dt;
         prop_assert!(
             (qdot[i] - prev[i]).abs() <= step * (1.0 + 1e-12),
@@ -53,10 +47,7 @@ fn check_limits(
 
 #[test]
 fn ik_step_reproduces_reference_dls_when_no_limit_is_active() {
-    let mut config = IkConfig::<f64> {
-        null_space_gain: JointVector::zeros(),
-        ..IkConfig::default()
-    };
+    let mut config = IkConfig::<f64> { null_space_gain: JointVector::zeros(), ..IkConfig::default() };
     for (k, c) in cases().iter().enumerate() {
         config.dls.weights = c.weights();
         config.dls.eps = c.eps;
@@ -78,15 +69,7 @@ fn f32_ik_step_is_close_to_f64() {
     let mut worst = 0.0f64;
     for c in cases() {
         let a = ik_step(&p64, &c64, &c.q(), &c.xdot(), &c.qdot(), DT).unwrap();
-        let b = ik_step(
-            &p32,
-            &c32,
-            &c.q().cast(),
-            &c.xdot().cast(),
-            &c.qdot().cast(),
-            DT as f32,
-        )
-        .unwrap();
+        let b = ik_step(&p32, &c32, &c.q().cast(), &c.xdot().cast(), &c.qdot().cast(), DT as f32).unwrap();
         worst = worst.max(max_abs_diff(&a.qdot, &b.qdot.cast()));
     }
     println!("f32 vs f64 IK step worst |Δq̇| = {worst:e}");
@@ -112,20 +95,12 @@ fn null_space_motion_keeps_task_and_moves_toward_mid_range() {
             continue;
         }
         tested += 1;
-        assert!(
-            (j * out.qdot - xdot).norm() < 1e-10,
-            "task disturbed: {:e}",
-            (j * out.qdot - xdot).norm()
-        );
+        assert!((j * out.qdot - xdot).norm() < 1e-10, "task disturbed: {:e}", (j * out.qdot - xdot).norm());
 
         // With no task, the motion descends H = ½ Σ k_i (q_i − mid_i)².
         let rest = ik_step(&p, &config, &q, &Twist::zeros(), &JointVector::zeros(), DT).unwrap();
         let grad = k.component_mul(&(q - p.mid_range()));
-        assert!(
-            grad.dot(&rest.qdot) < 0.0,
-            "dH/dt = {}",
-            grad.dot(&rest.qdot)
-        );
+        assert!(grad.dot(&rest.qdot) < 0.0, "dH/dt = {}", grad.dot(&rest.qdot));
         assert!((j * rest.qdot).norm() < 1e-10);
     }
     assert_eq!(tested, 100, "too few unconstrained configurations");
@@ -153,17 +128,9 @@ fn braking_bound_stops_at_the_limit_without_overshoot() {
                 assert!(c[j].abs() <= l.velocity[j]);
                 q += c * DT;
                 prev = c;
-                assert!(
-                    dir * (q[j] - limit) <= 1e-12,
-                    "joint {j} past its limit by {:e}",
-                    dir * (q[j] - limit)
-                );
+                assert!(dir * (q[j] - limit) <= 1e-12, "joint {j} past its limit by {:e}", dir * (q[j] - limit));
             }
-            assert!(
-                (q[j] - limit).abs() < 1e-3,
-                "joint {j} stopped {:e} short",
-                (q[j] - limit).abs()
-            );
+            assert!((q[j] - limit).abs() < 1e-3, "joint {j} stopped {:e} short", (q[j] - limit).abs());
             assert!(prev[j].abs() < 1e-9);
         }
     }
@@ -172,9 +139,7 @@ fn braking_bound_stops_at_the_limit_without_overshoot() {
 #[test]
 fn stop_step_is_path_keeping_and_within_acceleration_limits() {
     let p = params();
-    let mut prev = JointVector::from_fn(|i, _| {
-        0.8 * p.limits.velocity[i] * if i % 2 == 0 { 1.0 } else { -0.6 }
-    });
+    let mut prev = JointVector::from_fn(|i, _| 0.8 * p.limits.velocity[i] * if i % 2 == 0 { 1.0 } else { -0.6 });
     prev[0] = 0.3;
     prev[1] = -0.3;
     let start = prev;
@@ -194,14 +159,8 @@ fn stop_step_is_path_keeping_and_within_acceleration_limits() {
 fn errors_on_bad_time_step_and_bad_settings() {
     let (p, cfg, q) = (params(), IkConfig::<f64>::default(), JointVector::zeros());
     let t = Twist::zeros();
-    assert_eq!(
-        ik_step(&p, &cfg, &q, &t, &q, 0.0),
-        Err(IkError::BadTimeStep)
-    );
-    assert_eq!(
-        ik_step(&p, &cfg, &q, &t, &q, -1e-3),
-        Err(IkError::BadTimeStep)
-    );
+    assert_eq!(ik_step(&p, &cfg, &q, &t, &q, 0.0), Err(IkError::BadTimeStep));
+    assert_eq!(ik_step(&p, &cfg, &q, &t, &q, -1e-3), Err(IkError::BadTimeStep));
     let mut bad = cfg;
     bad.dls.weights[4] = 0.0;
     assert_eq!(ik_step(&p, &bad, &q, &t, &q, DT), Err(IkError::BadConfig));
@@ -210,40 +169,26 @@ fn errors_on_bad_time_step_and_bad_settings() {
     assert_eq!(ik_step(&p, &bad, &q, &t, &q, DT), Err(IkError::BadConfig));
     let mut badp = p;
     badp.limits.acceleration[5] = f64::NAN;
-    assert!(matches!(
-        ik_step(&badp, &cfg, &q, &t, &q, DT),
-        Err(IkError::Params(_))
-    ));
+    assert!(matches!(ik_step(&badp, &cfg, &q, &t, &q, DT), Err(IkError::Params(_))));
     let mut badp = p;
     badp.dh[2].d = f64::INFINITY;
-    assert!(matches!(
-        ik_step(&badp, &cfg, &q, &t, &q, DT),
-        Err(IkError::Params(_))
-    ));
+    assert!(matches!(ik_step(&badp, &cfg, &q, &t, &q, DT), Err(IkError::Params(_))));
 }
 
 fn arm_near_limits() -> impl Strategy<Value = (JointVector<f64>, usize, bool)> {
     let p = params();
-    (
-        proptest::collection::vec(0.0f64..1.0, DOF),
-        3usize..DOF,
-        any::<bool>(),
-        0.02f64..0.4,
-    )
-        .prop_map(move |(u, j, up, gap)| {
+    (proptest::collection::vec(0.0f64..1.0, DOF), 3usize..DOF, any::<bool>(), 0.02f64..0.4).prop_map(
+        move |(u, j, up, gap)| {
             let l = &p.limits;
             let mut q = JointVector::from_fn(|i, _| match i {
                 0 | 1 => 2.0 * u[i] - 1.0,
                 2 => 6.0 * u[i] - 3.0,
                 _ => l.lower[i] + 0.1 + (l.upper[i] - l.lower[i] - 0.2) * u[i],
             });
-            q[j] = if up {
-                l.upper[j] - gap
-            } else {
-                l.lower[j] + gap
-            };
+            q[j] = if up { l.upper[j] - gap } else { l.lower[j] + gap };
             (q, j, up)
-        })
+        },
+    )
 }
 
 fn finite_twist(scale: f64) -> impl Strategy<Value = Twist<f64>> {

@@ -2,19 +2,13 @@
 
 mod kin_common;
 
-use firmware_sim::robot::orientation::{
-    hold_orientation_twist, log_map, orientation_hold, rotation_error,
-};
+use firmware_sim::robot::orientation::{hold_orientation_twist, log_map, orientation_hold, rotation_error};
 use kin_common::Rng;
 use nalgebra::{Rotation3, Unit, Vector3};
 
 fn random_axis(rng: &mut Rng) -> Unit<Vector3<f64>> {
     loop {
-        let v = Vector3::new(
-            rng.uniform(-1.0, 1.0),
-            rng.uniform(-1.0, 1.0),
-            rng.uniform(-1.0, 1.0),
-        );
+        let v = Vector3::new(rng.uniform(-1.0, 1.0), rng.uniform(-1.0, 1.0), rng.uniform(-1.0, 1.0));
         if v.norm() > 0.1 {
             return Unit::new_normalize(v);
         }
@@ -34,15 +28,8 @@ fn log_map_inverts_axis_angle_for_all_angles() {
         let r = Rotation3::from_axis_angle(&axis, angle);
         let w = log_map(&r);
         // Near π the axis sign is ambiguous; the rotation it gives is not.
-        assert!(
-            (Rotation3::new(w).matrix() - r.matrix()).abs().max() < 1e-12,
-            "angle {angle}"
-        );
-        assert!(
-            (w.norm() - angle).abs() < 1e-9,
-            "angle {angle}: |log| = {}",
-            w.norm()
-        );
+        assert!((Rotation3::new(w).matrix() - r.matrix()).abs().max() < 1e-12, "angle {angle}");
+        assert!((w.norm() - angle).abs() < 1e-9, "angle {angle}: |log| = {}", w.norm());
         if angle < 3.0 {
             assert!((w - axis.into_inner() * angle).norm() < 1e-12);
         }

@@ -4,9 +4,7 @@
 mod kin_common;
 
 use firmware_sim::robot::dls::{self, DlsParams};
-use firmware_sim::robot::{
-    forward_kinematics, jacobian, pose_and_jacobian, JointVector, RobotParams, DOF,
-};
+use firmware_sim::robot::{forward_kinematics, jacobian, pose_and_jacobian, JointVector, RobotParams, DOF};
 use kin_common::{cases, max_abs_diff, Rng};
 use nalgebra::{Matrix4, SMatrix, UnitQuaternion};
 
@@ -73,18 +71,10 @@ fn sigma_min_is_that_of_the_unweighted_jacobian() {
 fn dls_step_matches_reference_qdot_and_damping() {
     let p = RobotParams::<f64>::default();
     for (k, c) in cases().iter().enumerate() {
-        let params = DlsParams {
-            weights: c.weights(),
-            eps: c.eps,
-            lambda_max: c.lam_max,
-        };
+        let params = DlsParams { weights: c.weights(), eps: c.eps, lambda_max: c.lam_max };
         // From our own Jacobian, so this checks kinematics and solve together.
         let sol = dls::solve(&jacobian(&p, &c.q()), &c.xdot(), &params).unwrap();
-        assert!(
-            (sol.lambda2 - c.lambda2).abs() < 1e-15,
-            "case {k}: lambda2 {}",
-            sol.lambda2
-        );
+        assert!((sol.lambda2 - c.lambda2).abs() < 1e-15, "case {k}: lambda2 {}", sol.lambda2);
         let e = max_abs_diff(&sol.qdot, &c.qdot());
         assert!(e < 1e-10, "case {k}: qdot error {e:e}");
     }
@@ -92,31 +82,15 @@ fn dls_step_matches_reference_qdot_and_damping() {
 
 #[test]
 fn singular_zero_pose_is_damped_and_finite() {
-    let c = cases()
-        .into_iter()
-        .find(|c| c.q.iter().all(|v| *v == 0.0))
-        .unwrap();
-    let params = DlsParams {
-        weights: c.weights(),
-        eps: c.eps,
-        lambda_max: c.lam_max,
-    };
+    let c = cases().into_iter().find(|c| c.q.iter().all(|v| *v == 0.0)).unwrap();
+    let params = DlsParams { weights: c.weights(), eps: c.eps, lambda_max: c.lam_max };
     let sol = dls::solve(&c.jacobian(), &c.xdot(), &params).unwrap();
     assert!(sol.lambda2 > 0.0 && (sol.lambda2 - c.lam_max * c.lam_max).abs() < 1e-15);
     assert!(sol.qdot.iter().all(|v| v.is_finite()));
 
     let p32 = RobotParams::<f32>::default();
-    let params32 = DlsParams {
-        weights: c.weights().cast(),
-        eps: 0.05f32,
-        lambda_max: 0.05,
-    };
-    let sol32 = dls::solve(
-        &jacobian(&p32, &JointVector::zeros()),
-        &c.xdot().cast(),
-        &params32,
-    )
-    .unwrap();
+    let params32 = DlsParams { weights: c.weights().cast(), eps: 0.05f32, lambda_max: 0.05 };
+    let sol32 = dls::solve(&jacobian(&p32, &JointVector::zeros()), &c.xdot().cast(), &params32).unwrap();
     assert!(sol32.qdot.iter().all(|v| v.is_finite()));
     let e = max_abs_diff(&sol32.qdot.cast(), &c.qdot());
     assert!(e < 1e-4, "f32 singular qdot error {e:e}");
@@ -139,9 +113,8 @@ fn jacobian_matches_central_differences_of_fk() {
             let (a, b) = (forward_kinematics(&p, &qp), forward_kinematics(&p, &qm));
             let dv = (a.position - b.position) / (2.0 * h);
             // Independent of the crate's own log map: nalgebra's quaternion scaled axis.
-            let dw = UnitQuaternion::from_rotation_matrix(&(a.rotation * b.rotation.inverse()))
-                .scaled_axis()
-                / (2.0 * h);
+            let dw =
+                UnitQuaternion::from_rotation_matrix(&(a.rotation * b.rotation.inverse())).scaled_axis() / (2.0 * h);
             fd.fixed_view_mut::<3, 1>(0, k).copy_from(&dv);
             fd.fixed_view_mut::<3, 1>(3, k).copy_from(&dw);
         }

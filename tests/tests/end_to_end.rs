@@ -12,7 +12,9 @@ use asvm_train::train::{train, BaseDsChoice, TrainOptions};
 #[test]
 fn trained_model_drives_every_demo_start_to_its_attractor_in_f32() {
     let data = generate(ExampleKind::Curved2d, &ExampleOptions { demos: 3, samples: 40, ..Default::default() });
-    let o = TrainOptions { sigma: 0.35, base_ds: BaseDsChoice::Lpv(Some(2)), ..Default::default() };
+    // σ = 0.6: with only 3 demos per class, σ = 0.35 leaves spurious maxima of h between the
+    // demos where 3 of 12 starts stall (measured with `asvm simulate`); 0.6 covers the gaps.
+    let o = TrainOptions { sigma: 0.6, base_ds: BaseDsChoice::Lpv(Some(2)), ..Default::default() };
     let (model, _) = train(&data, Path::new("curved-2d"), &o, &|_, _| {}).unwrap();
     let bytes = model.to_bytes(ScalarKind::F32).unwrap();
     let fw = Standard::<f32, 2>::from_bytes(&bytes).unwrap();
@@ -31,7 +33,10 @@ fn trained_model_drives_every_demo_start_to_its_attractor_in_f32() {
                 // Heun (explicit trapezoid) step.
                 let p = [x[0] + dt * e.velocity[0], x[1] + dt * e.velocity[1]];
                 let e2 = fw.evaluate(&p).unwrap();
-                x = [x[0] + 0.5 * dt * (e.velocity[0] + e2.velocity[0]), x[1] + 0.5 * dt * (e.velocity[1] + e2.velocity[1])];
+                x = [
+                    x[0] + 0.5 * dt * (e.velocity[0] + e2.velocity[0]),
+                    x[1] + 0.5 * dt * (e.velocity[1] + e2.velocity[1]),
+                ];
             }
             let a = fw.classes[ci].attractor;
             let err = ((x[0] - a[0]).powi(2) + (x[1] - a[1]).powi(2)).sqrt();

@@ -26,17 +26,27 @@ pub fn read_points(path: &Path) -> Result<Vec<Vec<f64>>> {
         match row {
             Ok(r) => {
                 if r.iter().any(|v| !v.is_finite()) {
-                    return Err(TrainError::Data { path: path.into(), line: i + 1, msg: "a value is not finite".into() });
+                    return Err(TrainError::Data {
+                        path: path.into(),
+                        line: i + 1,
+                        msg: "a value is not finite".into(),
+                    });
                 }
                 if let Some(w) = out.first().map(|p| p.len()) {
                     if r.len() != w {
-                        return Err(TrainError::Data { path: path.into(), line: i + 1, msg: format!("expected {w} fields, found {}", r.len()) });
+                        return Err(TrainError::Data {
+                            path: path.into(),
+                            line: i + 1,
+                            msg: format!("expected {w} fields, found {}", r.len()),
+                        });
                     }
                 }
                 out.push(r);
             }
             Err(_) if out.is_empty() && !header_seen => header_seen = true,
-            Err(_) => return Err(TrainError::Data { path: path.into(), line: i + 1, msg: "a field is not a number".into() }),
+            Err(_) => {
+                return Err(TrainError::Data { path: path.into(), line: i + 1, msg: "a field is not a number".into() })
+            }
         }
     }
     Ok(out)
@@ -115,6 +125,9 @@ pub fn gridsearch_cmd(data: &Path, sigma: &str, c: &str, folds: usize, output: &
     let sigmas = parse_range(sigma, "--sigma")?;
     let cs = parse_range(c, "--C")?;
     let ds = Dataset::load(data)?;
+    if let Some(dir) = output.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(|e| TrainError::io(dir, e))?;
+    }
     let go = GridOptions { sigmas, cs, folds, train: TrainOptions::default(), progress: true };
     let gs = grid_search(&ds, data, &go)?;
     let stem = output.with_extension("");

@@ -8,10 +8,10 @@ use std::time::Instant;
 
 use asvm_core::ScalarKind;
 
+use super::field_from_bytes;
 use super::gridsearch::{grid_search, GridOptions};
 use super::plot::plot_gridsearch;
 use super::report::{report, summary, ReportOptions};
-use super::field_from_bytes;
 use crate::data::{ClassData, Dataset, Demo};
 use crate::error::Result;
 use crate::examples::{generate, ExampleKind, ExampleOptions};
@@ -40,14 +40,14 @@ pub fn scenarios() -> Vec<Scenario> {
         Scenario {
             name: "curved-2d".into(),
             data: generate(ExampleKind::Curved2d, &ExampleOptions::default()),
-            sigmas: vec![0.15, 0.25, 0.35, 0.5],
+            sigmas: vec![0.2, 0.3, 0.45, 0.7],
             folds: 5,
             thin: 4,
         },
         Scenario {
             name: "curved-3d".into(),
             data: generate(ExampleKind::Curved3d, &ExampleOptions::default()),
-            sigmas: vec![0.2, 0.35, 0.5],
+            sigmas: vec![0.25, 0.4, 0.6],
             folds: 5,
             thin: 4,
         },
@@ -93,7 +93,13 @@ pub fn run_scenario(s: &Scenario, dir: &Path, progress: bool) -> Result<(Vec<Pat
     write_atomic(&data_path, s.data.to_csv().as_bytes())?;
     files.push(data_path.clone());
     let search_data = thin(&s.data, s.thin);
-    let go = GridOptions { sigmas: s.sigmas.clone(), cs: vec![10.0], folds: s.folds, train: TrainOptions::default(), progress };
+    let go = GridOptions {
+        sigmas: s.sigmas.clone(),
+        cs: vec![10.0],
+        folds: s.folds,
+        train: TrainOptions::default(),
+        progress,
+    };
     let gs = grid_search(&search_data, &data_path, &go)?;
     let gcsv = out.join("gridsearch.csv");
     write_atomic(&gcsv, gs.summary_csv().as_bytes())?;
@@ -157,6 +163,32 @@ pub fn run_demo(dir: &Path, progress: bool) -> Result<(Vec<PathBuf>, String)> {
         }
         files.extend(f);
         text += &t;
+    }
+    // The 10-DOF robot reaching for the pitcher's grasp points, one seeded run per scenario.
+    let pitcher = crate::robot::pitcher_model(&crate::robot::PitcherParams::default())?;
+    let model = crate::robot::load_model(&pitcher.0, &pitcher.1)?;
+    for (name, sc) in firmware_sim::plant::Scenario::ALL {
+        let out = dir.join("robot").join(name);
+        let run = crate::robot::run_scenario(
+            &model,
+            sc,
+            1,
+            &crate::robot::Start::Random,
+            &crate::robot::RunConfig::default(),
+            true,
+        )?;
+        crate::robot::write_outputs(&run, &out)?;
+        let o = &run.outcome;
+        text += &format!(
+            "robot {name:<8} reached {:<8} error {:.4} m after {:.2} s, winner changes {}, max |q̇|/limit {:.3}\n",
+            o.reached.map(|g| crate::robot::pitcher_grasps()[g].0).unwrap_or("none"),
+            o.final_error_m,
+            o.time_s,
+            o.winner_changes,
+            o.max_velocity_ratio
+        );
+        files.push(out.join("summary.json"));
+        files.push(out.join("path.png"));
     }
     Ok((files, text))
 }

@@ -12,7 +12,9 @@ use crate::train::{train, TrainOptions};
 
 /// Parses `LO:HI:N` (N values evenly spaced from LO to HI) or a comma-separated list.
 pub fn parse_range(s: &str, name: &str) -> Result<Vec<f64>> {
-    let bad = || TrainError::Parameter(format!("{name} '{s}': expected LO:HI:N or a comma-separated list of positive numbers"));
+    let bad = || {
+        TrainError::Parameter(format!("{name} '{s}': expected LO:HI:N or a comma-separated list of positive numbers"))
+    };
     let parts: Vec<&str> = s.split(':').collect();
     let v: Vec<f64> = if parts.len() == 3 {
         let lo: f64 = parts[0].trim().parse().map_err(|_| bad())?;
@@ -111,7 +113,13 @@ fn split(data: &Dataset, fold: usize, folds: usize) -> (Dataset, Dataset) {
             .iter()
             .map(|c| ClassData {
                 label: c.label.clone(),
-                demos: c.demos.iter().enumerate().filter(|(i, _)| (i % folds == fold) == test).map(|(_, d)| d.clone()).collect(),
+                demos: c
+                    .demos
+                    .iter()
+                    .enumerate()
+                    .filter(|(i, _)| (i % folds == fold) == test)
+                    .map(|(_, d)| d.clone())
+                    .collect(),
             })
             .collect(),
     };
@@ -138,30 +146,36 @@ pub fn grid_search(data: &Dataset, path: &Path, o: &GridOptions) -> Result<GridS
         o.sigmas.iter().flat_map(|&s| o.cs.iter().flat_map(move |&c| (0..folds).map(move |f| (s, c, f)))).collect();
     let b = bar(jobs.len() as u64, "grid search", o.progress);
     let quiet = |_: &str, _: String| {};
-    let results: Vec<Vec<FoldResult>> = jobs
-        .par_iter()
-        .map(|&(sigma, c, fold)| {
-            let (tr, te) = split(data, fold, folds);
-            let opts = TrainOptions { sigma, c, ..o.train.clone() };
-            let out = train(&tr, path, &opts, &quiet).and_then(|(m, _)| {
-                let f = field_from_trained(&m, ScalarKind::F64)?;
-                let svs: Vec<usize> = (0..f.classes()).map(|k| f.support_vectors(k).len()).collect();
-                Ok((velocity_error(f.as_ref(), &tr), velocity_error(f.as_ref(), &te), svs))
-            });
-            b.inc(1);
-            labels
-                .iter()
-                .enumerate()
-                .map(|(k, l)| {
-                    let (train_em, test_em, svs, error) = match &out {
-                        Ok((a, t, s)) => (a[k], t[k], s[k], None),
-                        Err(e) => (f64::NAN, f64::NAN, 0, Some(e.to_string())),
-                    };
-                    FoldResult { sigma, c, fold, class: l.clone(), train_em, test_em, svs, error }
-                })
-                .collect()
-        })
-        .collect();
+    // The fixed-capacity core models are large values built on the stack: give the workers room.
+    let pool = rayon::ThreadPoolBuilder::new()
+        .stack_size(64 << 20)
+        .build()
+        .map_err(|e| TrainError::Parameter(format!("thread pool: {e}")))?;
+    let results: Vec<Vec<FoldResult>> = pool.install(|| {
+        jobs.par_iter()
+            .map(|&(sigma, c, fold)| {
+                let (tr, te) = split(data, fold, folds);
+                let opts = TrainOptions { sigma, c, ..o.train.clone() };
+                let out = train(&tr, path, &opts, &quiet).and_then(|(m, _)| {
+                    let f = field_from_trained(&m, ScalarKind::F64)?;
+                    let svs: Vec<usize> = (0..f.classes()).map(|k| f.support_vectors(k).len()).collect();
+                    Ok((velocity_error(f.as_ref(), &tr), velocity_error(f.as_ref(), &te), svs))
+                });
+                b.inc(1);
+                labels
+                    .iter()
+                    .enumerate()
+                    .map(|(k, l)| {
+                        let (train_em, test_em, svs, error) = match &out {
+                            Ok((a, t, s)) => (a[k], t[k], s[k], None),
+                            Err(e) => (f64::NAN, f64::NAN, 0, Some(e.to_string())),
+                        };
+                        FoldResult { sigma, c, fold, class: l.clone(), train_em, test_em, svs, error }
+                    })
+                    .collect()
+            })
+            .collect()
+    });
     b.finish_and_clear();
     let folds_res: Vec<FoldResult> = results.into_iter().flatten().collect();
     let mut summary = vec![];

@@ -209,6 +209,9 @@ pub struct Trajectory {
     pub path: Vec<Vec<f64>>,
     /// A NaN or infinite value was met (the trajectory stopped there).
     pub non_finite: bool,
+    /// Distance moved over the last 10% of the steps (0 if it stopped early): large for a
+    /// trajectory still travelling (e.g. escaping), small for one trapped or converged.
+    pub drift: f64,
 }
 
 /// Integrates the modulated flow from `x0` with RK4 at fixed step.
@@ -226,6 +229,7 @@ pub fn simulate(f: &dyn Field, x0: &[f64], o: &SimOptions) -> Trajectory {
     let mut winner = start_winner;
     let mut non_finite = first.is_none();
     let mut steps = 0;
+    let mut mark: Option<Vec<f64>> = None;
     let add = |p: &[f64], k: &[f64], h: f64| -> Vec<f64> { p.iter().zip(k).map(|(a, b)| a + h * b).collect() };
     while steps < o.steps && !non_finite {
         if dist(&x, &attractors[winner]) <= o.stop_rel * tol {
@@ -246,6 +250,9 @@ pub fn simulate(f: &dyn Field, x0: &[f64], o: &SimOptions) -> Trajectory {
             }
         }
         steps += 1;
+        if steps == o.steps - o.steps / 10 {
+            mark = Some(x.clone());
+        }
         match f.eval(&x) {
             Some(e) => winner = e.winner,
             None => non_finite = true,
@@ -260,7 +267,8 @@ pub fn simulate(f: &dyn Field, x0: &[f64], o: &SimOptions) -> Trajectory {
         path.push(x.clone());
     }
     let converged = !non_finite && dist(&x, &attractors[winner]) <= tol;
-    Trajectory { start_winner, winner, converged, steps, end: x, end_speed, path, non_finite }
+    let drift = if steps == o.steps { mark.map_or(0.0, |m| dist(&m, &x)) } else { 0.0 };
+    Trajectory { start_winner, winner, converged, steps, end: x, end_speed, path, non_finite, drift }
 }
 
 /// A progress bar (hidden when `show` is false).
@@ -280,7 +288,6 @@ pub fn bar(len: u64, msg: &str, show: bool) -> indicatif::ProgressBar {
 
 /// The velocity error of math §5 per class: the mean over the class's points with non-zero
 /// demonstrated speed of ‖ẋ_i − ẋ(x_i)‖/‖ẋ_i‖ × 100 %. NaN for a class with no such point.
-/// `points_of(m)` yields the (position, velocity) samples of class m.
 pub fn velocity_error(f: &dyn Field, data: &Dataset) -> Vec<f64> {
     data.classes
         .iter()
@@ -382,11 +389,19 @@ pub struct GridConvergence {
     pub non_finite: usize,
     /// All starts.
     pub total: usize,
+    /// Starts not converged and still travelling at the end (drift over the last 10% of the
+    /// steps above 0.05 × scale): escaping or very slow.
+    pub travelling: usize,
 }
 
 /// Simulates from every point of a grid and counts, per class m, the starts won by m that end
 /// converged at x*_m.
-pub fn grid_convergence(f: &dyn Field, starts: &[Vec<f64>], o: &SimOptions, progress: bool) -> (GridConvergence, Vec<Trajectory>) {
+pub fn grid_convergence(
+    f: &dyn Field,
+    starts: &[Vec<f64>],
+    o: &SimOptions,
+    progress: bool,
+) -> (GridConvergence, Vec<Trajectory>) {
     let b = bar(starts.len() as u64, "grid", progress);
     let trajs: Vec<Trajectory> = starts
         .par_iter()
@@ -404,11 +419,16 @@ pub fn grid_convergence(f: &dyn Field, starts: &[Vec<f64>], o: &SimOptions, prog
         fraction: vec![0.0; mc],
         non_finite: 0,
         total: starts.len(),
+        travelling: 0,
     };
+    let radius = 0.05 * model_scale(f);
     for t in &trajs {
         g.starts[t.start_winner] += 1;
         if t.converged && t.winner == t.start_winner {
             g.converged_own[t.start_winner] += 1;
+        }
+        if !t.converged && t.drift >= radius {
+            g.travelling += 1;
         }
         if t.non_finite || t.end.iter().any(|v| !v.is_finite()) || !t.end_speed.is_finite() {
             g.non_finite += 1;
@@ -425,10 +445,12 @@ pub fn grid_convergence(f: &dyn Field, starts: &[Vec<f64>], o: &SimOptions, prog
 pub fn directions(n: usize, k: usize) -> Vec<Vec<f64>> {
     match n {
         1 => vec![vec![1.0], vec![-1.0]],
-        2 => (0..k).map(|i| {
-            let a = 2.0 * std::f64::consts::PI * i as f64 / k as f64;
-            vec![a.cos(), a.sin()]
-        }).collect(),
+        2 => (0..k)
+            .map(|i| {
+                let a = 2.0 * std::f64::consts::PI * i as f64 / k as f64;
+                vec![a.cos(), a.sin()]
+            })
+            .collect(),
         _ => {
             let golden = std::f64::consts::PI * (3.0 - 5f64.sqrt());
             let mut out: Vec<Vec<f64>> = (0..k)
@@ -526,7 +548,13 @@ fn level_point(f: &dyn Field, m: usize, xs: &[f64], u: &[f64], c: f64, reach: f6
 pub fn roa(f: &dyn Field, m: usize, o: &RoaOptions) -> Roa {
     let xs = f.attractor(m);
     let h_star = f.class_value_grad(m, &xs).0;
-    let rays = if o.rays > 0 { o.rays } else if f.dim() == 2 { 48 } else { 96 };
+    let rays = if o.rays > 0 {
+        o.rays
+    } else if f.dim() == 2 {
+        48
+    } else {
+        96
+    };
     let dirs = directions(f.dim(), rays);
     let reach = o.reach * model_scale(f);
     let mut res = Roa {
@@ -585,15 +613,16 @@ pub struct Spurious {
     pub h: f64,
 }
 
-/// Finds spurious attractors: trajectories from `starts` whose end points are not converged at
-/// an attractor are clustered (radius 0.05 × scale), and each cluster's mean is refined by
-/// gradient ascent on the winner's h (a spurious attractor of this flow is a local maximum of
-/// h_m: the flow climbs h_m and is trapped there).
+/// Finds spurious attractors: trajectories whose end points are not converged at an attractor
+/// and that have stopped travelling (drift over the last 10% of steps below the cluster radius)
+/// are clustered (radius 0.05 × scale), each cluster's mean is refined by gradient ascent on the
+/// winner's h, and kept if it is a strict local maximum of h_m (Hessian negative definite): the
+/// flow climbs h_m and is trapped there.
 pub fn find_spurious(f: &dyn Field, trajs: &[Trajectory]) -> Vec<Spurious> {
     let scale = model_scale(f);
     let radius = 0.05 * scale;
     let mut clusters: Vec<(Vec<f64>, usize)> = vec![];
-    for t in trajs.iter().filter(|t| !t.converged && !t.non_finite) {
+    for t in trajs.iter().filter(|t| !t.converged && !t.non_finite && t.drift < radius) {
         match clusters.iter_mut().find(|(c, _)| dist(c, &t.end) < radius) {
             Some((c, n)) => {
                 for (ci, ei) in c.iter_mut().zip(&t.end) {
@@ -612,6 +641,13 @@ pub fn find_spurious(f: &dyn Field, trajs: &[Trajectory]) -> Vec<Spurious> {
         let (h, g) = f.class_value_grad(m, &x);
         if dist(&x, &f.attractor(m)) < 0.01 * scale {
             continue; // a slow trajectory toward the real attractor
+        }
+        // A trap of this flow is a strict local maximum of h_m; far from the data, where every
+        // kernel term has underflowed, h is flat and nothing is trapped.
+        let ev = hessian_eigenvalues(f, m, &x);
+        let sigma = f.sigma(m);
+        if !ev.iter().all(|e| *e < -1e-4 / (sigma * sigma)) {
+            continue;
         }
         if let Some(s) = out.iter_mut().find(|s| dist(&s.position, &x) < radius) {
             s.starts += n;

@@ -265,7 +265,9 @@ where
             let chev = vec![(back.0 - uy * 0.6, back.1 + ux * 0.6), b, (back.0 + uy * 0.6, back.1 - ux * 0.6)];
             let series = chart.draw_series(LineSeries::new(line, white.stroke_width(1)))?;
             if first {
-                series.label("streamlines").legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RGBColor(200, 200, 200).stroke_width(2)));
+                series.label("streamlines").legend(|(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 20, y)], RGBColor(200, 200, 200).stroke_width(2))
+                });
                 first = false;
             }
             chart.draw_series(LineSeries::new(chev, white.stroke_width(2)))?;
@@ -284,9 +286,9 @@ where
                 }
                 let series = chart.draw_series(LineSeries::new(pts, col.stroke_width(2)))?;
                 if !labelled {
-                    series.label(format!("demos {}", c.label)).legend(move |(x, y)| {
-                        PathElement::new(vec![(x, y), (x + 20, y)], col.stroke_width(2))
-                    });
+                    series
+                        .label(format!("demos {}", c.label))
+                        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], col.stroke_width(2)));
                     labelled = true;
                 }
             }
@@ -325,7 +327,8 @@ where
         .label("attractors x*")
         .legend(|(x, y)| Circle::new((x + 10, y), 6, BLACK.filled()));
     chart.draw_series(att.iter().map(|p| Circle::new(*p, 4, WHITE.filled())))?;
-    let spur: Vec<(f64, f64)> = ov.spurious.iter().filter(|p| in_plane(s, p, ov.near)).map(|p| (p[ai], p[aj])).collect();
+    let spur: Vec<(f64, f64)> =
+        ov.spurious.iter().filter(|p| in_plane(s, p, ov.near)).map(|p| (p[ai], p[aj])).collect();
     if !spur.is_empty() {
         chart
             .draw_series(spur.iter().map(|p| Cross::new(*p, 9, RGBColor(255, 0, 255).stroke_width(3))))?
@@ -347,12 +350,7 @@ where
         .y_label_area_size(55)
         .caption("max h_m", ("sans-serif", 14))
         .build_cartesian_2d(0.0..1.0, hmin..hmax)?;
-    bar.configure_mesh()
-        .disable_mesh()
-        .disable_x_axis()
-        .y_labels(8)
-        .label_style(("sans-serif", 12))
-        .draw()?;
+    bar.configure_mesh().disable_mesh().disable_x_axis().y_labels(8).label_style(("sans-serif", 12)).draw()?;
     let nb = 100;
     bar.draw_series((0..nb).map(|k| {
         let a = hmin + (hmax - hmin) * k as f64 / nb as f64;
@@ -369,7 +367,13 @@ pub fn plot_flow_2d(f: &dyn Field, lo: &[f64], hi: &[f64], ov: &Overlay, path: &
     let r: PlotResult = (|| {
         let root = BitMapBackend::new(path, (1000, 820)).into_drawing_area();
         root.fill(&WHITE)?;
-        let s = Slice { axes: (0, 1), fixed: vec![0.0; f.dim()], lo: (lo[0], lo[1]), hi: (hi[0], hi[1]), title: title.into() };
+        let s = Slice {
+            axes: (0, 1),
+            fixed: vec![0.0; f.dim()],
+            lo: (lo[0], lo[1]),
+            hi: (hi[0], hi[1]),
+            title: title.into(),
+        };
         draw_slice(&root, f, &s, ov)?;
         root.present()?;
         Ok(())
@@ -378,7 +382,15 @@ pub fn plot_flow_2d(f: &dyn Field, lo: &[f64], hi: &[f64], ov: &Overlay, path: &
 }
 
 /// The three coordinate planes through `point` of a 3-D (or higher) model, side by side.
-pub fn plot_planes(f: &dyn Field, point: &[f64], lo: &[f64], hi: &[f64], ov: &Overlay, path: &Path, title: &str) -> Result<()> {
+pub fn plot_planes(
+    f: &dyn Field,
+    point: &[f64],
+    lo: &[f64],
+    hi: &[f64],
+    ov: &Overlay,
+    path: &Path,
+    title: &str,
+) -> Result<()> {
     register_font();
     let r: PlotResult = (|| {
         let root = BitMapBackend::new(path, (2100, 720)).into_drawing_area();
@@ -404,15 +416,24 @@ pub fn plot_planes(f: &dyn Field, point: &[f64], lo: &[f64], hi: &[f64], ov: &Ov
 
 /// 3-D trajectories (simulated, coloured by the class they end in) and demonstrations, in a
 /// perspective projection.
-pub fn plot_3d(f: &dyn Field, data: Option<&Dataset>, trajs: &[Trajectory], lo: &[f64], hi: &[f64], path: &Path, title: &str) -> Result<()> {
+pub fn plot_3d(
+    f: &dyn Field,
+    data: Option<&Dataset>,
+    trajs: &[Trajectory],
+    lo: &[f64],
+    hi: &[f64],
+    path: &Path,
+    title: &str,
+) -> Result<()> {
     register_font();
     let r: PlotResult = (|| {
         let root = BitMapBackend::new(path, (1000, 850)).into_drawing_area();
         root.fill(&WHITE)?;
-        let mut chart = ChartBuilder::on(&root)
-            .caption(title, ("sans-serif", 22))
-            .margin(20)
-            .build_cartesian_3d(lo[0]..hi[0], lo[2]..hi[2], lo[1]..hi[1])?;
+        let mut chart = ChartBuilder::on(&root).caption(title, ("sans-serif", 22)).margin(20).build_cartesian_3d(
+            lo[0]..hi[0],
+            lo[2]..hi[2],
+            lo[1]..hi[1],
+        )?;
         chart.with_projection(|mut p| {
             p.pitch = 0.5;
             p.yaw = 0.6;
@@ -429,7 +450,8 @@ pub fn plot_3d(f: &dyn Field, data: Option<&Dataset>, trajs: &[Trajectory], lo: 
         let mut labelled = vec![false; f.classes()];
         for t in trajs {
             let col = palette(t.winner).mix(0.6);
-            let s = chart.draw_series(LineSeries::new(t.path.iter().map(|p| (p[0], p[2], p[1])), col.stroke_width(1)))?;
+            let s =
+                chart.draw_series(LineSeries::new(t.path.iter().map(|p| (p[0], p[2], p[1])), col.stroke_width(1)))?;
             if !labelled[t.winner] {
                 let c = palette(t.winner);
                 s.label(format!("simulated → {}", f.label(t.winner)))
@@ -441,9 +463,13 @@ pub fn plot_3d(f: &dyn Field, data: Option<&Dataset>, trajs: &[Trajectory], lo: 
             for (k, c) in d.classes.iter().enumerate() {
                 let col = palette(k);
                 for (i, dm) in c.demos.iter().enumerate() {
-                    let s = chart.draw_series(LineSeries::new(dm.positions.iter().map(|p| (p[0], p[2], p[1])), BLACK.stroke_width(2)))?;
+                    let s = chart.draw_series(LineSeries::new(
+                        dm.positions.iter().map(|p| (p[0], p[2], p[1])),
+                        BLACK.stroke_width(2),
+                    ))?;
                     if k == 0 && i == 0 {
-                        s.label("demonstrations").legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK.stroke_width(2)));
+                        s.label("demonstrations")
+                            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK.stroke_width(2)));
                     }
                     let _ = col;
                 }

@@ -66,7 +66,15 @@ pub fn report(
     std::fs::create_dir_all(dir).map_err(|e| TrainError::io(dir, e))?;
     let n = f.dim();
     let region = Region::around(Some(data), f, 1.5);
-    let k = if o.grid > 0 { o.grid } else if n == 2 { 41 } else if n == 3 { 13 } else { 5 };
+    let k = if o.grid > 0 {
+        o.grid
+    } else if n == 2 {
+        41
+    } else if n == 3 {
+        13
+    } else {
+        5
+    };
     let starts = region.grid(k);
     let (conv, trajs) = grid_convergence(f, &starts, &o.sim, o.progress);
     let spurious = find_spurious(f, &trajs);
@@ -135,6 +143,7 @@ pub fn report(
             "tolerance": o.sim.tol_rel * model_scale(f),
             "starts": conv.total,
             "non_finite": conv.non_finite,
+            "travelling_at_end": conv.travelling,
             "converged_own_total": conv.converged_own.iter().sum::<usize>(),
         },
         "spurious_attractors": spurious,
@@ -154,12 +163,22 @@ pub fn report(
         let near = 0.15 * model_scale(f);
         for m in 0..f.classes() {
             let p = dir.join(format!("planes_{}.png", sanitize(&f.label(m))));
-            let ovm = Overlay { near: Some(near), ..Overlay { data: Some(data), spurious: ov.spurious.clone(), near: None } };
-            plot_planes(f, &f.attractor(m), &region.lo, &region.hi, &ovm, &p, &format!("{prefix}planes through attractor {}", f.label(m)))?;
+            let ovm =
+                Overlay { near: Some(near), ..Overlay { data: Some(data), spurious: ov.spurious.clone(), near: None } };
+            plot_planes(
+                f,
+                &f.attractor(m),
+                &region.lo,
+                &region.hi,
+                &ovm,
+                &p,
+                &format!("{prefix}planes through attractor {}", f.label(m)),
+            )?;
             files.push(p);
         }
         // Trajectories from the demonstrations' starts and a coarse grid.
-        let mut tstarts: Vec<Vec<f64>> = data.classes.iter().flat_map(|c| c.demos.iter().filter_map(|d| d.positions.first().cloned())).collect();
+        let mut tstarts: Vec<Vec<f64>> =
+            data.classes.iter().flat_map(|c| c.demos.iter().filter_map(|d| d.positions.first().cloned())).collect();
         tstarts.extend(region.grid(4));
         let sim = SimOptions { record_every: 5, ..o.sim.clone() };
         let trajs: Vec<_> = tstarts.par_iter().map(|s| super::simulate(f, s, &sim)).collect();
@@ -176,13 +195,20 @@ fn sanitize(s: &str) -> String {
 
 /// `asvm report MODEL DATA [--test DATA2] -o DIR`: reads the files (and `MODEL.report.json` if
 /// present) and writes the report.
-pub fn report_files(model: &Path, data: &Path, test: Option<&Path>, dir: &Path, o: &ReportOptions) -> Result<ReportOutput> {
+pub fn report_files(
+    model: &Path,
+    data: &Path,
+    test: Option<&Path>,
+    dir: &Path,
+    o: &ReportOptions,
+) -> Result<ReportOutput> {
     let f = load_field(model)?;
     let d = Dataset::load(data)?;
     let t = test.map(Dataset::load).transpose()?;
     let mut rp = model.as_os_str().to_owned();
     rp.push(".report.json");
-    let fit: Option<Value> = std::fs::read_to_string(PathBuf::from(rp)).ok().and_then(|s| serde_json::from_str(&s).ok());
+    let fit: Option<Value> =
+        std::fs::read_to_string(PathBuf::from(rp)).ok().and_then(|s| serde_json::from_str(&s).ok());
     report(f.as_ref(), &d, t.as_ref(), fit.as_ref(), dir, o)
 }
 
@@ -196,7 +222,10 @@ pub fn summary(json: &Value) -> String {
         json["grid"]["starts"],
         json["grid"]["non_finite"],
     );
-    s += &format!("{:>8} {:>6} {:>5} {:>5} {:>9} {:>9} {:>8} {:>12} {:>9}\n", "class", "points", "α-SV", "β-SV", "train e_m", "test e_m", "r_ROA", "grid conv.", "spurious");
+    s += &format!(
+        "{:>8} {:>6} {:>5} {:>5} {:>9} {:>9} {:>8} {:>12} {:>9}\n",
+        "class", "points", "α-SV", "β-SV", "train e_m", "test e_m", "r_ROA", "grid conv.", "spurious"
+    );
     for c in json["classes"].as_array().into_iter().flatten() {
         let pct = |v: &Value| v.as_f64().map_or("-".to_string(), |x| format!("{x:.2}%"));
         s += &format!(

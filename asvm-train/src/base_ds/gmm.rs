@@ -105,15 +105,10 @@ impl LogDensity {
             })?;
             let l = chol.l();
             let logdet: f64 = (0..dim).map(|i| l[(i, i)].ln()).sum::<f64>() * 2.0;
-            let li = l
-                .solve_lower_triangular(&DMatrix::identity(dim, dim))
-                .ok_or_else(|| BaseDsError::BadComponent {
-                    component: k,
-                    reason: "covariance Cholesky factor is singular".to_owned(),
-                })?;
-            log_norm.push(
-                prior.ln() - 0.5 * logdet - 0.5 * dim as f64 * (2.0 * std::f64::consts::PI).ln(),
-            );
+            let li = l.solve_lower_triangular(&DMatrix::identity(dim, dim)).ok_or_else(|| {
+                BaseDsError::BadComponent { component: k, reason: "covariance Cholesky factor is singular".to_owned() }
+            })?;
+            log_norm.push(prior.ln() - 0.5 * logdet - 0.5 * dim as f64 * (2.0 * std::f64::consts::PI).ln());
             means.extend(mean.iter());
             for i in 0..dim {
                 for j in 0..dim {
@@ -121,12 +116,7 @@ impl LogDensity {
                 }
             }
         }
-        Ok(Self {
-            dim,
-            log_norm,
-            means,
-            linv,
-        })
+        Ok(Self { dim, log_norm, means, linv })
     }
 
     pub(crate) fn k(&self) -> usize {
@@ -184,11 +174,7 @@ impl LogDensity {
 pub(crate) fn distinct_points(x: &[f64], dim: usize) -> usize {
     let mut rows: Vec<&[f64]> = x.chunks_exact(dim).collect();
     rows.sort_by(|a, b| {
-        a.iter()
-            .zip(b.iter())
-            .map(|(p, q)| p.total_cmp(q))
-            .find(|o| o.is_ne())
-            .unwrap_or(std::cmp::Ordering::Equal)
+        a.iter().zip(b.iter()).map(|(p, q)| p.total_cmp(q)).find(|o| o.is_ne()).unwrap_or(std::cmp::Ordering::Equal)
     });
     rows.dedup();
     rows.len()
@@ -260,12 +246,7 @@ fn kmeans_pp(x: &[f64], dim: usize, k: usize, rng: &mut SplitMix64) -> Vec<usize
             }
             // guard against rounding at the end of the scan landing on a zero-weight point
             if d2[pick] == 0.0 {
-                pick = d2
-                    .iter()
-                    .enumerate()
-                    .max_by(|a, b| a.1.total_cmp(b.1))
-                    .map(|(i, _)| i)
-                    .unwrap_or(0);
+                pick = d2.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1)).map(|(i, _)| i).unwrap_or(0);
             }
             pick
         } else {
@@ -352,22 +333,13 @@ fn m_step(x: &[f64], dim: usize, r: &[f64], k: usize, reg: f64) -> Vec<Gaussian>
             }
             cov[(a, a)] += reg;
         }
-        out.push(Gaussian {
-            prior: nk / n as f64,
-            mean,
-            cov,
-        });
+        out.push(Gaussian { prior: nk / n as f64, mean, cov });
     }
     out
 }
 
 fn density_of(dim: usize, comps: &[Gaussian]) -> Result<LogDensity, BaseDsError> {
-    LogDensity::new(
-        dim,
-        comps
-            .iter()
-            .map(|g| (g.prior, g.mean.clone(), g.cov.clone())),
-    )
+    LogDensity::new(dim, comps.iter().map(|g| (g.prior, g.mean.clone(), g.cov.clone())))
 }
 
 /// E-step: responsibilities into `r` (`n × k`), returns the total log-likelihood.
@@ -378,11 +350,7 @@ fn e_step(x: &[f64], dim: usize, dens: &LogDensity, r: &mut Vec<f64>) -> f64 {
     let mut diff = vec![0.0; dim];
     let mut ll = 0.0;
     for i in 0..n {
-        ll += dens.posteriors(
-            &x[i * dim..(i + 1) * dim],
-            &mut r[i * k..(i + 1) * k],
-            &mut diff,
-        );
+        ll += dens.posteriors(&x[i * dim..(i + 1) * dim], &mut r[i * k..(i + 1) * k], &mut diff);
     }
     ll
 }
@@ -390,12 +358,7 @@ fn e_step(x: &[f64], dim: usize, dens: &LogDensity, r: &mut Vec<f64>) -> f64 {
 /// Fits a `k`-component mixture with `restarts` seeded EM runs and keeps the best likelihood.
 /// `k` must not exceed the number of distinct points (checked by the caller). May return fewer
 /// than `k` components if some die during EM.
-pub(crate) fn fit_gmm(
-    x: &[f64],
-    dim: usize,
-    k: usize,
-    s: &EmSettings,
-) -> Result<GmmFit, BaseDsError> {
+pub(crate) fn fit_gmm(x: &[f64], dim: usize, k: usize, s: &EmSettings) -> Result<GmmFit, BaseDsError> {
     let n = x.len() / dim;
     let reg = reg_scale(x, dim, s.cov_reg);
     let mut best: Option<GmmFit> = None;
@@ -407,11 +370,7 @@ pub(crate) fn fit_gmm(
                 ^ (k as u64).wrapping_mul(0xA24B_AED4_963E_E407)
                 ^ (restart as u64).wrapping_mul(0x9FB2_1C65_1E98_DF25),
         );
-        let labels = if k == 1 {
-            vec![0; n]
-        } else {
-            kmeans_pp(x, dim, k, &mut rng)
-        };
+        let labels = if k == 1 { vec![0; n] } else { kmeans_pp(x, dim, k, &mut rng) };
         let mut r = vec![0.0; n * k];
         for (i, &l) in labels.iter().enumerate() {
             r[i * k + l] = 1.0;
@@ -441,12 +400,7 @@ pub(crate) fn fit_gmm(
         let ll = if ll_final.is_finite() { ll_final } else { ll };
         let kk = comps.len();
         let bic = -2.0 * ll + n_params(kk, dim) as f64 * (n as f64).ln();
-        let fit = GmmFit {
-            comps,
-            log_lik: ll,
-            bic,
-            iterations,
-        };
+        let fit = GmmFit { comps, log_lik: ll, bic, iterations };
         if best.as_ref().is_none_or(|b| fit.log_lik > b.log_lik) {
             best = Some(fit);
         }

@@ -228,10 +228,7 @@ impl Default for BaseDsOptions {
         Self {
             k: KChoice::Bic { max: 8 },
             delta: Margin::Relative(0.05),
-            p_estimate: PEstimate::Lyapunov {
-                margin: 0.1,
-                min_eig: 0.05,
-            },
+            p_estimate: PEstimate::Lyapunov { margin: 0.1, min_eig: 0.05 },
             seed: 0,
             em_max_iter: 300,
             em_tol: 1e-7,
@@ -418,11 +415,7 @@ impl Evaluator {
         assert_eq!(x.len(), self.dim, "x has the wrong dimension");
         assert_eq!(out.len(), self.k(), "out has the wrong length");
         if self.linear {
-            out[0] = if x.iter().all(|v| v.is_finite()) {
-                1.0
-            } else {
-                f64::NAN
-            };
+            out[0] = if x.iter().all(|v| v.is_finite()) { 1.0 } else { f64::NAN };
             return;
         }
         let mut diff = [0.0; MAX_DIM];
@@ -484,11 +477,7 @@ impl BaseDsFit {
         let mut a = Vec::with_capacity(self.components.len() * dim * dim);
         for c in &self.components {
             if c.a.nrows() != dim || c.a.ncols() != dim {
-                return Err(BaseDsError::DimensionMismatch {
-                    what: "component A",
-                    expected: dim,
-                    got: c.a.nrows(),
-                });
+                return Err(BaseDsError::DimensionMismatch { what: "component A", expected: dim, got: c.a.nrows() });
             }
             for r in 0..dim {
                 for j in 0..dim {
@@ -500,24 +489,11 @@ impl BaseDsFit {
         if linear && self.components.len() != 1 {
             return Err(BaseDsError::InvalidOption {
                 name: "kind",
-                reason: format!(
-                    "a linear model has exactly one component, not {}",
-                    self.components.len()
-                ),
+                reason: format!("a linear model has exactly one component, not {}", self.components.len()),
             });
         }
-        let dens = gmm::LogDensity::new(
-            dim,
-            self.components
-                .iter()
-                .map(|c| (c.prior, c.mean.clone(), c.cov.clone())),
-        )?;
-        Ok(Evaluator {
-            dim,
-            linear,
-            dens,
-            a,
-        })
+        let dens = gmm::LogDensity::new(dim, self.components.iter().map(|c| (c.prior, c.mean.clone(), c.cov.clone())))?;
+        Ok(Evaluator { dim, linear, dens, a })
     }
 
     /// `f(x)` for attractor `x*`. Convenience (rebuilds the [`Evaluator`] on every call); returns
@@ -552,11 +528,7 @@ impl BaseDsFit {
     pub fn check_stability(&self) -> Result<StabilityReport, BaseDsError> {
         let dim = self.dim();
         if self.p.ncols() != dim {
-            return Err(BaseDsError::DimensionMismatch {
-                what: "P",
-                expected: dim,
-                got: self.p.ncols(),
-            });
+            return Err(BaseDsError::DimensionMismatch { what: "P", expected: dim, got: self.p.ncols() });
         }
         if self.components.is_empty() {
             return Err(BaseDsError::NoComponents);
@@ -578,11 +550,7 @@ impl BaseDsFit {
         let mut component_max_eig = Vec::with_capacity(self.components.len());
         for (k, c) in self.components.iter().enumerate() {
             if c.a.nrows() != dim || c.a.ncols() != dim {
-                return Err(BaseDsError::DimensionMismatch {
-                    what: "component A",
-                    expected: dim,
-                    got: c.a.nrows(),
-                });
+                return Err(BaseDsError::DimensionMismatch { what: "component A", expected: dim, got: c.a.nrows() });
             }
             if c.a.iter().any(|v| !v.is_finite()) {
                 return Err(BaseDsError::NonFinite("component A"));
@@ -591,23 +559,12 @@ impl BaseDsFit {
             let m = (&m + m.transpose()) * 0.5;
             let max_eig = SymmetricEigen::new(m.clone()).eigenvalues.max();
             if Cholesky::new(-m).is_none() || max_eig >= 0.0 {
-                return Err(BaseDsError::ComponentUnstable {
-                    component: k,
-                    max_eig,
-                });
+                return Err(BaseDsError::ComponentUnstable { component: k, max_eig });
             }
             component_max_eig.push(max_eig);
         }
-        let worst = component_max_eig
-            .iter()
-            .copied()
-            .fold(f64::NEG_INFINITY, f64::max);
-        Ok(StabilityReport {
-            p_min_eig,
-            p_max_eig,
-            component_max_eig,
-            decay_rate: -worst / p_max_eig,
-        })
+        let worst = component_max_eig.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        Ok(StabilityReport { p_min_eig, p_max_eig, component_max_eig, decay_rate: -worst / p_max_eig })
     }
 }
 
@@ -633,12 +590,7 @@ pub fn velocity_error_percent<X: AsRef<[f64]>, V: AsRef<[f64]>>(
             continue;
         }
         ev.velocity_into(xi, attractor, &mut f);
-        let err = f
-            .iter()
-            .zip(vi)
-            .map(|(a, b)| (a - b) * (a - b))
-            .sum::<f64>()
-            .sqrt();
+        let err = f.iter().zip(vi).map(|(a, b)| (a - b) * (a - b)).sum::<f64>().sqrt();
         sum += err / nv;
         count += 1;
     }
@@ -657,19 +609,12 @@ struct Data {
     speed: f64,
 }
 
-fn prepare<X: AsRef<[f64]>, V: AsRef<[f64]>>(
-    x: &[X],
-    xdot: &[V],
-    attractor: &[f64],
-) -> Result<Data, BaseDsError> {
+fn prepare<X: AsRef<[f64]>, V: AsRef<[f64]>>(x: &[X], xdot: &[V], attractor: &[f64]) -> Result<Data, BaseDsError> {
     if x.is_empty() {
         return Err(BaseDsError::Empty);
     }
     if x.len() != xdot.len() {
-        return Err(BaseDsError::LengthMismatch {
-            positions: x.len(),
-            velocities: xdot.len(),
-        });
+        return Err(BaseDsError::LengthMismatch { positions: x.len(), velocities: xdot.len() });
     }
     let dim = attractor.len();
     if !(1..=MAX_DIM).contains(&dim) {
@@ -684,18 +629,10 @@ fn prepare<X: AsRef<[f64]>, V: AsRef<[f64]>>(
     for (xi, vi) in x.iter().zip(xdot) {
         let (xi, vi) = (xi.as_ref(), vi.as_ref());
         if xi.len() != dim {
-            return Err(BaseDsError::DimensionMismatch {
-                what: "position",
-                expected: dim,
-                got: xi.len(),
-            });
+            return Err(BaseDsError::DimensionMismatch { what: "position", expected: dim, got: xi.len() });
         }
         if vi.len() != dim {
-            return Err(BaseDsError::DimensionMismatch {
-                what: "velocity",
-                expected: dim,
-                got: vi.len(),
-            });
+            return Err(BaseDsError::DimensionMismatch { what: "velocity", expected: dim, got: vi.len() });
         }
         xf.extend_from_slice(xi);
         vf.extend_from_slice(vi);
@@ -706,38 +643,20 @@ fn prepare<X: AsRef<[f64]>, V: AsRef<[f64]>>(
     if vf.iter().any(|v| !v.is_finite()) {
         return Err(BaseDsError::NonFinite("velocities"));
     }
-    let e: Vec<f64> = xf
-        .chunks_exact(dim)
-        .flat_map(|r| r.iter().zip(attractor).map(|(a, b)| a - b))
-        .collect();
+    let e: Vec<f64> = xf.chunks_exact(dim).flat_map(|r| r.iter().zip(attractor).map(|(a, b)| a - b)).collect();
     let length = (e.iter().map(|v| v * v).sum::<f64>() / n as f64).sqrt();
     let speed = (vf.iter().map(|v| v * v).sum::<f64>() / n as f64).sqrt();
     if !(length.is_finite() && length > 0.0) {
-        return Err(BaseDsError::Degenerate(
-            "all positions coincide with the attractor",
-        ));
+        return Err(BaseDsError::Degenerate("all positions coincide with the attractor"));
     }
     if !(speed.is_finite() && speed > 0.0) {
         return Err(BaseDsError::Degenerate("all velocities are zero"));
     }
-    Ok(Data {
-        dim,
-        n,
-        x: xf,
-        e,
-        v: vf,
-        length,
-        speed,
-    })
+    Ok(Data { dim, n, x: xf, e, v: vf, length, speed })
 }
 
 fn check_options(opts: &BaseDsOptions) -> Result<(), BaseDsError> {
-    let bad = |name, reason: &str| {
-        Err(BaseDsError::InvalidOption {
-            name,
-            reason: reason.to_owned(),
-        })
-    };
+    let bad = |name, reason: &str| Err(BaseDsError::InvalidOption { name, reason: reason.to_owned() });
     match opts.delta {
         Margin::Relative(r) | Margin::Absolute(r) if !(r > 0.0 && r.is_finite()) => {
             return bad("delta", "must be positive and finite")
@@ -784,19 +703,12 @@ fn normalise_p(p: &DMatrix<f64>) -> Result<DMatrix<f64>, BaseDsError> {
     Ok(p / hi)
 }
 
-fn estimate_p(
-    d: &Data,
-    opts: &BaseDsOptions,
-) -> Result<(DMatrix<f64>, Option<SolveInfo>), BaseDsError> {
+fn estimate_p(d: &Data, opts: &BaseDsOptions) -> Result<(DMatrix<f64>, Option<SolveInfo>), BaseDsError> {
     match &opts.p_estimate {
         PEstimate::Identity => Ok((DMatrix::identity(d.dim, d.dim), None)),
         PEstimate::Given(p) => {
             if p.nrows() != d.dim || p.ncols() != d.dim {
-                return Err(BaseDsError::DimensionMismatch {
-                    what: "given P",
-                    expected: d.dim,
-                    got: p.nrows(),
-                });
+                return Err(BaseDsError::DimensionMismatch { what: "given P", expected: d.dim, got: p.nrows() });
             }
             Ok((normalise_p(p)?, None))
         }
@@ -817,8 +729,7 @@ fn estimate_p(
             if ue.is_empty() {
                 return Ok((DMatrix::identity(dim, dim), None));
             }
-            let (p, info) =
-                sdp::fit_lyapunov(dim, &ue, &uv, *margin, *min_eig, opts.solver_time_limit)?;
+            let (p, info) = sdp::fit_lyapunov(dim, &ue, &uv, *margin, *min_eig, opts.solver_time_limit)?;
             Ok((normalise_p(&p)?, Some(info)))
         }
     }
@@ -839,20 +750,11 @@ fn fit_dynamics(
     let gamma = if kind == BaseDsKind::Linear {
         vec![1.0; d.n]
     } else {
-        let dens = gmm::LogDensity::new(
-            dim,
-            comps
-                .iter()
-                .map(|g| (g.prior, g.mean.clone(), g.cov.clone())),
-        )?;
+        let dens = gmm::LogDensity::new(dim, comps.iter().map(|g| (g.prior, g.mean.clone(), g.cov.clone())))?;
         let mut gamma = vec![0.0; d.n * k];
         let mut diff = vec![0.0; dim];
         for i in 0..d.n {
-            dens.posteriors(
-                &d.x[i * dim..(i + 1) * dim],
-                &mut gamma[i * k..(i + 1) * k],
-                &mut diff,
-            );
+            dens.posteriors(&d.x[i * dim..(i + 1) * dim], &mut gamma[i * k..(i + 1) * k], &mut diff);
         }
         if gamma.iter().any(|g| !g.is_finite()) {
             return Err(BaseDsError::NonFinite("posteriors"));
@@ -870,39 +772,19 @@ fn fit_dynamics(
     let delta_scaled = delta * d.length / d.speed;
     let es: Vec<f64> = d.e.iter().map(|v| v / d.length).collect();
     let vs: Vec<f64> = d.v.iter().map(|v| v / d.speed).collect();
-    let (mats, a_info, _obj) = sdp::fit_a(
-        dim,
-        &es,
-        &vs,
-        &gamma,
-        k,
-        &p,
-        delta_scaled,
-        opts.ridge,
-        opts.solver_time_limit,
-    )?;
+    let (mats, a_info, _obj) =
+        sdp::fit_a(dim, &es, &vs, &gamma, k, &p, delta_scaled, opts.ridge, opts.solver_time_limit)?;
     let to_rate = d.speed / d.length;
     let components = comps
         .into_iter()
         .zip(mats)
-        .map(|(g, a)| Component {
-            prior: g.prior,
-            mean: g.mean,
-            cov: g.cov,
-            a: a * to_rate,
-        })
+        .map(|(g, a)| Component { prior: g.prior, mean: g.mean, cov: g.cov, a: a * to_rate })
         .collect();
     info.delta = delta;
     info.length_scale = d.length;
     info.speed_scale = d.speed;
     info.a_solve = Some(a_info);
-    let mut fit = BaseDsFit {
-        kind,
-        p,
-        components,
-        attractor: DVector::from_column_slice(attractor),
-        info,
-    };
+    let mut fit = BaseDsFit { kind, p, components, attractor: DVector::from_column_slice(attractor), info };
     // training error evaluated on the model itself (not from the solver's objective, whose
     // constant cancels to the solver's tolerance)
     let ev = fit.evaluator()?;
@@ -910,11 +792,7 @@ fn fit_dynamics(
     let mut sse = 0.0;
     for i in 0..d.n {
         ev.velocity_into(&d.x[i * dim..(i + 1) * dim], attractor, &mut f);
-        sse += f
-            .iter()
-            .zip(&d.v[i * dim..(i + 1) * dim])
-            .map(|(a, b)| (a - b) * (a - b))
-            .sum::<f64>();
+        sse += f.iter().zip(&d.v[i * dim..(i + 1) * dim]).map(|(a, b)| (a - b) * (a - b)).sum::<f64>();
     }
     fit.info.train_mse = sse / d.n as f64;
 
@@ -922,12 +800,7 @@ fn fit_dynamics(
     let required = -0.5 * delta;
     for (kk, &m) in report.component_max_eig.iter().enumerate() {
         if m > required {
-            return Err(BaseDsError::MarginNotMet {
-                component: kk,
-                max_eig: m,
-                required,
-                status: a_info.status,
-            });
+            return Err(BaseDsError::MarginNotMet { component: kk, max_eig: m, required, status: a_info.status });
         }
     }
     let f0 = fit.velocity(attractor, attractor);
@@ -953,19 +826,8 @@ pub fn fit_linear<X: AsRef<[f64]>, V: AsRef<[f64]>>(
     for i in 0..d.dim {
         cov[(i, i)] += reg;
     }
-    let comps = vec![gmm::Gaussian {
-        prior: 1.0,
-        mean,
-        cov,
-    }];
-    fit_dynamics(
-        &d,
-        attractor,
-        comps,
-        BaseDsKind::Linear,
-        FitInfo::default(),
-        opts,
-    )
+    let comps = vec![gmm::Gaussian { prior: 1.0, mean, cov }];
+    fit_dynamics(&d, attractor, comps, BaseDsKind::Linear, FitInfo::default(), opts)
 }
 
 /// Fits the stable LPV DS `f(x) = Σ_k γ_k(x) A_k (x − x*)` to samples `(xᵢ, ẋᵢ)` (module docs).
@@ -989,10 +851,7 @@ pub fn fit_lpv<X: AsRef<[f64]>, V: AsRef<[f64]>>(
     let gmm_fit = match opts.k {
         KChoice::Fixed(k) => {
             if k == 0 {
-                return Err(BaseDsError::InvalidOption {
-                    name: "k",
-                    reason: "K must be ≥ 1".to_owned(),
-                });
+                return Err(BaseDsError::InvalidOption { name: "k", reason: "K must be ≥ 1".to_owned() });
             }
             if k > distinct {
                 return Err(BaseDsError::TooManyComponents { k, distinct });
@@ -1003,10 +862,7 @@ pub fn fit_lpv<X: AsRef<[f64]>, V: AsRef<[f64]>>(
         }
         KChoice::Bic { max } => {
             if max == 0 {
-                return Err(BaseDsError::InvalidOption {
-                    name: "k",
-                    reason: "K_max must be ≥ 1".to_owned(),
-                });
+                return Err(BaseDsError::InvalidOption { name: "k", reason: "K_max must be ≥ 1".to_owned() });
             }
             let mut best: Option<gmm::GmmFit> = None;
             for k in 1..=max.min(distinct) {
@@ -1030,8 +886,7 @@ mod tests {
     #[test]
     fn svec_order_matches_clarabel() {
         // (0,0) (0,1) (1,1) (0,2) (1,2) (2,2)
-        let order: Vec<(usize, usize)> =
-            (0..3).flat_map(|c| (0..=c).map(move |r| (r, c))).collect();
+        let order: Vec<(usize, usize)> = (0..3).flat_map(|c| (0..=c).map(move |r| (r, c))).collect();
         for (t, &(r, c)) in order.iter().enumerate() {
             assert_eq!(sdp::svec_index(r, c), t);
         }
@@ -1042,10 +897,7 @@ mod tests {
         let mut a = gmm::SplitMix64::new(7);
         let mut b = gmm::SplitMix64::new(7);
         let xs: Vec<f64> = (0..10_000).map(|_| a.next_f64()).collect();
-        assert!(xs
-            .iter()
-            .zip((0..10_000).map(|_| b.next_f64()))
-            .all(|(p, q)| *p == q));
+        assert!(xs.iter().zip((0..10_000).map(|_| b.next_f64())).all(|(p, q)| *p == q));
         let mean = xs.iter().sum::<f64>() / xs.len() as f64;
         assert!((mean - 0.5).abs() < 0.02, "mean {mean}");
         assert!(xs.iter().all(|x| (0.0..1.0).contains(x)));

@@ -9,8 +9,8 @@ use std::time::Instant;
 
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
-    DefaultSettings, DefaultSolver, IPSolver, NonnegativeConeT, PSDTriangleConeT, SolverStatus,
-    SupportedConeT, ZeroConeT,
+    DefaultSettings, DefaultSolver, IPSolver, NonnegativeConeT, PSDTriangleConeT, SolverStatus, SupportedConeT,
+    ZeroConeT,
 };
 use nalgebra::DMatrix;
 
@@ -80,12 +80,8 @@ fn solve(
     time_limit: f64,
 ) -> Result<(Vec<f64>, SolveInfo), BaseDsError> {
     let t0 = Instant::now();
-    let mut solver = DefaultSolver::new(p, q, a, b, cones, settings(time_limit)).map_err(|e| {
-        BaseDsError::SolverSetup {
-            problem,
-            message: e.to_string(),
-        }
-    })?;
+    let mut solver = DefaultSolver::new(p, q, a, b, cones, settings(time_limit))
+        .map_err(|e| BaseDsError::SolverSetup { problem, message: e.to_string() })?;
     solver.solve();
     let sol = &solver.solution;
     let info = SolveInfo {
@@ -192,11 +188,7 @@ pub(crate) fn fit_lyapunov(
         let e = &unit_e[i * dim..(i + 1) * dim];
         for c in 0..dim {
             for r in 0..=c {
-                let coef = if r == c {
-                    u[r] * e[r]
-                } else {
-                    u[r] * e[c] + u[c] * e[r]
-                };
+                let coef = if r == c { u[r] * e[r] } else { u[r] * e[c] + u[c] * e[r] };
                 at.push(row1 + 2 * i + 1, svec_index(r, c), coef);
             }
         }
@@ -337,18 +329,8 @@ pub(crate) fn fit_a(
     let cones: Vec<SupportedConeT<f64>> = (0..k).map(|_| PSDTriangleConeT(dim)).collect();
     let pm = pt.into_csc(nvar, nvar);
     let am = at.into_csc(k * np, nvar);
-    let (x, info) = solve(
-        SdpProblem::StableLeastSquares,
-        &pm,
-        &q,
-        &am,
-        &b,
-        &cones,
-        time_limit,
-    )?;
-    let mats = (0..k)
-        .map(|kk| DMatrix::from_fn(dim, dim, |d, j| x[var(kk, d, j)]))
-        .collect();
+    let (x, info) = solve(SdpProblem::StableLeastSquares, &pm, &q, &am, &b, &cones, time_limit)?;
+    let mats = (0..k).map(|kk| DMatrix::from_fn(dim, dim, |d, j| x[var(kk, d, j)])).collect();
     let objective = info.objective + vsq;
     Ok((mats, info, objective))
 }

@@ -18,7 +18,7 @@ use asvm_core::profile::Standard;
 use asvm_core::ScalarKind;
 use firmware_sim::controller::ControllerConfig;
 use firmware_sim::plant::{self, Outcome, Sample, Scenario, SceneConfig, ServoConfig, SplitMix};
-use firmware_sim::robot::{JointVector, RobotParams, DOF};
+use firmware_sim::robot::{IkConfig, JointVector, RobotParams, DOF};
 use nalgebra::Vector3;
 use serde_json::{json, Value};
 
@@ -66,8 +66,9 @@ pub fn pitcher_grasps() -> [(&'static str, [f64; 3], [f64; 3]); 3] {
 }
 
 /// The built-in demonstrations (object frame): per grasp point `demos` starts 0.3–0.9 m from
-/// the object origin, in directions (not below −0.2 in z) nearer its outward direction than the
-/// others', integrated along a curved stable DS for 4 s; the last sample rests on the point.
+/// the object origin in random directions (not below −0.2 in z) nearer its outward direction
+/// than the other grasp points', integrated along that point’s curved stable DS for 4 s; the last
+/// sample rests on the point.
 pub fn pitcher_dataset(p: &PitcherParams) -> Dataset {
     let grasps = pitcher_grasps();
     let mut rng = SplitMix(p.seed);
@@ -83,8 +84,9 @@ pub fn pitcher_dataset(p: &PitcherParams) -> Dataset {
                 axis: vec![0.0, 0.0, 1.0],
             };
             let mut demos = Vec::new();
+            // Uniform random start directions, not below −0.2 in z, kept when nearer this
+            // class's outward direction than the others'.
             while demos.len() < p.demos {
-                // Uniform direction on the sphere.
                 let z = 2.0 * rng.uniform() - 1.0;
                 let phi = 2.0 * std::f64::consts::PI * rng.uniform();
                 let r = (1.0 - z * z).sqrt();
@@ -152,7 +154,7 @@ static TRAIN_LOCK: Mutex<()> = Mutex::new(());
 /// The built-in pitcher model's file bytes (f32), trained on first use and cached.
 pub fn pitcher_model(p: &PitcherParams) -> Result<(Vec<u8>, PathBuf)> {
     let _guard = TRAIN_LOCK.lock().unwrap_or_else(|e| e.into_inner());
-    let key = fnv(&format!("pitcher-v1 {p:?} {:?}", pitcher_grasps()));
+    let key = fnv(&format!("pitcher-v3 {p:?} {:?}", pitcher_grasps()));
     let dir = cache_dir();
     let path = dir.join(format!("pitcher-{key:016x}.asvm"));
     if let Ok((bytes, _)) = read_model(&path) {
@@ -205,7 +207,9 @@ impl Start {
         }
         let v: std::result::Result<Vec<f64>, _> = s.split(',').map(|f| f.trim().parse::<f64>()).collect();
         match v {
-            Ok(v) if v.len() == DOF && v.iter().all(|x| x.is_finite()) => Ok(Start::Config(JointVector::from_column_slice(&v))),
+            Ok(v) if v.len() == DOF && v.iter().all(|x| x.is_finite()) => {
+                Ok(Start::Config(JointVector::from_column_slice(&v)))
+            }
             _ => Err(TrainError::Parameter(format!("--start '{s}': expected random or {DOF} comma-separated numbers"))),
         }
     }
@@ -242,12 +246,39 @@ pub fn start_config(scene: &SceneConfig, scenario: Scenario, seed: u64) -> Resul
         .ok_or_else(|| TrainError::Parameter("no random start found".into()))
 }
 
+/// Controller and IK settings of a run.
+#[derive(Debug, Clone, Copy)]
+pub struct RunConfig {
+    /// Controller settings.
+    pub controller: ControllerConfig,
+    /// IK settings.
+    pub ik: IkConfig<f32>,
+}
+
+impl Default for RunConfig {
+    /// [`ControllerConfig::default`] with a winner hysteresis of [`DEFAULT_HYSTERESIS`]; the IK's
+    /// defaults with a mid-range gain of [`DEFAULT_NULL_GAIN`] on the arm joints.
+    fn default() -> Self {
+        let mut ik = IkConfig::<f32>::lwr4_omnirob();
+        for i in 3..DOF {
+            ik.null_space_gain[i] = DEFAULT_NULL_GAIN;
+        }
+        Self { controller: ControllerConfig { hysteresis: DEFAULT_HYSTERESIS, ..ControllerConfig::default() }, ik }
+    }
+}
+
+/// Winner hysteresis of the robot runs (h units).
+pub const DEFAULT_HYSTERESIS: f32 = 0.5;
+/// Mid-range pull of the arm joints in the robot runs (1/s).
+pub const DEFAULT_NULL_GAIN: f32 = 1.0;
+
 /// Runs one scenario; `record` keeps every cycle's sample.
 pub fn run_scenario(
     model: &Standard<f32, 3>,
     scenario: Scenario,
     seed: u64,
     start: &Start,
+    config: &RunConfig,
     record: bool,
 ) -> Result<Run> {
     let scene = SceneConfig::default();
@@ -265,7 +296,8 @@ pub fn run_scenario(
         scene,
         scenario,
         q0,
-        ControllerConfig::default(),
+        config.controller,
+        config.ik,
         |s| {
             if record {
                 samples.push(*s);
@@ -367,7 +399,7 @@ pub fn robot_cmd(model: Option<&Path>, scenario: &str, seed: u64, start: &str, o
         None => pitcher_model(&PitcherParams::default())?,
     };
     let m = load_model(&bytes, &path)?;
-    let run = run_scenario(&m, sc, seed, &start, true)?;
+    let run = run_scenario(&m, sc, seed, &start, &RunConfig::default(), true)?;
     write_outputs(&run, out)?;
     let s = summary_json(&run);
     println!("{}", serde_json::to_string(&s).expect("serialises"));

@@ -76,10 +76,7 @@ pub fn demo(
     t_max: f64,
 ) -> Demo {
     let mut x = x0.to_vec();
-    let mut d = Demo {
-        x: Vec::new(),
-        xdot: Vec::new(),
-    };
+    let mut d = Demo { x: Vec::new(), xdot: Vec::new() };
     let mut v = vec![0.0; x.len()];
     let steps = (t_max / dt) as usize;
     for s in 0..steps {
@@ -97,11 +94,7 @@ pub fn demo(
 }
 
 pub fn dist(a: &[f64], b: &[f64]) -> f64 {
-    a.iter()
-        .zip(b)
-        .map(|(p, q)| (p - q) * (p - q))
-        .sum::<f64>()
-        .sqrt()
+    a.iter().zip(b).map(|(p, q)| (p - q) * (p - q)).sum::<f64>().sqrt()
 }
 
 /// Concatenates demos.
@@ -141,17 +134,11 @@ pub fn curved_2d() -> (Vec<Demo>, Vec<f64>) {
     const SY: f64 = 0.3;
     let t = [[2.0 * c, -SY * s], [2.0 * s, SY * c]];
     let det = t[0][0] * t[1][1] - t[0][1] * t[1][0];
-    let tinv = [
-        [t[1][1] / det, -t[0][1] / det],
-        [-t[1][0] / det, t[0][0] / det],
-    ];
+    let tinv = [[t[1][1] / det, -t[0][1] / det], [-t[1][0] / det, t[0][0] / det]];
     let a = attractor.clone();
     let f = move |x: &[f64], out: &mut [f64]| {
         let e = [x[0] - a[0], x[1] - a[1]];
-        let z = [
-            tinv[0][0] * e[0] + tinv[0][1] * e[1],
-            tinv[1][0] * e[0] + tinv[1][1] * e[1],
-        ];
+        let z = [tinv[0][0] * e[0] + tinv[0][1] * e[1], tinv[1][0] * e[0] + tinv[1][1] * e[1]];
         let w = 3.0 * (2.0 * z[0]).tanh();
         let zd = [-z[0] - w * z[1], -z[1] + w * z[0]];
         out[0] = t[0][0] * zd[0] + t[0][1] * zd[1];
@@ -161,10 +148,8 @@ pub fn curved_2d() -> (Vec<Demo>, Vec<f64>) {
         .map(|i| {
             let ang = (160.0 + 12.0 * i as f64).to_radians();
             let z0 = [ang.cos(), ang.sin()];
-            let x0 = [
-                attractor[0] + t[0][0] * z0[0] + t[0][1] * z0[1],
-                attractor[1] + t[1][0] * z0[0] + t[1][1] * z0[1],
-            ];
+            let x0 =
+                [attractor[0] + t[0][0] * z0[0] + t[0][1] * z0[1], attractor[1] + t[1][0] * z0[0] + t[1][1] * z0[1]];
             demo(&f, &x0, &attractor, 0.01, 4, 1e-3, 8.0)
         })
         .collect();
@@ -223,11 +208,7 @@ pub fn convergence(
     // step from the largest Frobenius norm of the A_k (bounds the local Lipschitz constant of the
     // linear part); horizon from the guaranteed decay rate of V (Lyapunov bound), so no start
     // may take longer than t_max
-    let amax = fit
-        .components
-        .iter()
-        .map(|c| c.a.norm())
-        .fold(0.0, f64::max);
+    let amax = fit.components.iter().map(|c| c.a.norm()).fold(0.0, f64::max);
     let dt = 0.05 / amax;
     let cond = (rep.p_max_eig / rep.p_min_eig).sqrt();
     let mut rng = Rng::new(seed);

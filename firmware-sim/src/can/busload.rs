@@ -38,15 +38,9 @@ pub struct BitRates {
 
 impl BitRates {
     /// Classic CAN at 1 Mbit/s.
-    pub const CLASSIC_1M: BitRates = BitRates {
-        nominal_bps: 1_000_000,
-        data_bps: 1_000_000,
-    };
+    pub const CLASSIC_1M: BitRates = BitRates { nominal_bps: 1_000_000, data_bps: 1_000_000 };
     /// CAN FD at 1 Mbit/s nominal, 5 Mbit/s data (the project's buses).
-    pub const FD_1M_5M: BitRates = BitRates {
-        nominal_bps: 1_000_000,
-        data_bps: 5_000_000,
-    };
+    pub const FD_1M_5M: BitRates = BitRates { nominal_bps: 1_000_000, data_bps: 5_000_000 };
 }
 
 /// How a frame is sent.
@@ -88,10 +82,8 @@ impl FrameBits {
     /// Duration in nanoseconds at `rates` (rounded up).
     #[must_use]
     pub const fn duration_ns(&self, rates: BitRates) -> u64 {
-        ceil_div(
-            self.nominal as u64 * 1_000_000_000,
-            rates.nominal_bps as u64,
-        ) + ceil_div(self.data as u64 * 1_000_000_000, rates.data_bps as u64)
+        ceil_div(self.nominal as u64 * 1_000_000_000, rates.nominal_bps as u64)
+            + ceil_div(self.data as u64 * 1_000_000_000, rates.data_bps as u64)
     }
 }
 
@@ -131,10 +123,7 @@ pub const fn frame_bits(format: FrameFormat, len: usize, stuffing: Stuffing) -> 
                 Stuffing::None => 0,
                 Stuffing::WorstCase => (34 + 8 * n - 1) / 4,
             };
-            FrameBits {
-                nominal: 47 + 8 * n + stuff,
-                data: 0,
-            }
+            FrameBits { nominal: 47 + 8 * n + stuff, data: 0 }
         }
         FrameFormat::Fd | FrameFormat::FdBrs => {
             const ARBITRATION: u32 = 17; // SOF, id 11, RRS, IDE, FDF, res, BRS
@@ -154,10 +143,7 @@ pub const fn frame_bits(format: FrameFormat, len: usize, stuffing: Stuffing) -> 
             let data = data_phase + stuff_data;
             match format {
                 FrameFormat::FdBrs => FrameBits { nominal, data },
-                _ => FrameBits {
-                    nominal: nominal + data,
-                    data: 0,
-                },
+                _ => FrameBits { nominal: nominal + data, data: 0 },
             }
         }
     }
@@ -165,12 +151,7 @@ pub const fn frame_bits(format: FrameFormat, len: usize, stuffing: Stuffing) -> 
 
 /// Duration of one frame in nanoseconds.
 #[must_use]
-pub const fn frame_time_ns(
-    format: FrameFormat,
-    len: usize,
-    rates: BitRates,
-    stuffing: Stuffing,
-) -> u64 {
+pub const fn frame_time_ns(format: FrameFormat, len: usize, rates: BitRates, stuffing: Stuffing) -> u64 {
     frame_bits(format, len, stuffing).duration_ns(rates)
 }
 
@@ -224,16 +205,11 @@ pub fn bus_load(rates: BitRates, flows: &[Flow]) -> BusLoad {
         flows
             .iter()
             .map(|f| {
-                frame_time_ns(f.format, f.len, rates, stuffing) as f64
-                    * f64::from(f.per_second)
-                    * f64::from(f.count)
+                frame_time_ns(f.format, f.len, rates, stuffing) as f64 * f64::from(f.per_second) * f64::from(f.count)
             })
             .sum()
     };
-    BusLoad {
-        no_stuffing: ns_per_s(Stuffing::None) / 1e9,
-        worst_case: ns_per_s(Stuffing::WorstCase) / 1e9,
-    }
+    BusLoad { no_stuffing: ns_per_s(Stuffing::None) / 1e9, worst_case: ns_per_s(Stuffing::WorstCase) / 1e9 }
 }
 
 /// The project's configured layout: two CAN FD buses, 1 Mbit/s nominal, 5 Mbit/s data, BRS.
@@ -242,13 +218,7 @@ pub mod layout {
     use crate::can::msg::{command, emcy, estop, feedback, flash, heartbeat, nmt, pose};
 
     const fn fd(name: &'static str, len: usize, per_second: u32, count: u32) -> Flow {
-        Flow {
-            name,
-            format: FrameFormat::FdBrs,
-            len,
-            per_second,
-            count,
-        }
+        Flow { name, format: FrameFormat::FdBrs, len, per_second, count }
     }
 
     /// Flows on the arm bus. Sporadic frames get a budget: EMCY 10/s per node, NMT and E-stop
@@ -277,47 +247,20 @@ pub mod layout {
     ];
 
     /// The arm bus.
-    pub const ARM_BUS: BusLayout<'static> = BusLayout {
-        name: "arm (7 joints)",
-        rates: BitRates::FD_1M_5M,
-        flows: &ARM_FLOWS,
-    };
+    pub const ARM_BUS: BusLayout<'static> =
+        BusLayout { name: "arm (7 joints)", rates: BitRates::FD_1M_5M, flows: &ARM_FLOWS };
     /// The base bus.
-    pub const BASE_BUS: BusLayout<'static> = BusLayout {
-        name: "base (3 axes)",
-        rates: BitRates::FD_1M_5M,
-        flows: &BASE_FLOWS,
-    };
+    pub const BASE_BUS: BusLayout<'static> =
+        BusLayout { name: "base (3 axes)", rates: BitRates::FD_1M_5M, flows: &BASE_FLOWS };
 
     /// The naive layout of `system.md`: one classic 8-byte command and one 8-byte feedback frame
     /// per joint per 1 ms, plus a SYNC frame, for all 10 joints on one classic 1 Mbit/s bus.
     pub const NAIVE_CLASSIC_FLOWS: [Flow; 3] = [
-        Flow {
-            name: "command per joint",
-            format: FrameFormat::Classic,
-            len: 8,
-            per_second: 1000,
-            count: 10,
-        },
-        Flow {
-            name: "feedback per joint",
-            format: FrameFormat::Classic,
-            len: 8,
-            per_second: 1000,
-            count: 10,
-        },
-        Flow {
-            name: "SYNC",
-            format: FrameFormat::Classic,
-            len: 0,
-            per_second: 1000,
-            count: 1,
-        },
+        Flow { name: "command per joint", format: FrameFormat::Classic, len: 8, per_second: 1000, count: 10 },
+        Flow { name: "feedback per joint", format: FrameFormat::Classic, len: 8, per_second: 1000, count: 10 },
+        Flow { name: "SYNC", format: FrameFormat::Classic, len: 0, per_second: 1000, count: 1 },
     ];
     /// The naive layout as a bus.
-    pub const NAIVE_CLASSIC_BUS: BusLayout<'static> = BusLayout {
-        name: "naive classic 1 Mbit/s",
-        rates: BitRates::CLASSIC_1M,
-        flows: &NAIVE_CLASSIC_FLOWS,
-    };
+    pub const NAIVE_CLASSIC_BUS: BusLayout<'static> =
+        BusLayout { name: "naive classic 1 Mbit/s", rates: BitRates::CLASSIC_1M, flows: &NAIVE_CLASSIC_FLOWS };
 }

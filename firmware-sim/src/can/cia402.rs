@@ -239,10 +239,7 @@ mod tests {
         ] {
             assert_eq!(c.controlword().command(), c);
         }
-        assert_eq!(
-            ControlWord::from_bits(0xB).unwrap().command(),
-            DriveCommand::QuickStop
-        );
+        assert_eq!(ControlWord::from_bits(0xB).unwrap().command(), DriveCommand::QuickStop);
         assert!(ControlWord::from_bits(0x10).is_none());
     }
 }

@@ -61,11 +61,7 @@ impl fmt::Display for DecodeError {
         match self {
             DecodeError::UnknownId { id } => write!(f, "unknown CAN id 0x{id:03X}"),
             DecodeError::WrongId { id } => write!(f, "CAN id 0x{id:03X} is not this message"),
-            DecodeError::Length {
-                id,
-                expected,
-                actual,
-            } => {
+            DecodeError::Length { id, expected, actual } => {
                 write!(f, "CAN id 0x{id:03X}: length {actual}, expected {expected}")
             }
             DecodeError::OutOfRange { id, signal } => {
@@ -91,11 +87,7 @@ impl LengthError {
     /// The same error as a [`DecodeError`] for the frame with identifier `id`.
     #[must_use]
     pub const fn at(self, id: u16) -> DecodeError {
-        DecodeError::Length {
-            id,
-            expected: self.expected,
-            actual: self.actual,
-        }
+        DecodeError::Length { id, expected: self.expected, actual: self.actual }
     }
 }
 

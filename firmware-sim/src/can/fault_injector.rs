@@ -52,12 +52,7 @@ impl<B: CanBus> FaultInjector<B> {
         z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
         z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
         z ^= z >> 31;
-        FaultInjector {
-            inner,
-            state: z | 1,
-            config,
-            stats: FaultStats::default(),
-        }
+        FaultInjector { inner, state: z | 1, config, stats: FaultStats::default() }
     }
 
     /// Change the probabilities (e.g. to start or stop faults mid-test).

@@ -81,12 +81,7 @@ pub struct CanFrame {
 
 impl CanFrame {
     /// An empty classic frame with identifier 0: the fallback of total functions.
-    pub(crate) const PLACEHOLDER: CanFrame = CanFrame {
-        id: 0,
-        len: 0,
-        flags: 0,
-        data: [0; MAX_FD_LEN],
-    };
+    pub(crate) const PLACEHOLDER: CanFrame = CanFrame { id: 0, len: 0, flags: 0, data: [0; MAX_FD_LEN] };
 
     /// A CAN FD frame with bit-rate switching. `data` is padded with zero bytes to the next CAN FD
     /// length ([`fd_padded_len`]). `None` if `id > 0x7FF` or `data` is longer than 64 bytes.
@@ -113,12 +108,7 @@ impl CanFrame {
         for (dst, src) in buf.iter_mut().zip(data) {
             *dst = *src;
         }
-        Some(CanFrame {
-            id,
-            len: len as u8,
-            flags,
-            data: buf,
-        })
+        Some(CanFrame { id, len: len as u8, flags, data: buf })
     }
 
     /// The same frame with bit-rate switching on or off (CAN FD frames only; a classic frame is
@@ -193,11 +183,7 @@ impl CanFrame {
     /// BRS), `193#<hex data>` for classic frames.
     #[must_use]
     pub const fn candump<'a>(&'a self, timestamp_us: u64, iface: &'a str) -> Candump<'a> {
-        Candump {
-            frame: self,
-            timestamp_us,
-            iface,
-        }
+        Candump { frame: self, timestamp_us, iface }
     }
 
     fn write_id_and_data(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
@@ -224,13 +210,7 @@ pub struct Candump<'a> {
 
 impl fmt::Display for Candump<'_> {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(
-            f,
-            "({}.{:06}) {} ",
-            self.timestamp_us / 1_000_000,
-            self.timestamp_us % 1_000_000,
-            self.iface
-        )?;
+        write!(f, "({}.{:06}) {} ", self.timestamp_us / 1_000_000, self.timestamp_us % 1_000_000, self.iface)?;
         self.frame.write_id_and_data(f)
     }
 }
@@ -247,9 +227,7 @@ impl embedded_can::Frame for CanFrame {
     /// length). Extended identifiers are not supported: `None`.
     fn new(id: impl Into<Id>, data: &[u8]) -> Option<Self> {
         match id.into() {
-            Id::Standard(sid) if data.len() <= MAX_CLASSIC_LEN => {
-                Self::new_classic(sid.as_raw(), data)
-            }
+            Id::Standard(sid) if data.len() <= MAX_CLASSIC_LEN => Self::new_classic(sid.as_raw(), data),
             Id::Standard(sid) => Self::new_fd(sid.as_raw(), data),
             Id::Extended(_) => None,
         }
@@ -314,10 +292,7 @@ mod tests {
         extern crate std;
         use std::format;
         let f = CanFrame::new_fd(0x193, &[0xAB, 0x01]).unwrap();
-        assert_eq!(
-            format!("{}", f.candump(1_700_000_000_123_456, "vcan0")),
-            "(1700000000.123456) vcan0 193##1AB01"
-        );
+        assert_eq!(format!("{}", f.candump(1_700_000_000_123_456, "vcan0")), "(1700000000.123456) vcan0 193##1AB01");
         let c = CanFrame::new_classic(0x7, &[]).unwrap();
         assert_eq!(format!("{}", c.candump(5, "can1")), "(0.000005) can1 007#");
         assert_eq!(format!("{f:?}"), "193##1AB01");

@@ -85,28 +85,10 @@ pub enum Joint {
 
 impl Joint {
     /// All ten joints, arm first.
-    pub const ALL: [Joint; 10] = [
-        Joint::A1,
-        Joint::A2,
-        Joint::A3,
-        Joint::A4,
-        Joint::A5,
-        Joint::A6,
-        Joint::A7,
-        Joint::X,
-        Joint::Y,
-        Joint::Yaw,
-    ];
+    pub const ALL: [Joint; 10] =
+        [Joint::A1, Joint::A2, Joint::A3, Joint::A4, Joint::A5, Joint::A6, Joint::A7, Joint::X, Joint::Y, Joint::Yaw];
     /// The arm joints in command-frame order.
-    pub const ARM: [Joint; 7] = [
-        Joint::A1,
-        Joint::A2,
-        Joint::A3,
-        Joint::A4,
-        Joint::A5,
-        Joint::A6,
-        Joint::A7,
-    ];
+    pub const ARM: [Joint; 7] = [Joint::A1, Joint::A2, Joint::A3, Joint::A4, Joint::A5, Joint::A6, Joint::A7];
     /// The base axes in command-frame order.
     pub const BASE: [Joint; 3] = [Joint::X, Joint::Y, Joint::Yaw];
 

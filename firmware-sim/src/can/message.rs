@@ -125,9 +125,7 @@ pub fn decode(id: u16, data: &[u8]) -> Result<Message, DecodeError> {
         ids::FLASH_DATA => Message::FlashData(FlashDataRepr::decode(id, data)?),
         _ if emcy::node_of(id).is_some() => Message::Emcy(EmcyRepr::decode(id, data)?),
         _ if feedback::joint_of(id).is_some() => Message::Feedback(FeedbackRepr::decode(id, data)?),
-        _ if heartbeat::node_of(id).is_some() => {
-            Message::Heartbeat(HeartbeatRepr::decode(id, data)?)
-        }
+        _ if heartbeat::node_of(id).is_some() => Message::Heartbeat(HeartbeatRepr::decode(id, data)?),
         _ => return Err(DecodeError::UnknownId { id }),
     })
 }

@@ -89,12 +89,7 @@ impl<const NODES: usize, const CAP: usize> SimBus<NODES, CAP> {
                 attached: 0,
                 rx: [const { Deque::new() }; NODES],
                 overrun: [false; NODES],
-                stats: [EndpointStats {
-                    tx_frames: 0,
-                    tx_refused: 0,
-                    rx_frames: 0,
-                    rx_lost: 0,
-                }; NODES],
+                stats: [EndpointStats { tx_frames: 0, tx_refused: 0, rx_frames: 0, rx_lost: 0 }; NODES],
                 down: false,
                 budget: None,
                 window_used_ns: 0,
@@ -153,11 +148,7 @@ impl<const NODES: usize, const CAP: usize> SimBus<NODES, CAP> {
     /// Number of frames waiting in endpoint `index`'s receive queue.
     #[must_use]
     pub fn pending(&self, index: usize) -> usize {
-        self.inner
-            .try_borrow()
-            .ok()
-            .and_then(|i| i.rx.get(index).map(Deque::len))
-            .unwrap_or(0)
+        self.inner.try_borrow().ok().and_then(|i| i.rx.get(index).map(Deque::len)).unwrap_or(0)
     }
 }
 
@@ -192,11 +183,7 @@ fn frame_cost_ns(frame: &CanFrame, rates: BitRates) -> u64 {
 
 impl<const NODES: usize, const CAP: usize> CanBus for Endpoint<'_, NODES, CAP> {
     fn transmit(&mut self, frame: &CanFrame) -> Result<(), BusError> {
-        let mut guard = self
-            .bus
-            .inner
-            .try_borrow_mut()
-            .map_err(|_| BusError::Busy)?;
+        let mut guard = self.bus.inner.try_borrow_mut().map_err(|_| BusError::Busy)?;
         let inner = &mut *guard;
         let me = self.index;
         if inner.down {
@@ -217,12 +204,8 @@ impl<const NODES: usize, const CAP: usize> CanBus for Endpoint<'_, NODES, CAP> {
         }
         inner.window_used_ns = inner.window_used_ns.saturating_add(cost);
         let attached = inner.attached;
-        for (j, ((queue, overrun), stats)) in inner
-            .rx
-            .iter_mut()
-            .zip(inner.overrun.iter_mut())
-            .zip(inner.stats.iter_mut())
-            .enumerate()
+        for (j, ((queue, overrun), stats)) in
+            inner.rx.iter_mut().zip(inner.overrun.iter_mut()).zip(inner.stats.iter_mut()).enumerate()
         {
             if j == me || j >= attached {
                 continue;
@@ -239,11 +222,7 @@ impl<const NODES: usize, const CAP: usize> CanBus for Endpoint<'_, NODES, CAP> {
     }
 
     fn receive(&mut self) -> Result<Option<CanFrame>, BusError> {
-        let mut guard = self
-            .bus
-            .inner
-            .try_borrow_mut()
-            .map_err(|_| BusError::Busy)?;
+        let mut guard = self.bus.inner.try_borrow_mut().map_err(|_| BusError::Busy)?;
         let inner = &mut *guard;
         if inner.down {
             return Err(BusError::NetworkDown);

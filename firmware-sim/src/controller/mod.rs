@@ -26,9 +26,7 @@ use asvm_core::{modulate, Model};
 use nalgebra::{Rotation3, Vector3};
 
 use crate::robot::orientation::{hold_orientation_twist, log_map};
-use crate::robot::{
-    ik_step_with_jacobian, pose_and_jacobian, IkConfig, IkError, JointVector, RobotParams, DOF,
-};
+use crate::robot::{ik_step_with_jacobian, pose_and_jacobian, IkConfig, IkError, JointVector, RobotParams, DOF};
 
 /// The firmware scalar.
 pub type Real = f32;
@@ -310,12 +308,8 @@ impl<'m, const M: usize, const S: usize, const K: usize> Controller<'m, M, S, K>
 
     fn stop_command(&mut self, now: Real) -> JointVector<Real> {
         let elapsed = if now.is_finite() { now - self.stop_start } else { self.stop_duration };
-        let f = if self.stop_duration > 0.0 {
-            1.0 - elapsed / self.stop_duration
-        } else {
-            0.0
-        };
-        if !(f > 0.0) {
+        let f = if self.stop_duration > 0.0 { 1.0 - elapsed / self.stop_duration } else { 0.0 };
+        if f.is_nan() || f <= 0.0 {
             self.state = if self.stop_faulted { State::Fault } else { State::Idle };
             JointVector::zeros()
         } else {
@@ -325,13 +319,7 @@ impl<'m, const M: usize, const S: usize, const K: usize> Controller<'m, M, S, K>
 
     fn output(&mut self, qdot: JointVector<Real>) -> StepOutput {
         self.prev_qdot = qdot;
-        StepOutput {
-            qdot,
-            state: self.state,
-            winner: None,
-            x_rel: [0.0; 3],
-            xdot: [0.0; 3],
-        }
+        StepOutput { qdot, state: self.state, winner: None, x_rel: [0.0; 3], xdot: [0.0; 3] }
     }
 
     /// Updates the object-velocity estimate from a new pose.
@@ -395,15 +383,21 @@ impl<'m, const M: usize, const S: usize, const K: usize> Controller<'m, M, S, K>
     }
 
     /// One control cycle at time `now` (s).
+    ///
+    /// A `now` that is not finite or does not advance is a fault; the stop ramp then assumes
+    /// that one cycle ([`ControllerConfig::dt`]) has passed.
     pub fn step(&mut self, now: Real, feedback: &JointFeedback, object: &ObjectPose) -> StepOutput {
         // Time and inputs.
-        if !now.is_finite() {
-            self.trigger_fault(now, FaultReason::NonFiniteInput);
-        } else if let Some(t0) = self.last_now {
-            if now <= t0 {
-                self.trigger_fault(now, FaultReason::BadTime);
-            }
-        }
+        let assumed = self.last_now.map_or(0.0, |t| t + self.config.dt);
+        let now = if !now.is_finite() {
+            self.trigger_fault(assumed, FaultReason::NonFiniteInput);
+            assumed
+        } else if self.last_now.is_some_and(|t0| now <= t0) {
+            self.trigger_fault(assumed, FaultReason::BadTime);
+            assumed
+        } else {
+            now
+        };
         for i in 0..DOF {
             if feedback.fresh[i] {
                 self.stale[i] = 0;
@@ -431,9 +425,7 @@ impl<'m, const M: usize, const S: usize, const K: usize> Controller<'m, M, S, K>
             }
             State::Running => self.run(now, feedback, object),
         };
-        if now.is_finite() {
-            self.last_now = Some(now);
-        }
+        self.last_now = Some(now);
         out
     }
 
@@ -463,13 +455,7 @@ impl<'m, const M: usize, const S: usize, const K: usize> Controller<'m, M, S, K>
         match ik_step_with_jacobian(&self.params, &self.ik, &q, &j, &twist, &self.prev_qdot, self.config.dt) {
             Ok(o) => {
                 self.prev_qdot = o.qdot;
-                StepOutput {
-                    qdot: o.qdot,
-                    state: self.state,
-                    winner: Some(winner),
-                    x_rel: x,
-                    xdot: [v.x, v.y, v.z],
-                }
+                StepOutput { qdot: o.qdot, state: self.state, winner: Some(winner), x_rel: x, xdot: [v.x, v.y, v.z] }
             }
             Err(e) => {
                 self.trigger_fault(now, FaultReason::Ik(e));

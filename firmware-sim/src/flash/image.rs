@@ -72,9 +72,7 @@ pub trait ModelProfile {
 }
 
 /// The profile of a model type `Model<T, N, M, S, K>`.
-pub struct Profile<T, const N: usize, const M: usize, const S: usize, const K: usize>(
-    core::marker::PhantomData<T>,
-);
+pub struct Profile<T, const N: usize, const M: usize, const S: usize, const K: usize>(core::marker::PhantomData<T>);
 
 /// The firmware's profile: `asvm_core::profile::Standard<f32, 3>`.
 pub type StandardProfile = Profile<
@@ -96,9 +94,7 @@ impl<T: Scalar, const N: usize, const M: usize, const S: usize, const K: usize> 
     }
 
     fn check_model(model_file: &[u8]) -> Result<(), FlashReason> {
-        Model::<T, N, M, S, K>::from_bytes(model_file)
-            .map(drop)
-            .map_err(|e| reason_of(&e))
+        Model::<T, N, M, S, K>::from_bytes(model_file).map(drop).map_err(|e| reason_of(&e))
     }
 }
 
@@ -117,9 +113,9 @@ pub fn reason_of(e: &FormatError) -> FlashReason {
         FormatError::DimensionMismatch { .. } => FlashReason::BadDimensions,
         FormatError::CapacityExceeded(_) => FlashReason::OverCapacity,
         FormatError::Invalid(inv) => match inv.reason {
-            Invalid::LyapunovNotSymmetric
-            | Invalid::LyapunovNotPositiveDefinite
-            | Invalid::UnstableComponent => FlashReason::UnstableModel,
+            Invalid::LyapunovNotSymmetric | Invalid::LyapunovNotPositiveDefinite | Invalid::UnstableComponent => {
+                FlashReason::UnstableModel
+            }
             _ => FlashReason::BadHeader,
         },
         _ => FlashReason::BadHeader,

@@ -9,8 +9,8 @@ use super::storage::FlashStorage;
 use super::store::{ModelStore, SlotState};
 use crate::can::message::Message;
 use crate::can::msg::flash::{
-    Crc32, FlashAction, FlashBeginRepr, FlashDataRepr, FlashEndRepr, FlashPhase, FlashReason,
-    FlashStatusRepr, Slot, SEGMENT_PAYLOAD,
+    Crc32, FlashAction, FlashBeginRepr, FlashDataRepr, FlashEndRepr, FlashPhase, FlashReason, FlashStatusRepr, Slot,
+    SEGMENT_PAYLOAD,
 };
 
 /// A transfer is dropped after this long without a flash frame (ms).
@@ -41,7 +41,12 @@ enum State {
     Idle,
     Receiving(Session),
     /// Verified and written to `slot`; `activate` = waiting for the cycle boundary.
-    Verified { slot: Slot, size: u32, crc: u32, activate: bool },
+    Verified {
+        slot: Slot,
+        size: u32,
+        crc: u32,
+        activate: bool,
+    },
     Activated,
 }
 
@@ -99,12 +104,20 @@ impl FlashReceiver {
         self.staged_slot().is_some()
     }
 
-    fn status<F: FlashStorage, P: ModelProfile>(&self, store: &ModelStore<F, P>, reason: FlashReason) -> FlashStatusRepr {
+    fn status<F: FlashStorage, P: ModelProfile>(
+        &self,
+        store: &ModelStore<F, P>,
+        reason: FlashReason,
+    ) -> FlashStatusRepr {
         FlashStatusRepr { reason, phase: self.phase(), next_seq: self.next_seq(), active_slot: store.active_slot() }
     }
 
     /// Drops any transfer (keeps a staged activation) and answers `reason`, phase Idle.
-    fn refuse<F: FlashStorage, P: ModelProfile>(&mut self, store: &ModelStore<F, P>, reason: FlashReason) -> FlashStatusRepr {
+    fn refuse<F: FlashStorage, P: ModelProfile>(
+        &mut self,
+        store: &ModelStore<F, P>,
+        reason: FlashReason,
+    ) -> FlashStatusRepr {
         self.state = State::Idle;
         self.status(store, reason)
     }
@@ -290,7 +303,11 @@ impl FlashReceiver {
 
     /// Call once per control cycle: drops a stalled transfer after [`SESSION_TIMEOUT_MS`] and
     /// returns the unsolicited `Timeout` status to send.
-    pub fn poll<F: FlashStorage, P: ModelProfile>(&mut self, store: &ModelStore<F, P>, now_ms: u64) -> Option<FlashStatusRepr> {
+    pub fn poll<F: FlashStorage, P: ModelProfile>(
+        &mut self,
+        store: &ModelStore<F, P>,
+        now_ms: u64,
+    ) -> Option<FlashStatusRepr> {
         match self.state {
             State::Receiving(s) if now_ms.saturating_sub(s.last_ms) >= SESSION_TIMEOUT_MS => {
                 Some(self.refuse(store, FlashReason::Timeout))
@@ -303,7 +320,10 @@ impl FlashReceiver {
     /// Returns the status to send (`Ok`, phase Activated, the new `ActiveSlot`), or `None` if
     /// nothing is staged. On a write failure the old model stays active (`WriteFailed`). After
     /// `Ok` the controller swaps in the new model (see [`ModelStore::active_model_file`]).
-    pub fn activate<F: FlashStorage, P: ModelProfile>(&mut self, store: &mut ModelStore<F, P>) -> Option<FlashStatusRepr> {
+    pub fn activate<F: FlashStorage, P: ModelProfile>(
+        &mut self,
+        store: &mut ModelStore<F, P>,
+    ) -> Option<FlashStatusRepr> {
         let slot = self.staged_slot()?;
         if store.slot_meta(slot).state != SlotState::Written {
             return Some(self.refuse(store, FlashReason::NotInProgress));

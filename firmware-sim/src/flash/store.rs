@@ -86,12 +86,7 @@ impl SlotMeta {
             && u32_at(36) == generation
             && u32_at(40) == crc
             && Crc32::of(&c[..12]) == u32_at(44);
-        SlotMeta {
-            state: if confirmed { SlotState::Confirmed } else { SlotState::Written },
-            generation,
-            len,
-            crc,
-        }
+        SlotMeta { state: if confirmed { SlotState::Confirmed } else { SlotState::Written }, generation, len, crc }
     }
 
     /// The written record (32 bytes).
@@ -360,9 +355,7 @@ impl<F: FlashStorage, P: ModelProfile> ModelStore<F, P> {
             return Err(FlashReason::NotInProgress);
         }
         let rec = SlotMeta::confirm_record(m.generation, m.crc);
-        self.flash
-            .write(Region::Meta(slot), CONFIRM_OFFSET, &rec)
-            .map_err(|_| FlashReason::WriteFailed)?;
+        self.flash.write(Region::Meta(slot), CONFIRM_OFFSET, &rec).map_err(|_| FlashReason::WriteFailed)?;
         self.meta[idx(slot)].state = SlotState::Confirmed;
         self.active = Some(slot);
         Ok(())

@@ -14,9 +14,7 @@
 use asvm_core::Model;
 use nalgebra::{Rotation3, Vector3};
 
-use crate::controller::{
-    Controller, ControllerConfig, JointFeedback, ObjectPose, Real, State,
-};
+use crate::controller::{Controller, ControllerConfig, JointFeedback, ObjectPose, Real, State};
 use crate::robot::{forward_kinematics, IkConfig, JointVector, RobotParams, DOF};
 
 /// Servo model settings.
@@ -33,11 +31,7 @@ pub struct ServoConfig {
 impl Default for ServoConfig {
     fn default() -> Self {
         let rad = 2.0 * core::f64::consts::PI / (1u64 << 19) as f64;
-        Self {
-            tau: 0.005,
-            resolution: JointVector::from_fn(|i, _| if i < 2 { 1e-5 } else { rad }),
-            accel_factor: 2.0,
-        }
+        Self { tau: 0.005, resolution: JointVector::from_fn(|i, _| if i < 2 { 1e-5 } else { rad }), accel_factor: 2.0 }
     }
 }
 
@@ -233,10 +227,8 @@ impl ObjectSim {
             Scenario::Static | Scenario::Pushed => {}
             Scenario::Moved => self.position = s.object_home + s.move_offset * smooth(phase),
             Scenario::Rotated => {
-                self.rotation = Rotation3::from_axis_angle(
-                    &Vector3::z_axis(),
-                    s.object_yaw + s.turn_angle * smooth(phase),
-                )
+                self.rotation =
+                    Rotation3::from_axis_angle(&Vector3::z_axis(), s.object_yaw + s.turn_angle * smooth(phase))
             }
             Scenario::Falling => {
                 if t >= s.event_time && self.position.z > s.object_home.z {
@@ -272,10 +264,7 @@ impl ObjectSim {
 
     /// The pose in the controller's scalar.
     pub fn pose(&self) -> ObjectPose {
-        ObjectPose {
-            rotation: nalgebra::convert(self.rotation),
-            position: self.position.cast::<Real>(),
-        }
+        ObjectPose { rotation: nalgebra::convert(self.rotation), position: self.position.cast::<Real>() }
     }
 
     /// A point given in the object frame, in the world.
@@ -383,9 +372,15 @@ pub struct Outcome {
     pub cycles: u64,
 }
 
+/// The controller's position limits lie this far (m or rad) inside the servos' end stops (soft
+/// limits): the servos' lag lets a joint run slightly past where the IK's braking bound stopped it.
+pub const SOFT_LIMIT_MARGIN: f64 = 0.03;
+
 /// The lock-step simulation: `model` (f32, object frame), the robot at rest at `q0`, the
 /// object in `scenario`. Runs until a grasp point is reached (after the object settled) or
-/// `scene.max_time`; calls `on_sample` every cycle.
+/// `scene.max_time`; calls `on_sample` every cycle. The controller gets `params` with the
+/// position limits moved [`SOFT_LIMIT_MARGIN`] inside.
+#[allow(clippy::too_many_arguments)]
 pub fn simulate<const M: usize, const S: usize, const K: usize>(
     model: &Model<Real, 3, M, S, K>,
     params: &RobotParams<f64>,
@@ -394,6 +389,7 @@ pub fn simulate<const M: usize, const S: usize, const K: usize>(
     scenario: Scenario,
     q0: JointVector<f64>,
     config: ControllerConfig,
+    ik: IkConfig<Real>,
     mut on_sample: impl FnMut(&Sample),
 ) -> Outcome {
     let params32: RobotParams<Real> = RobotParams {
@@ -406,15 +402,15 @@ pub fn simulate<const M: usize, const S: usize, const K: usize>(
         mount_position: params.mount_position.cast(),
         mount_yaw: params.mount_yaw as Real,
         limits: crate::robot::JointLimits {
-            lower: params.limits.lower.cast(),
-            upper: params.limits.upper.cast(),
+            lower: params.limits.lower.map(|v| (v + SOFT_LIMIT_MARGIN) as Real),
+            upper: params.limits.upper.map(|v| (v - SOFT_LIMIT_MARGIN) as Real),
             position_limited: params.limits.position_limited,
             velocity: params.limits.velocity.cast(),
             acceleration: params.limits.acceleration.cast(),
             base_planar_speed: params.limits.base_planar_speed as Real,
         },
     };
-    let mut ctl = Controller::new(model, params32, IkConfig::lwr4_omnirob(), config);
+    let mut ctl = Controller::new(model, params32, ik, config);
     let mut servos = Servos::new(servo, *params, q0);
     let mut object = ObjectSim::new(scenario, scene);
     let grasp: [Vector3<f64>; M] = core::array::from_fn(|m| {

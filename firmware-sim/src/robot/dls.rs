@@ -60,14 +60,8 @@ pub fn sigma_min<T: RealField + Copy>(j: &Jacobian<T>) -> Result<T, IkError> {
         return Err(IkError::NonFiniteResult);
     }
     let eigenvalues = symmetric_eigenvalues(&g);
-    let min = eigenvalues
-        .iter()
-        .fold(eigenvalues[0], |m, v| if *v < m { *v } else { m });
-    Ok(if min > T::zero() {
-        min.sqrt()
-    } else {
-        T::zero()
-    })
+    let min = eigenvalues.iter().fold(eigenvalues[0], |m, v| if *v < m { *v } else { m });
+    Ok(if min > T::zero() { min.sqrt() } else { T::zero() })
 }
 
 /// `λ² = (1 − (σ_min/ε)²)·λ_max²` for `σ_min < ε`, else 0.
@@ -120,9 +114,5 @@ pub fn solve_with_null_space<T: RealField + Copy>(
     if !qdot.iter().all(|v| v.is_finite()) {
         return Err(IkError::NonFiniteResult);
     }
-    Ok(DlsSolution {
-        qdot,
-        sigma_min,
-        lambda2,
-    })
+    Ok(DlsSolution { qdot, sigma_min, lambda2 })
 }

@@ -12,9 +12,7 @@ use nalgebra::{RealField, SMatrix, SVector};
 const MAX_SWEEPS: usize = 30;
 
 /// Eigenvalues of the symmetric `a` (only the upper triangle is read), in no particular order.
-pub(crate) fn symmetric_eigenvalues<T: RealField + Copy, const N: usize>(
-    a: &SMatrix<T, N, N>,
-) -> SVector<T, N> {
+pub(crate) fn symmetric_eigenvalues<T: RealField + Copy, const N: usize>(a: &SMatrix<T, N, N>) -> SVector<T, N> {
     let mut m = *a;
     for i in 0..N {
         for j in 0..i {

@@ -47,11 +47,7 @@ impl<T: RealField + Copy> IkConfig<T> {
     /// Checks the DLS settings and that the null-space gains are finite and ≥ 0.
     pub fn validate(&self) -> Result<(), IkError> {
         self.dls.validate()?;
-        if self
-            .null_space_gain
-            .iter()
-            .all(|k| k.is_finite() && *k >= T::zero())
-        {
+        if self.null_space_gain.iter().all(|k| k.is_finite() && *k >= T::zero()) {
             Ok(())
         } else {
             Err(IkError::BadConfig)
@@ -143,35 +139,22 @@ pub fn ik_step_with_jacobian<T: RealField + Copy>(
     params.validate()?;
     config.validate()?;
     check_time_step(dt)?;
-    if !(all_finite(q.iter())
-        && all_finite(j.iter())
-        && all_finite(twist.iter())
-        && all_finite(previous_qdot.iter()))
-    {
+    if !(all_finite(q.iter()) && all_finite(j.iter()) && all_finite(twist.iter()) && all_finite(previous_qdot.iter())) {
         return Err(IkError::NonFiniteInput);
     }
 
     let mid = params.mid_range();
-    let z = JointVector::from_fn(|i, _| {
-        -config.null_space_gain[i] * (q[i] - mid[i]) / config.dls.weights[i]
-    });
+    let z = JointVector::from_fn(|i, _| -config.null_space_gain[i] * (q[i] - mid[i]) / config.dls.weights[i]);
     let sol = dls::solve_with_null_space(j, twist, &z, &config.dls)?;
 
     let bounds = limits::velocity_box(&params.limits, q, dt);
     let scale = limits::common_scale(&sol.qdot, &bounds);
-    let (qdot, accel) =
-        limits::shape_acceleration(&sol.qdot, scale, previous_qdot, &bounds, &params.limits, dt);
+    let (qdot, accel) = limits::shape_acceleration(&sol.qdot, scale, previous_qdot, &bounds, &params.limits, dt);
 
     if !all_finite(qdot.iter()) {
         return Err(IkError::NonFiniteResult);
     }
-    Ok(IkOutput {
-        qdot,
-        sigma_min: sol.sigma_min,
-        lambda2: sol.lambda2,
-        scale,
-        accel,
-    })
+    Ok(IkOutput { qdot, sigma_min: sol.sigma_min, lambda2: sol.lambda2, scale, accel })
 }
 
 /// A path-keeping stop step: the previous command scaled toward zero by one common factor, as

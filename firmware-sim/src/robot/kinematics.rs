@@ -24,8 +24,7 @@ impl<T: RealField + Copy> Pose<T> {
     /// The 4×4 homogeneous matrix `[R p; 0 1]`.
     pub fn to_homogeneous(&self) -> Matrix4<T> {
         let mut m = Matrix4::identity();
-        m.fixed_view_mut::<3, 3>(0, 0)
-            .copy_from(self.rotation.matrix());
+        m.fixed_view_mut::<3, 3>(0, 0).copy_from(self.rotation.matrix());
         m.fixed_view_mut::<3, 1>(0, 3).copy_from(&self.position);
         m
     }
@@ -60,28 +59,11 @@ fn frames<T: RealField + Copy>(params: &RobotParams<T>, q: &JointVector<T>) -> F
         let (sa, ca) = link.alpha.sin_cos();
         // Rz(θ)·Tz(d)·Tx(a)·Rx(α): translation (a cθ, a sθ, d), rotation Rz(θ)Rx(α).
         p += r * Vector3::new(link.a * ct, link.a * st, link.d);
-        let step = Matrix3::new(
-            ct,
-            -st * ca,
-            st * sa,
-            st,
-            ct * ca,
-            -ct * sa,
-            T::zero(),
-            sa,
-            ca,
-        );
+        let step = Matrix3::new(ct, -st * ca, st * sa, st, ct * ca, -ct * sa, T::zero(), sa, ca);
         r *= step;
     }
 
-    Frames {
-        arm_axes,
-        base_origin,
-        flange: Pose {
-            rotation: Rotation3::from_matrix_unchecked(r),
-            position: p,
-        },
-    }
+    Frames { arm_axes, base_origin, flange: Pose { rotation: Rotation3::from_matrix_unchecked(r), position: p } }
 }
 
 fn jacobian_of<T: RealField + Copy>(f: &Frames<T>) -> Jacobian<T> {
@@ -102,10 +84,7 @@ fn jacobian_of<T: RealField + Copy>(f: &Frames<T>) -> Jacobian<T> {
 }
 
 /// World pose of the flange (the a7 frame).
-pub fn forward_kinematics<T: RealField + Copy>(
-    params: &RobotParams<T>,
-    q: &JointVector<T>,
-) -> Pose<T> {
+pub fn forward_kinematics<T: RealField + Copy>(params: &RobotParams<T>, q: &JointVector<T>) -> Pose<T> {
     frames(params, q).flange
 }
 
@@ -115,10 +94,7 @@ pub fn jacobian<T: RealField + Copy>(params: &RobotParams<T>, q: &JointVector<T>
 }
 
 /// Flange pose and Jacobian from one pass over the chain.
-pub fn pose_and_jacobian<T: RealField + Copy>(
-    params: &RobotParams<T>,
-    q: &JointVector<T>,
-) -> (Pose<T>, Jacobian<T>) {
+pub fn pose_and_jacobian<T: RealField + Copy>(params: &RobotParams<T>, q: &JointVector<T>) -> (Pose<T>, Jacobian<T>) {
     let f = frames(params, q);
     (f.flange, jacobian_of(&f))
 }

@@ -76,11 +76,7 @@ pub fn braking_speed<T: RealField + Copy>(distance: T, accel: T, dt: T) -> T {
 }
 
 /// The velocity box at joint position `q`: velocity limits tightened by the braking bounds.
-pub fn velocity_box<T: RealField + Copy>(
-    limits: &JointLimits<T>,
-    q: &JointVector<T>,
-    dt: T,
-) -> VelocityBox<T> {
+pub fn velocity_box<T: RealField + Copy>(limits: &JointLimits<T>, q: &JointVector<T>, dt: T) -> VelocityBox<T> {
     let mut lower = -limits.velocity;
     let mut upper = limits.velocity;
     for i in 0..DOF {
@@ -90,11 +86,7 @@ pub fn velocity_box<T: RealField + Copy>(
             lower[i] = max(lower[i], -braking_speed(q[i] - limits.lower[i], a, dt));
         }
     }
-    VelocityBox {
-        lower,
-        upper,
-        planar_speed: limits.base_planar_speed,
-    }
+    VelocityBox { lower, upper, planar_speed: limits.base_planar_speed }
 }
 
 fn planar_norm<T: RealField + Copy>(v: &JointVector<T>) -> T {
@@ -150,14 +142,7 @@ pub fn shape_acceleration<T: RealField + Copy>(
     };
 
     let (command, clamped) = clamp_to_bounds(&command, previous, b, limits, &step);
-    (
-        command,
-        if clamped {
-            AccelShaping::Clamped
-        } else {
-            shaping
-        },
-    )
+    (command, if clamped { AccelShaping::Clamped } else { shaping })
 }
 
 /// The largest `σ ∈ [0, scale]` with `|σ·desired − previous| ≤ step` for every joint, if any.

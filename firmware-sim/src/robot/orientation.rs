@@ -30,27 +30,18 @@ pub fn log_map<T: RealField + Copy>(r: &Rotation3<T>) -> Vector3<T> {
 
 /// The rotation error `log(R_d R_cᵀ)` in the world frame: the rotation vector that turns
 /// `current` into `desired`.
-pub fn rotation_error<T: RealField + Copy>(
-    desired: &Rotation3<T>,
-    current: &Rotation3<T>,
-) -> Vector3<T> {
+pub fn rotation_error<T: RealField + Copy>(desired: &Rotation3<T>, current: &Rotation3<T>) -> Vector3<T> {
     log_map(&(desired * current.inverse()))
 }
 
 /// Angular velocity `ω = gain · log(R_d R_cᵀ)` (rad/s, world frame) that holds `desired`.
-pub fn orientation_hold<T: RealField + Copy>(
-    desired: &Rotation3<T>,
-    current: &Rotation3<T>,
-    gain: T,
-) -> Vector3<T> {
+pub fn orientation_hold<T: RealField + Copy>(desired: &Rotation3<T>, current: &Rotation3<T>, gain: T) -> Vector3<T> {
     rotation_error(desired, current) * gain
 }
 
 /// The task twist `[v; ω]` from a linear velocity and an angular velocity.
 pub fn twist<T: RealField + Copy>(linear: &Vector3<T>, angular: &Vector3<T>) -> Twist<T> {
-    Twist::new(
-        linear.x, linear.y, linear.z, angular.x, angular.y, angular.z,
-    )
+    Twist::new(linear.x, linear.y, linear.z, angular.x, angular.y, angular.z)
 }
 
 /// The task twist for "position follows the DS, orientation is held": `[v; gain·log(R_d R_cᵀ)]`.

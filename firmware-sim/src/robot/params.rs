@@ -151,18 +151,18 @@ impl<T: RealField + Copy> RobotParams<T> {
 
     /// Checks that the geometry is finite and every limit is usable.
     pub fn validate(&self) -> Result<(), ParamError> {
-        let geometry_finite = self.dh.iter().all(|l| {
-            l.a.is_finite() && l.alpha.is_finite() && l.d.is_finite() && l.theta_offset.is_finite()
-        }) && self.mount_position.iter().all(|v| v.is_finite())
+        let geometry_finite = self
+            .dh
+            .iter()
+            .all(|l| l.a.is_finite() && l.alpha.is_finite() && l.d.is_finite() && l.theta_offset.is_finite())
+            && self.mount_position.iter().all(|v| v.is_finite())
             && self.mount_yaw.is_finite();
         if !geometry_finite {
             return Err(ParamError::NonFiniteGeometry);
         }
         let l = &self.limits;
         for i in 0..DOF {
-            if l.position_limited[i]
-                && !(l.lower[i].is_finite() && l.upper[i].is_finite() && l.lower[i] < l.upper[i])
-            {
+            if l.position_limited[i] && !(l.lower[i].is_finite() && l.upper[i].is_finite() && l.lower[i] < l.upper[i]) {
                 return Err(ParamError::BadPositionLimit(i));
             }
             if !positive_finite(l.velocity[i]) {
@@ -182,13 +182,7 @@ impl<T: RealField + Copy> RobotParams<T> {
     pub fn mid_range(&self) -> JointVector<T> {
         let l = &self.limits;
         let two = real::<T>(2.0);
-        JointVector::from_fn(|i, _| {
-            if l.position_limited[i] {
-                (l.lower[i] + l.upper[i]) / two
-            } else {
-                T::zero()
-            }
-        })
+        JointVector::from_fn(|i, _| if l.position_limited[i] { (l.lower[i] + l.upper[i]) / two } else { T::zero() })
     }
 }
 

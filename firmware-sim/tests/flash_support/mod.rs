@@ -5,8 +5,7 @@ use asvm_core::format::{crc32, HEADER_LEN};
 use asvm_core::{BaseDs, Centre, Class, Model};
 use ed25519_compact::{KeyPair, Seed};
 use firmware_sim::can::msg::flash::{
-    Crc32, FlashAction, FlashBeginRepr, FlashDataRepr, FlashEndRepr, FlashReason, FlashStatusRepr,
-    SEGMENT_PAYLOAD,
+    Crc32, FlashAction, FlashBeginRepr, FlashDataRepr, FlashEndRepr, FlashReason, FlashStatusRepr, SEGMENT_PAYLOAD,
 };
 use firmware_sim::flash::{FlashReceiver, MemFlash, ModelStore, StandardProfile, TrustedKey};
 
@@ -117,7 +116,13 @@ pub fn sign(model: &[u8]) -> Vec<u8> {
 
 /// The begin frame of an honest transfer of `image`.
 pub fn begin_for(image: &[u8]) -> FlashBeginRepr {
-    FlashBeginRepr { image_size: image.len() as u32, image_crc: Crc32::of(image), slot: None, resume: false, format_version: 1 }
+    FlashBeginRepr {
+        image_size: image.len() as u32,
+        image_crc: Crc32::of(image),
+        slot: None,
+        resume: false,
+        format_version: 1,
+    }
 }
 
 /// Segment `seq` of `image`.
@@ -129,11 +134,7 @@ pub fn segment(image: &[u8], seq: usize) -> FlashDataRepr {
 
 /// The end frame of an honest transfer of `image`.
 pub fn end_for(image: &[u8], action: FlashAction) -> FlashEndRepr {
-    FlashEndRepr {
-        segment_count: image.len().div_ceil(SEGMENT_PAYLOAD) as u16,
-        image_crc: Crc32::of(image),
-        action,
-    }
+    FlashEndRepr { segment_count: image.len().div_ceil(SEGMENT_PAYLOAD) as u16, image_crc: Crc32::of(image), action }
 }
 
 /// Sends `begin`, every segment of `image` and `end`, lock-step, stopping at the first refusal;

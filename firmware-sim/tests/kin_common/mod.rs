@@ -74,9 +74,6 @@ impl Rng {
     }
 }
 
-pub fn max_abs_diff<const R: usize, const C: usize>(
-    a: &SMatrix<f64, R, C>,
-    b: &SMatrix<f64, R, C>,
-) -> f64 {
+pub fn max_abs_diff<const R: usize, const C: usize>(a: &SMatrix<f64, R, C>, b: &SMatrix<f64, R, C>) -> f64 {
     (a - b).abs().max()
 }

@@ -128,11 +128,7 @@ macro_rules! command_accessors {
                 }
                 let f = field::control($n, i);
                 let old = get_u8(self.buffer.as_ref(), f.clone());
-                let new = if i % 2 == 0 {
-                    (old & 0xF0) | (v & 0x0F)
-                } else {
-                    (old & 0x0F) | ((v & 0x0F) << 4)
-                };
+                let new = if i % 2 == 0 { (old & 0xF0) | (v & 0x0F) } else { (old & 0x0F) | ((v & 0x0F) << 4) };
                 set_u8(self.buffer.as_mut(), f, new)
             }
             /// Zero the unused high nibble and the padding bytes.
@@ -214,22 +210,13 @@ macro_rules! command_repr {
             /// All axes at zero velocity with the same controlword.
             #[must_use]
             pub const fn uniform(seq: u16, control: ControlWord) -> Self {
-                CommandRepr {
-                    seq,
-                    axes: [AxisCommand {
-                        velocity: CmdVelocity::ZERO,
-                        control,
-                    }; $n],
-                }
+                CommandRepr { seq, axes: [AxisCommand { velocity: CmdVelocity::ZERO, control }; $n] }
             }
 
             /// The command of `joint` (`None` if it is not on this bus).
             #[must_use]
             pub fn axis(&self, joint: Joint) -> Option<&AxisCommand> {
-                Self::JOINTS
-                    .iter()
-                    .position(|j| *j == joint)
-                    .and_then(|i| self.axes.get(i))
+                Self::JOINTS.iter().position(|j| *j == joint).and_then(|i| self.axes.get(i))
             }
 
             /// Parse and validate.
@@ -240,26 +227,15 @@ macro_rules! command_repr {
                 frame.check_len().map_err(|e: LengthError| e.at(id))?;
                 let mut axes = [AxisCommand::default(); $n];
                 for ((i, axis), joint) in axes.iter_mut().enumerate().zip(Self::JOINTS) {
-                    axis.velocity = CmdVelocity::from_raw(frame.velocity(i)).ok_or(
-                        DecodeError::OutOfRange {
-                            id,
-                            signal: VELOCITY_NAMES[joint.index()],
-                        },
-                    )?;
-                    axis.control = ControlWord::from_bits(frame.control(i)).ok_or(
-                        DecodeError::OutOfRange {
-                            id,
-                            signal: CONTROL_NAMES[joint.index()],
-                        },
-                    )?;
+                    axis.velocity = CmdVelocity::from_raw(frame.velocity(i))
+                        .ok_or(DecodeError::OutOfRange { id, signal: VELOCITY_NAMES[joint.index()] })?;
+                    axis.control = ControlWord::from_bits(frame.control(i))
+                        .ok_or(DecodeError::OutOfRange { id, signal: CONTROL_NAMES[joint.index()] })?;
                 }
                 if !frame.reserved_is_zero() {
                     return Err(DecodeError::Reserved { id });
                 }
-                Ok(CommandRepr {
-                    seq: frame.seq(),
-                    axes,
-                })
+                Ok(CommandRepr { seq: frame.seq(), axes })
             }
 
             /// Write into a view of at least [`Self::LEN`] bytes (padding is zeroed).
@@ -303,10 +279,4 @@ macro_rules! command_repr {
     };
 }
 command_repr!(7, ArmCommandFrame, ARM_COMMAND, "ArmCommand", Joint::ARM);
-command_repr!(
-    3,
-    BaseCommandFrame,
-    BASE_COMMAND,
-    "BaseCommand",
-    Joint::BASE
-);
+command_repr!(3, BaseCommandFrame, BASE_COMMAND, "BaseCommand", Joint::BASE);

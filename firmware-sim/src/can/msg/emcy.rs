@@ -112,18 +112,10 @@ impl EmcyRepr {
         frame.check_len().map_err(|e| e.at(id))?;
         Ok(EmcyRepr {
             node,
-            fault: FaultCode::from_emcy_code(frame.error_code()).ok_or(
-                DecodeError::OutOfRange {
-                    id,
-                    signal: "ErrorCode",
-                },
-            )?,
-            error_register: ErrorRegister::from_bits(frame.error_register()).ok_or(
-                DecodeError::OutOfRange {
-                    id,
-                    signal: "ErrorRegister",
-                },
-            )?,
+            fault: FaultCode::from_emcy_code(frame.error_code())
+                .ok_or(DecodeError::OutOfRange { id, signal: "ErrorCode" })?,
+            error_register: ErrorRegister::from_bits(frame.error_register())
+                .ok_or(DecodeError::OutOfRange { id, signal: "ErrorRegister" })?,
             counter: frame.counter(),
             detail: frame.detail(),
         })
@@ -152,10 +144,10 @@ impl EmcyRepr {
     pub const fn name(&self) -> &'static str {
         match self.node {
             Node::Controller => "EmcyController",
-            Node::Drive(j) => [
-                "EmcyA1", "EmcyA2", "EmcyA3", "EmcyA4", "EmcyA5", "EmcyA6", "EmcyA7", "EmcyX",
-                "EmcyY", "EmcyYaw",
-            ][j.index()],
+            Node::Drive(j) => {
+                ["EmcyA1", "EmcyA2", "EmcyA3", "EmcyA4", "EmcyA5", "EmcyA6", "EmcyA7", "EmcyX", "EmcyY", "EmcyYaw"]
+                    [j.index()]
+            }
         }
     }
     /// Signals in DBC order.

@@ -97,17 +97,9 @@ impl EStopRepr {
         let action = match frame.action() {
             1 => EStopAction::Engage,
             2 => EStopAction::Release,
-            _ => {
-                return Err(DecodeError::OutOfRange {
-                    id,
-                    signal: "Action",
-                })
-            }
+            _ => return Err(DecodeError::OutOfRange { id, signal: "Action" }),
         };
-        EStopRepr::new(action, frame.source()).ok_or(DecodeError::OutOfRange {
-            id,
-            signal: "Source",
-        })
+        EStopRepr::new(action, frame.source()).ok_or(DecodeError::OutOfRange { id, signal: "Source" })
     }
 
     /// Write into a view of at least [`LEN`] bytes.

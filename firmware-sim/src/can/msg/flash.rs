@@ -58,11 +58,7 @@ impl Crc32 {
         for b in data {
             c ^= u32::from(*b);
             for _ in 0..8 {
-                c = if c & 1 != 0 {
-                    (c >> 1) ^ 0xEDB8_8320
-                } else {
-                    c >> 1
-                };
+                c = if c & 1 != 0 { (c >> 1) ^ 0xEDB8_8320 } else { c >> 1 };
             }
         }
         self.0 = c;
@@ -299,22 +295,15 @@ impl FlashBeginRepr {
         frame.check_len().map_err(|e| e.at(id))?;
         let image_size = frame.image_size();
         if image_size == 0 || image_size > MAX_IMAGE_SIZE {
-            return Err(DecodeError::OutOfRange {
-                id,
-                signal: "ImageSize",
-            });
+            return Err(DecodeError::OutOfRange { id, signal: "ImageSize" });
         }
-        let slot =
-            slot_from_u8(frame.slot()).ok_or(DecodeError::OutOfRange { id, signal: "Slot" })?;
+        let slot = slot_from_u8(frame.slot()).ok_or(DecodeError::OutOfRange { id, signal: "Slot" })?;
         if frame.flags() & !1 != 0 {
             return Err(DecodeError::Reserved { id });
         }
         let format_version = frame.format_version();
         if format_version == 0 {
-            return Err(DecodeError::OutOfRange {
-                id,
-                signal: "FormatVersion",
-            });
+            return Err(DecodeError::OutOfRange { id, signal: "FormatVersion" });
         }
         Ok(FlashBeginRepr {
             image_size,
@@ -409,10 +398,7 @@ impl<T: AsRef<[u8]> + AsMut<[u8]>> FlashDataFrame<T> {
     }
     /// The 61 payload bytes, writable (empty if the buffer is short).
     pub fn payload_mut(&mut self) -> &mut [u8] {
-        self.buffer
-            .as_mut()
-            .get_mut(data_field::PAYLOAD)
-            .unwrap_or(&mut [])
+        self.buffer.as_mut().get_mut(data_field::PAYLOAD).unwrap_or(&mut [])
     }
 }
 
@@ -435,11 +421,7 @@ impl FlashDataRepr {
         for (d, s) in payload.iter_mut().zip(data) {
             *d = *s;
         }
-        Some(FlashDataRepr {
-            seq,
-            len: data.len() as u8,
-            payload,
-        })
+        Some(FlashDataRepr { seq, len: data.len() as u8, payload })
     }
 
     /// Segment index.
@@ -512,13 +494,12 @@ impl_message_repr!(FlashDataRepr, FlashDataFrame);
 
 /// DBC signal names of the payload bytes.
 pub const DATA_NAMES: [&str; SEGMENT_PAYLOAD] = [
-    "Data00", "Data01", "Data02", "Data03", "Data04", "Data05", "Data06", "Data07", "Data08",
-    "Data09", "Data10", "Data11", "Data12", "Data13", "Data14", "Data15", "Data16", "Data17",
-    "Data18", "Data19", "Data20", "Data21", "Data22", "Data23", "Data24", "Data25", "Data26",
-    "Data27", "Data28", "Data29", "Data30", "Data31", "Data32", "Data33", "Data34", "Data35",
-    "Data36", "Data37", "Data38", "Data39", "Data40", "Data41", "Data42", "Data43", "Data44",
-    "Data45", "Data46", "Data47", "Data48", "Data49", "Data50", "Data51", "Data52", "Data53",
-    "Data54", "Data55", "Data56", "Data57", "Data58", "Data59", "Data60",
+    "Data00", "Data01", "Data02", "Data03", "Data04", "Data05", "Data06", "Data07", "Data08", "Data09", "Data10",
+    "Data11", "Data12", "Data13", "Data14", "Data15", "Data16", "Data17", "Data18", "Data19", "Data20", "Data21",
+    "Data22", "Data23", "Data24", "Data25", "Data26", "Data27", "Data28", "Data29", "Data30", "Data31", "Data32",
+    "Data33", "Data34", "Data35", "Data36", "Data37", "Data38", "Data39", "Data40", "Data41", "Data42", "Data43",
+    "Data44", "Data45", "Data46", "Data47", "Data48", "Data49", "Data50", "Data51", "Data52", "Data53", "Data54",
+    "Data55", "Data56", "Data57", "Data58", "Data59", "Data60",
 ];
 
 // ---------------------------------------------------------------------------------------------
@@ -601,18 +582,11 @@ impl FlashEndRepr {
             return Err(DecodeError::WrongId { id });
         }
         frame.check_len().map_err(|e| e.at(id))?;
-        let action = FlashAction::from_u8(frame.action()).ok_or(DecodeError::OutOfRange {
-            id,
-            signal: "Action",
-        })?;
+        let action = FlashAction::from_u8(frame.action()).ok_or(DecodeError::OutOfRange { id, signal: "Action" })?;
         if !frame.reserved_is_zero() {
             return Err(DecodeError::Reserved { id });
         }
-        Ok(FlashEndRepr {
-            segment_count: frame.segment_count(),
-            image_crc: frame.image_crc(),
-            action,
-        })
+        Ok(FlashEndRepr { segment_count: frame.segment_count(), image_crc: frame.image_crc(), action })
     }
 
     /// Write into a view of at least [`END_LEN`] bytes.
@@ -725,28 +699,17 @@ pub struct FlashStatusRepr {
 
 impl FlashStatusRepr {
     /// Parse and validate.
-    pub fn parse<T: AsRef<[u8]>>(
-        id: u16,
-        frame: &FlashStatusFrame<T>,
-    ) -> Result<Self, DecodeError> {
+    pub fn parse<T: AsRef<[u8]>>(id: u16, frame: &FlashStatusFrame<T>) -> Result<Self, DecodeError> {
         if id != FLASH_STATUS {
             return Err(DecodeError::WrongId { id });
         }
         frame.check_len().map_err(|e| e.at(id))?;
         Ok(FlashStatusRepr {
-            reason: FlashReason::from_u8(frame.reason()).ok_or(DecodeError::OutOfRange {
-                id,
-                signal: "Reason",
-            })?,
-            phase: FlashPhase::from_u8(frame.phase()).ok_or(DecodeError::OutOfRange {
-                id,
-                signal: "Phase",
-            })?,
+            reason: FlashReason::from_u8(frame.reason()).ok_or(DecodeError::OutOfRange { id, signal: "Reason" })?,
+            phase: FlashPhase::from_u8(frame.phase()).ok_or(DecodeError::OutOfRange { id, signal: "Phase" })?,
             next_seq: frame.next_seq(),
-            active_slot: slot_from_u8(frame.active_slot()).ok_or(DecodeError::OutOfRange {
-                id,
-                signal: "ActiveSlot",
-            })?,
+            active_slot: slot_from_u8(frame.active_slot())
+                .ok_or(DecodeError::OutOfRange { id, signal: "ActiveSlot" })?,
         })
     }
 

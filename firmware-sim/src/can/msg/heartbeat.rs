@@ -98,17 +98,10 @@ impl HeartbeatRepr {
         frame.check_len().map_err(|e| e.at(id))?;
         Ok(HeartbeatRepr {
             node,
-            state: NmtState::from_u8(frame.state()).ok_or(DecodeError::OutOfRange {
-                id,
-                signal: "State",
-            })?,
+            state: NmtState::from_u8(frame.state()).ok_or(DecodeError::OutOfRange { id, signal: "State" })?,
             counter: frame.counter(),
-            error_register: ErrorRegister::from_bits(frame.error_register()).ok_or(
-                DecodeError::OutOfRange {
-                    id,
-                    signal: "ErrorRegister",
-                },
-            )?,
+            error_register: ErrorRegister::from_bits(frame.error_register())
+                .ok_or(DecodeError::OutOfRange { id, signal: "ErrorRegister" })?,
         })
     }
 

@@ -70,16 +70,10 @@ impl NmtRepr {
             return Err(DecodeError::WrongId { id });
         }
         frame.check_len().map_err(|e| e.at(id))?;
-        let command = NmtCommand::from_u8(frame.command()).ok_or(DecodeError::OutOfRange {
-            id,
-            signal: "Command",
-        })?;
+        let command = NmtCommand::from_u8(frame.command()).ok_or(DecodeError::OutOfRange { id, signal: "Command" })?;
         let target = match frame.target() {
             0 => None,
-            n => Some(Node::from_node_id(n).ok_or(DecodeError::OutOfRange {
-                id,
-                signal: "Target",
-            })?),
+            n => Some(Node::from_node_id(n).ok_or(DecodeError::OutOfRange { id, signal: "Target" })?),
         };
         Ok(NmtRepr { command, target })
     }

@@ -14,9 +14,7 @@
 //! values.
 
 use super::impl_message_repr;
-use crate::can::bytes::{
-    all_zero, get_i16, get_i32, get_u16, get_u8, set_i16, set_i32, set_u16, set_u8, zero,
-};
+use crate::can::bytes::{all_zero, get_i16, get_i32, get_u16, get_u8, set_i16, set_i32, set_u16, set_u8, zero};
 use crate::can::error::DecodeError;
 use crate::can::ids::OBJECT_POSE;
 use crate::can::units::{PoseCoord, QuatComponent};
@@ -127,9 +125,7 @@ const POSITION_NAMES: [&str; 3] = ["X", "Y", "Z"];
 const QUAT_NAMES: [&str; 4] = ["Qw", "Qx", "Qy", "Qz"];
 
 fn norm2(q: &[QuatComponent; 4]) -> i64 {
-    q.iter()
-        .map(|c| i64::from(c.raw()) * i64::from(c.raw()))
-        .sum()
+    q.iter().map(|c| i64::from(c.raw()) * i64::from(c.raw())).sum()
 }
 
 impl ObjectPoseRepr {
@@ -149,23 +145,13 @@ impl ObjectPoseRepr {
         for (dst, v) in orientation.iter_mut().zip(quat_wxyz) {
             *dst = QuatComponent::from_si(v / n)?;
         }
-        Some(ObjectPoseRepr {
-            seq,
-            valid: true,
-            position,
-            orientation,
-        })
+        Some(ObjectPoseRepr { seq, valid: true, position, orientation })
     }
 
     /// "Object lost": not valid, pose fields zero.
     #[must_use]
     pub const fn lost(seq: u16) -> Self {
-        ObjectPoseRepr {
-            seq,
-            valid: false,
-            position: [PoseCoord::ZERO; 3],
-            orientation: [QuatComponent::ZERO; 4],
-        }
+        ObjectPoseRepr { seq, valid: false, position: [PoseCoord::ZERO; 3], orientation: [QuatComponent::ZERO; 4] }
     }
 
     /// Position (x, y, z).
@@ -209,27 +195,17 @@ impl ObjectPoseRepr {
         }
         let mut position = [PoseCoord::ZERO; 3];
         for (i, (dst, name)) in position.iter_mut().zip(POSITION_NAMES).enumerate() {
-            *dst = PoseCoord::from_raw(frame.position(i))
-                .ok_or(DecodeError::OutOfRange { id, signal: name })?;
+            *dst = PoseCoord::from_raw(frame.position(i)).ok_or(DecodeError::OutOfRange { id, signal: name })?;
         }
         let mut orientation = [QuatComponent::ZERO; 4];
         for (i, (dst, name)) in orientation.iter_mut().zip(QUAT_NAMES).enumerate() {
-            *dst = QuatComponent::from_raw(frame.quat(i))
-                .ok_or(DecodeError::OutOfRange { id, signal: name })?;
+            *dst = QuatComponent::from_raw(frame.quat(i)).ok_or(DecodeError::OutOfRange { id, signal: name })?;
         }
         let valid = frame.flags() & FLAG_VALID != 0;
         if valid && !(NORM2_MIN..=NORM2_MAX).contains(&norm2(&orientation)) {
-            return Err(DecodeError::OutOfRange {
-                id,
-                signal: "Qw,Qx,Qy,Qz",
-            });
+            return Err(DecodeError::OutOfRange { id, signal: "Qw,Qx,Qy,Qz" });
         }
-        Ok(ObjectPoseRepr {
-            seq: frame.seq(),
-            valid,
-            position,
-            orientation,
-        })
+        Ok(ObjectPoseRepr { seq: frame.seq(), valid, position, orientation })
     }
 
     /// Write into a view of at least [`LEN`] bytes.
