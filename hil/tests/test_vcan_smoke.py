@@ -110,8 +110,8 @@ def test_fd_throughput(which, hil_config, bus_factory, can_log, hil_metric):
     """64-byte CAN FD (BRS) frames, in order and intact, through python-can and through bare
     AF_CAN sockets (the kernel's own speed); the recorder must log every one of them.
 
-    Under QEMU's software emulation Python runs about 10x slower than natively, so only a
-    generous floor is asserted; the figures are reported as metrics.
+    Every frame must arrive intact and in order; the throughput (wall time under emulation) is
+    reported as a metric, never asserted.
     """
     chan = hil_config.arm_bus if which == "arm" else hil_config.base_bus
     n = int(os.environ.get("HIL_SMOKE_FRAMES", "2000"))
@@ -152,8 +152,7 @@ def test_fd_throughput(which, hil_config, bus_factory, can_log, hil_metric):
     print(f"{chan}: raw AF_CAN {n} FD frames, {raw_fps:,.0f} frames/s")
     hil_metric(f"raw AF_CAN fd64 round trip {which} ({chan})", raw_fps, "frames/s")
 
-    assert fps > 100, "python-can over vcan far slower than expected even under emulation"
-    assert raw_fps > 1000, "vcan far slower than expected even under emulation"
+    # Throughput is reported, not asserted: it is wall time on a shared, emulated machine.
     can_log.settle()
     assert can_log.counts.get(chan, 0) == 2 * n, "the candump recorder missed frames"
 
