@@ -204,8 +204,16 @@ fn mat_vec_acc<T: Scalar, const N: usize>(a: &[[T; N]; N], d: &[T; N], w: T, out
     }
 }
 
+/// Below this largest gradient component (MIN_POSITIVE / EPSILON: about 1e-31 in f32, 2e-292 in
+/// f64) the gradient is treated as zero: its smaller components would be subnormal, and n could
+/// not be formed to working precision.
+pub fn gradient_floor<T: Scalar>() -> T {
+    T::MIN_POSITIVE / T::EPSILON
+}
+
 /// The modulation of math §4: only the component of `v0` along n = ∇h/‖∇h‖ changes, to
-/// max(ε_eff, nᵀv0). Where ‖∇h‖ is too small to define n, `v0` passes unchanged.
+/// max(ε_eff, nᵀv0). Where ∇h is below [`gradient_floor`] (numerically zero: at x*, or far from
+/// every support vector), `v0` passes unchanged.
 #[inline]
 pub fn modulate<T: Scalar, const N: usize>(v0: &[T; N], grad: &[T; N], eps_eff: T) -> [T; N] {
     // n is formed from ∇h scaled to a largest entry of 1, so its norm is accurate even where
@@ -214,7 +222,7 @@ pub fn modulate<T: Scalar, const N: usize>(v0: &[T; N], grad: &[T; N], eps_eff: 
     for g in grad {
         gmax = gmax.max(g.abs());
     }
-    if !(gmax >= T::MIN_POSITIVE) || !gmax.is_finite() {
+    if !(gmax >= gradient_floor::<T>()) || !gmax.is_finite() {
         return *v0;
     }
     let inv_max = T::ONE / gmax;

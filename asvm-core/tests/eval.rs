@@ -168,6 +168,12 @@ fn check_invariants<T: Scalar + Into<f64>>(m: &M3<T>, x: [T; 3]) -> Result<(), T
         x
     );
     let gn = g.iter().map(|a| a * a).sum::<f64>().sqrt();
+    let gmax = e.grad.iter().fold(T::ZERO, |m, v| m.max(v.abs()));
+    if gmax < asvm_core::gradient_floor::<T>() {
+        // Numerically no gradient: no direction to modulate along, the base DS passes unchanged.
+        prop_assert_eq!(e.velocity, e.base_velocity);
+        return Ok(());
+    }
     let vn = v.iter().chain(&v0).map(|a| a * a).sum::<f64>().sqrt();
     let tol = 16.0 * T::EPSILON.into() * (1.0 + vn) * gn + 1e-300;
     let gdot: f64 = g.iter().zip(&v).map(|(a, b)| a * b).sum();
@@ -282,4 +288,13 @@ fn epsilon_fades_linearly_inside_the_radius() {
     assert_eq!(m.effective_epsilon(&a, &a), 0.0);
     assert!((m.effective_epsilon(&[0.05, 0.0, 0.0], &a) - 0.1).abs() < 1e-15);
     assert_eq!(m.effective_epsilon(&[1.0, 0.0, 0.0], &a), 0.2);
+}
+
+/// Found by the property test in CI: a point where every gradient component is subnormal or
+/// nearly so; n could not be formed to precision and ∇hᵀẋ came out at −3.5e-40.
+#[test]
+fn subnormal_gradient_regression() {
+    let m: M3<f32> = winning_model(22);
+    let x = [-2.945_306_8f64 as f32, 0.0, -2.726_226_f64 as f32];
+    check_invariants(&m, x).unwrap();
 }
