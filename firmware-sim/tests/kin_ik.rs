@@ -258,8 +258,10 @@ proptest! {
 
     /// Saturated request at a non-singular pose, from rest: every step keeps the flange velocity
     /// parallel to the request (J q̇ = s·ẋ with s > 0), also while the acceleration limit ramps.
+    /// The request is `overshoot` times faster than any command within the velocity limits can
+    /// move the flange (‖J q̇‖ ≤ σ_max(J)·‖q̇_max‖), so it must saturate.
     #[test]
-    fn saturation_keeps_the_flange_direction(seed in any::<u64>(), twist in finite_twist(1.0), speed in 4.0f64..10.0) {
+    fn saturation_keeps_the_flange_direction(seed in any::<u64>(), twist in finite_twist(1.0), overshoot in 1.2f64..3.0) {
         let p = params();
         let cfg = IkConfig::default();
         let mut rng = Rng(seed);
@@ -268,8 +270,9 @@ proptest! {
             q[i] *= 0.7;
         }
         prop_assume!(twist.norm() > 1e-3);
-        let xdot = twist * (speed / twist.norm());
         let j = jacobian(&p, &q);
+        let reachable = j.singular_values().max() * p.limits.velocity.norm();
+        let xdot = twist * (overshoot * reachable / twist.norm());
         let mut prev = JointVector::zeros();
         let mut last = None;
         for _ in 0..1500 {
@@ -331,3 +334,4 @@ proptest! {
         }
     }
 }
+
