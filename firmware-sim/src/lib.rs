@@ -6,5 +6,6 @@
 pub mod can;
 pub mod controller;
 pub mod flash;
+pub mod node;
 pub mod plant;
 pub mod robot;

@@ -59,6 +59,12 @@ pub enum FaultReason {
     Ik(IkError),
     /// The model could not be evaluated.
     Model,
+    /// Drive `.0` reported a fault.
+    DriveFault(usize),
+    /// The object pose is stale or invalid.
+    ObjectPoseLost,
+    /// The CAN transport failed (ENOBUFS, ENETDOWN).
+    Transport,
 }
 
 /// Joint feedback of one cycle.
@@ -142,9 +148,10 @@ pub struct StepOutput {
     pub xdot: [Real; 3],
 }
 
-/// The controller; borrows a model of dimension 3 with capacities `M`, `S`, `K`.
-pub struct Controller<'m, const M: usize, const S: usize, const K: usize> {
-    model: &'m Model<Real, 3, M, S, K>,
+/// The controller's state without its model: every step takes the model as an argument, so the
+/// firmware can switch models between two cycles (a flashed model becomes active at a cycle
+/// boundary) without rebuilding the controller. [`Controller`] binds it to one borrowed model.
+pub struct ControlLoop {
     params: RobotParams<Real>,
     ik: IkConfig<Real>,
     config: ControllerConfig,
@@ -170,16 +177,10 @@ fn finite3(v: &Vector3<Real>) -> bool {
     v.iter().all(|x| x.is_finite())
 }
 
-impl<'m, const M: usize, const S: usize, const K: usize> Controller<'m, M, S, K> {
-    /// A controller in Idle.
-    pub fn new(
-        model: &'m Model<Real, 3, M, S, K>,
-        params: RobotParams<Real>,
-        ik: IkConfig<Real>,
-        config: ControllerConfig,
-    ) -> Self {
+impl ControlLoop {
+    /// A control loop in Idle.
+    pub fn new(params: RobotParams<Real>, ik: IkConfig<Real>, config: ControllerConfig) -> Self {
         Self {
-            model,
             params,
             ik,
             config,
@@ -248,6 +249,12 @@ impl<'m, const M: usize, const S: usize, const K: usize> Controller<'m, M, S, K>
     /// E-stop: from any state but Fault, a fault stop (latched).
     pub fn estop(&mut self, now: Real) {
         self.trigger_fault(now, FaultReason::EStop);
+    }
+
+    /// A fault found outside the controller (a drive fault, the transport, the object pose):
+    /// the coordinated stop, then Fault latched. No effect if a fault is already latched.
+    pub fn fault_stop(&mut self, now: Real, reason: FaultReason) {
+        self.trigger_fault(now, reason);
     }
 
     /// Fault → Idle (commands stay zero until [`Controller::start`]). Returns whether the state
@@ -344,8 +351,12 @@ impl<'m, const M: usize, const S: usize, const K: usize> Controller<'m, M, S, K>
     }
 
     /// Evaluates the model at `x` with the winner hysteresis; returns (winner, ẋ_rel).
-    fn evaluate(&mut self, x: &[Real; 3]) -> Option<(usize, [Real; 3])> {
-        let classes = &self.model.classes;
+    fn evaluate<const M: usize, const S: usize, const K: usize>(
+        &mut self,
+        model: &Model<Real, 3, M, S, K>,
+        x: &[Real; 3],
+    ) -> Option<(usize, [Real; 3])> {
+        let classes = &model.classes;
         if classes.is_empty() {
             return None;
         }
@@ -378,15 +389,21 @@ impl<'m, const M: usize, const S: usize, const K: usize> Controller<'m, M, S, K>
         let class = &classes[m];
         let mut v0 = [0.0; 3];
         class.base.velocity(x, &class.attractor, &mut v0);
-        let eps = self.model.effective_epsilon(x, &class.attractor);
+        let eps = model.effective_epsilon(x, &class.attractor);
         Some((m, modulate(&v0, &grad, eps)))
     }
 
-    /// One control cycle at time `now` (s).
+    /// One control cycle at time `now` (s) with `model`.
     ///
     /// A `now` that is not finite or does not advance is a fault; the stop ramp then assumes
     /// that one cycle ([`ControllerConfig::dt`]) has passed.
-    pub fn step(&mut self, now: Real, feedback: &JointFeedback, object: &ObjectPose) -> StepOutput {
+    pub fn step<const M: usize, const S: usize, const K: usize>(
+        &mut self,
+        model: &Model<Real, 3, M, S, K>,
+        now: Real,
+        feedback: &JointFeedback,
+        object: &ObjectPose,
+    ) -> StepOutput {
         // Time and inputs.
         let assumed = self.last_now.map_or(0.0, |t| t + self.config.dt);
         let now = if !now.is_finite() {
@@ -423,13 +440,19 @@ impl<'m, const M: usize, const S: usize, const K: usize> Controller<'m, M, S, K>
                 let q = self.stop_command(now);
                 self.output(q)
             }
-            State::Running => self.run(now, feedback, object),
+            State::Running => self.run(model, now, feedback, object),
         };
         self.last_now = Some(now);
         out
     }
 
-    fn run(&mut self, now: Real, feedback: &JointFeedback, object: &ObjectPose) -> StepOutput {
+    fn run<const M: usize, const S: usize, const K: usize>(
+        &mut self,
+        model: &Model<Real, 3, M, S, K>,
+        now: Real,
+        feedback: &JointFeedback,
+        object: &ObjectPose,
+    ) -> StepOutput {
         let q = feedback.q;
         let (pose, j) = pose_and_jacobian(&self.params, &q);
         if !self.hold_set {
@@ -440,7 +463,7 @@ impl<'m, const M: usize, const S: usize, const K: usize> Controller<'m, M, S, K>
         let d = pose.position - object.position;
         let rel = r.inverse() * d;
         let x = [rel.x, rel.y, rel.z];
-        let Some((winner, v_rel)) = self.evaluate(&x) else {
+        let Some((winner, v_rel)) = self.evaluate(model, &x) else {
             self.trigger_fault(now, FaultReason::Model);
             let q = self.stop_command(now);
             return self.output(q);
@@ -463,5 +486,42 @@ impl<'m, const M: usize, const S: usize, const K: usize> Controller<'m, M, S, K>
                 self.output(q)
             }
         }
+    }
+}
+
+/// The controller bound to one borrowed model of dimension 3 with capacities `M`, `S`, `K`; every
+/// [`ControlLoop`] method is available through `Deref`.
+pub struct Controller<'m, const M: usize, const S: usize, const K: usize> {
+    model: &'m Model<Real, 3, M, S, K>,
+    inner: ControlLoop,
+}
+
+impl<'m, const M: usize, const S: usize, const K: usize> Controller<'m, M, S, K> {
+    /// A controller in Idle.
+    pub fn new(
+        model: &'m Model<Real, 3, M, S, K>,
+        params: RobotParams<Real>,
+        ik: IkConfig<Real>,
+        config: ControllerConfig,
+    ) -> Self {
+        Self { model, inner: ControlLoop::new(params, ik, config) }
+    }
+
+    /// One control cycle at time `now` (s); see [`ControlLoop::step`].
+    pub fn step(&mut self, now: Real, feedback: &JointFeedback, object: &ObjectPose) -> StepOutput {
+        self.inner.step(self.model, now, feedback, object)
+    }
+}
+
+impl<const M: usize, const S: usize, const K: usize> core::ops::Deref for Controller<'_, M, S, K> {
+    type Target = ControlLoop;
+    fn deref(&self) -> &ControlLoop {
+        &self.inner
+    }
+}
+
+impl<const M: usize, const S: usize, const K: usize> core::ops::DerefMut for Controller<'_, M, S, K> {
+    fn deref_mut(&mut self) -> &mut ControlLoop {
+        &mut self.inner
     }
 }

@@ -382,23 +382,10 @@ pub struct Outcome {
 /// limits): the servos' lag lets a joint run slightly past where the IK's braking bound stopped it.
 pub const SOFT_LIMIT_MARGIN: f64 = 0.03;
 
-/// The lock-step simulation: `model` (f32, object frame), the robot at rest at `q0`, the
-/// object in `scenario`. Runs until a grasp point is reached (after the object settled) or
-/// `scene.max_time`; calls `on_sample` every cycle. The controller gets `params` with the
-/// position limits moved [`SOFT_LIMIT_MARGIN`] inside.
-#[allow(clippy::too_many_arguments)]
-pub fn simulate<const M: usize, const S: usize, const K: usize>(
-    model: &Model<Real, 3, M, S, K>,
-    params: &RobotParams<f64>,
-    servo: ServoConfig,
-    scene: SceneConfig,
-    scenario: Scenario,
-    q0: JointVector<f64>,
-    config: ControllerConfig,
-    ik: IkConfig<Real>,
-    mut on_sample: impl FnMut(&Sample),
-) -> Outcome {
-    let params32: RobotParams<Real> = RobotParams {
+/// The controller's view of the robot: `params` in f32 with the position limits moved
+/// [`SOFT_LIMIT_MARGIN`] inside the servos' end stops.
+pub fn controller_params(params: &RobotParams<f64>) -> RobotParams<Real> {
+    RobotParams {
         dh: params.dh.map(|l| crate::robot::DhLink {
             a: l.a as Real,
             alpha: l.alpha as Real,
@@ -415,7 +402,26 @@ pub fn simulate<const M: usize, const S: usize, const K: usize>(
             acceleration: params.limits.acceleration.cast(),
             base_planar_speed: params.limits.base_planar_speed as Real,
         },
-    };
+    }
+}
+
+/// The lock-step simulation: `model` (f32, object frame), the robot at rest at `q0`, the
+/// object in `scenario`. Runs until a grasp point is reached (after the object settled) or
+/// `scene.max_time`; calls `on_sample` every cycle. The controller gets `params` with the
+/// position limits moved [`SOFT_LIMIT_MARGIN`] inside.
+#[allow(clippy::too_many_arguments)]
+pub fn simulate<const M: usize, const S: usize, const K: usize>(
+    model: &Model<Real, 3, M, S, K>,
+    params: &RobotParams<f64>,
+    servo: ServoConfig,
+    scene: SceneConfig,
+    scenario: Scenario,
+    q0: JointVector<f64>,
+    config: ControllerConfig,
+    ik: IkConfig<Real>,
+    mut on_sample: impl FnMut(&Sample),
+) -> Outcome {
+    let params32 = controller_params(params);
     let mut ctl = Controller::new(model, params32, ik, config);
     let mut servos = Servos::new(servo, *params, q0);
     let mut object = ObjectSim::new(scenario, scene);

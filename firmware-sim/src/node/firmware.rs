@@ -1,0 +1,676 @@
+//! The firmware as one CAN node: what `asvm-firmware` runs at 1 kHz and a microcontroller would.
+//!
+//! [`Firmware::cycle`] is one control cycle (`docs/can-protocol.md` §5-7):
+//! 1. at the cycle boundary, switch to a verified model waiting for activation (one metadata
+//!    write, then the new model is decoded into the standby half of the [`ModelBank`]);
+//! 2. drain both buses: feedback (fresh if its `CmdSeq` echoes the last command), drive EMCY,
+//!    object pose, E-stop, NMT addressed to the controller, flash frames; frames that do not
+//!    decode are counted by kind and ignored;
+//! 3. at most one flash frame per cycle goes to the [`FlashReceiver`], its status goes out;
+//! 4. the faults of §6: stale feedback (3 cycles), a drive fault, E-stop, a stale or invalid object
+//!    pose while running, ENOBUFS / ENETDOWN: coordinated stop of every joint, FAULT latched,
+//!    EMCY with the code and detail; NMT fault reset clears it once the cause is gone;
+//! 5. the controller step ([`ControlLoop`]) with the active model; the drives are brought to
+//!    Operation enabled through the controlwords first;
+//! 6. `ArmCommand` and `BaseCommand` with the next `Seq`, heartbeats every 100 ms.
+//!
+//! Time is the `now_us` argument, the buses and the flash are arguments or owned values: nothing
+//! here reads a clock, sleeps or allocates.
+
+use asvm_core::Model;
+use nalgebra::{Rotation3, UnitQuaternion, Vector3};
+
+use crate::can::cia402::{ControlWord, DriveCommand, DriveState};
+use crate::can::codes::{ErrorRegister, FaultCode, NmtCommand, NmtState};
+use crate::can::message::{decode_frame, encode, Message};
+use crate::can::msg::command::{ArmCommandRepr, BaseCommandRepr};
+use crate::can::msg::emcy::EmcyRepr;
+use crate::can::msg::estop::EStopAction;
+use crate::can::msg::feedback::FeedbackRepr;
+use crate::can::msg::heartbeat::HeartbeatRepr;
+use crate::can::msg::nmt::NmtRepr;
+use crate::can::units::CmdVelocity;
+use crate::can::{Bus, BusError, CanBus, DecodeError, Joint, Node};
+use crate::controller::{ControlLoop, ControllerConfig, FaultReason, JointFeedback, ObjectPose, Real, State};
+use crate::flash::{FlashReceiver, FlashStorage, ModelStore, Profile};
+use crate::robot::{IkConfig, JointVector, RobotParams, DOF};
+
+use super::send;
+
+/// Settings of the firmware node.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FirmwareConfig {
+    /// Start the controller by itself once the drives are enabled, a model runs and the object
+    /// pose is known (default true); otherwise an NMT `Start` addressed to the controller does.
+    pub autostart: bool,
+    /// The object pose is stale after this long (µs, default 50 000).
+    pub pose_timeout_us: u64,
+    /// Heartbeat period (µs, default 100 000).
+    pub heartbeat_us: u64,
+    /// Most frames read per bus and cycle (default 64); the rest wait for the next cycle.
+    pub max_rx_per_cycle: usize,
+}
+
+impl Default for FirmwareConfig {
+    fn default() -> Self {
+        Self { autostart: true, pose_timeout_us: 50_000, heartbeat_us: 100_000, max_rx_per_cycle: 64 }
+    }
+}
+
+/// Counters, for the cycle statistics the program prints and the tests check.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct FirmwareStats {
+    /// Cycles run.
+    pub cycles: u64,
+    /// Frames received (both buses).
+    pub rx_frames: u64,
+    /// Frames with an identifier of no protocol message.
+    pub rx_unknown_id: u64,
+    /// Frames of a known message with the wrong length.
+    pub rx_bad_length: u64,
+    /// Other frames that did not decode (range, reserved bits).
+    pub rx_bad_contents: u64,
+    /// Feedback frames whose `CmdSeq` did not echo the last command (late or repeated).
+    pub rx_stale_feedback: u64,
+    /// Valid messages the firmware does not act on: drive heartbeats and EMCY (the feedback
+    /// carries the fault every cycle), other nodes' traffic, messages on the wrong bus.
+    pub rx_ignored: u64,
+    /// Feedback frames repeating one already received this cycle (a repeated sequence number).
+    pub rx_duplicate_feedback: u64,
+    /// Receive overruns reported by the transport.
+    pub rx_overruns: u64,
+    /// Transmit errors.
+    pub tx_errors: u32,
+    /// Frames sent.
+    pub tx_frames: u64,
+    /// EMCY frames sent.
+    pub emcy_sent: u32,
+    /// Flash frames handled.
+    pub flash_frames: u64,
+    /// Flash frames dropped because one was already handled in the cycle.
+    pub flash_deferred: u64,
+    /// Model switches at a cycle boundary.
+    pub model_switches: u32,
+}
+
+/// Where the node is in its start-up and operation.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Phase {
+    /// No valid model in flash: the robot must not move; the drives are held disabled.
+    NoModel,
+    /// Bringing the drives to Operation enabled, waiting for every drive and the object pose.
+    Enabling,
+    /// Drives enabled, controller idle (not started).
+    Ready,
+    /// The controller follows the model (or ramps down in its coordinated stop).
+    Running,
+    /// A fault is latched; commands are zero and quick stop until NMT fault reset.
+    Fault,
+}
+
+/// The two model buffers: the active one the controller runs, and the standby one a flashed model
+/// is decoded into before the switch. Borrowed so that the edge decides where they live (`Box` on
+/// Linux, a `static` on a microcontroller).
+pub struct ModelBank<'a, const M: usize, const S: usize, const K: usize> {
+    slots: [&'a mut Model<Real, 3, M, S, K>; 2],
+    active: Option<usize>,
+}
+
+impl<'a, const M: usize, const S: usize, const K: usize> ModelBank<'a, M, S, K> {
+    /// Two buffers, none active.
+    pub fn new(a: &'a mut Model<Real, 3, M, S, K>, b: &'a mut Model<Real, 3, M, S, K>) -> Self {
+        Self { slots: [a, b], active: None }
+    }
+
+    /// Two buffers of which `active` (0 or 1) holds the running model: the bank of the previous
+    /// cycle, rebuilt from its parts (see [`ModelBank::active_index`]).
+    pub fn with_active(
+        a: &'a mut Model<Real, 3, M, S, K>,
+        b: &'a mut Model<Real, 3, M, S, K>,
+        active: Option<usize>,
+    ) -> Self {
+        Self { slots: [a, b], active: active.filter(|i| *i < 2) }
+    }
+
+    /// Which buffer is active.
+    #[must_use]
+    pub fn active_index(&self) -> Option<usize> {
+        self.active
+    }
+
+    /// The active model.
+    #[must_use]
+    pub fn active(&self) -> Option<&Model<Real, 3, M, S, K>> {
+        self.active.map(|i| &*self.slots[i])
+    }
+
+    /// Decodes `file` into the standby buffer and makes it active.
+    ///
+    /// # Errors
+    /// Any [`asvm_core::FormatError`]; the active model is kept.
+    pub fn load(&mut self, file: &[u8]) -> Result<(), asvm_core::FormatError> {
+        let standby = match self.active {
+            Some(i) => 1 - i,
+            None => 0,
+        };
+        *self.slots[standby] = Model::from_bytes(file)?;
+        self.active = Some(standby);
+        Ok(())
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct JointIn {
+    feedback: Option<FeedbackRepr>,
+    fresh: bool,
+    faulted: bool,
+}
+
+/// The fault the node has latched, as it goes into EMCY.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct Latched {
+    code: FaultCode,
+    detail: u32,
+}
+
+/// The firmware node over flash `F`, for models with capacities `M`, `S`, `K`.
+pub struct Firmware<F: FlashStorage, const M: usize, const S: usize, const K: usize> {
+    config: FirmwareConfig,
+    ctl: ControlLoop,
+    store: ModelStore<F, Profile<Real, 3, M, S, K>>,
+    flash_rx: FlashReceiver,
+    stats: FirmwareStats,
+    start_us: Option<u64>,
+    seq: u16,
+    sent_any: bool,
+    joints: [JointIn; DOF],
+    pose: Option<(ObjectPose, u64)>,
+    pose_valid: bool,
+    estop: bool,
+    estop_released: bool,
+    latched: Option<Latched>,
+    nmt_started: bool,
+    start_request: bool,
+    stop_request: bool,
+    reset_request: bool,
+    emcy_counter: u8,
+    hb_counter: u8,
+    next_hb_us: u64,
+    transport_ok: bool,
+    tx_failed: bool,
+    has_model: bool,
+    now_us: u64,
+    flash_pending: Option<Message>,
+    last_winner: Option<usize>,
+}
+
+fn joint_mask(mask_of: impl Fn(usize) -> bool) -> u32 {
+    (0..DOF).filter(|&i| mask_of(i)).fold(0, |m, i| m | (1 << i))
+}
+
+impl<F: FlashStorage, const M: usize, const S: usize, const K: usize> Firmware<F, M, S, K> {
+    /// The node after boot: `store` from [`ModelStore::boot`]; the bank gets the active model
+    /// (if the store has one) with `scratch` holding a whole image.
+    pub fn new(
+        config: FirmwareConfig,
+        params: RobotParams<Real>,
+        ik: IkConfig<Real>,
+        ctl_config: ControllerConfig,
+        mut store: ModelStore<F, Profile<Real, 3, M, S, K>>,
+        bank: &mut ModelBank<'_, M, S, K>,
+        scratch: &mut [u8],
+    ) -> Self {
+        let mut latched = None;
+        if let Some(file) = store.active_model_file(scratch) {
+            if bank.load(file).is_err() {
+                latched = Some(Latched { code: FaultCode::ModelFault, detail: 0 });
+            }
+        }
+        Self {
+            config,
+            ctl: ControlLoop::new(params, ik, ctl_config),
+            store,
+            flash_rx: FlashReceiver::new(),
+            stats: FirmwareStats::default(),
+            start_us: None,
+            seq: 0,
+            sent_any: false,
+            joints: [JointIn { feedback: None, fresh: false, faulted: false }; DOF],
+            pose: None,
+            pose_valid: false,
+            estop: false,
+            estop_released: false,
+            latched,
+            nmt_started: false,
+            start_request: false,
+            stop_request: false,
+            reset_request: false,
+            emcy_counter: 0,
+            hb_counter: 0,
+            next_hb_us: 0,
+            transport_ok: true,
+            tx_failed: false,
+            has_model: bank.active().is_some(),
+            now_us: 0,
+            flash_pending: None,
+            last_winner: None,
+        }
+    }
+
+    /// Counters.
+    #[must_use]
+    pub fn stats(&self) -> FirmwareStats {
+        self.stats
+    }
+
+    /// The controller's state.
+    #[must_use]
+    pub fn controller_state(&self) -> State {
+        self.ctl.state()
+    }
+
+    /// The latched fault code, if any.
+    #[must_use]
+    pub fn fault(&self) -> Option<FaultCode> {
+        self.latched.map(|l| l.code)
+    }
+
+    /// The winning class of the last running cycle.
+    #[must_use]
+    pub fn winner(&self) -> Option<usize> {
+        self.last_winner
+    }
+
+    /// The sequence number of the last command sent.
+    #[must_use]
+    pub fn seq(&self) -> u16 {
+        self.seq
+    }
+
+    /// The model store (active slot, metadata).
+    pub fn store(&self) -> &ModelStore<F, Profile<Real, 3, M, S, K>> {
+        &self.store
+    }
+
+    /// The store, for the edge (e.g. to hand the flash back on shutdown).
+    pub fn into_store(self) -> ModelStore<F, Profile<Real, 3, M, S, K>> {
+        self.store
+    }
+
+    /// The node's phase.
+    #[must_use]
+    pub fn phase(&self) -> Phase {
+        if self.latched.is_some() || self.ctl.state() == State::Fault {
+            Phase::Fault
+        } else if !self.has_model {
+            Phase::NoModel
+        } else if matches!(self.ctl.state(), State::Running | State::Stopping) {
+            Phase::Running
+        } else if self.drives_enabled() {
+            Phase::Ready
+        } else {
+            Phase::Enabling
+        }
+    }
+
+    fn drives_enabled(&self) -> bool {
+        self.joints.iter().all(|j| {
+            j.feedback.is_some_and(|f| f.status.state() == DriveState::OperationEnabled && f.fault == FaultCode::None)
+        })
+    }
+
+    fn latch(&mut self, code: FaultCode, detail: u32, now_s: Real, reason: FaultReason) -> Option<EmcyRepr> {
+        self.ctl.fault_stop(now_s, reason);
+        if self.latched.is_some() {
+            return None;
+        }
+        self.latched = Some(Latched { code, detail });
+        self.emcy_counter = self.emcy_counter.wrapping_add(1);
+        Some(EmcyRepr {
+            node: Node::Controller,
+            fault: code,
+            error_register: code.error_register(),
+            counter: self.emcy_counter,
+            detail,
+        })
+    }
+
+    /// One control cycle at `now_us` on the two buses, with the models in `bank` and `scratch`
+    /// (a whole image) for the flash checks and the model switch.
+    pub fn cycle<A: CanBus + ?Sized, B: CanBus + ?Sized>(
+        &mut self,
+        now_us: u64,
+        arm: &mut A,
+        base: &mut B,
+        bank: &mut ModelBank<'_, M, S, K>,
+        scratch: &mut [u8],
+    ) {
+        let t0 = *self.start_us.get_or_insert(now_us);
+        let rel_us = now_us.saturating_sub(t0);
+        // The controller's clock starts at one cycle so that the first step is "after" nothing.
+        let now_s = (rel_us as f64 * 1e-6) as Real + self.ctl.config().dt;
+        let now_ms = rel_us / 1000;
+        self.now_us = now_us;
+        self.stats.cycles += 1;
+        let tx_failed_before = core::mem::replace(&mut self.tx_failed, false);
+        let mut emcy: Option<EmcyRepr> = None;
+
+        // 1. Model switch at the cycle boundary.
+        if self.flash_rx.activation_pending() {
+            if let Some(status) = self.flash_rx.activate(&mut self.store) {
+                if let Some(file) = self.store.active_model_file(scratch) {
+                    match bank.load(file) {
+                        Ok(()) => self.stats.model_switches += 1,
+                        Err(_) => {
+                            emcy = emcy.or(self.latch(FaultCode::ModelFault, 0, now_s, FaultReason::Model));
+                        }
+                    }
+                }
+                self.transmit(base, Bus::Base, &Message::FlashStatus(status), now_s, &mut emcy);
+            }
+        }
+
+        // 2. Receive.
+        for j in &mut self.joints {
+            j.fresh = false;
+        }
+        let expected = self.seq as u8;
+        self.receive(arm, Bus::Arm, expected, now_s, &mut emcy);
+        self.receive(base, Bus::Base, expected, now_s, &mut emcy);
+
+        // 3. Flash: one frame per cycle, then the session timeout.
+        if let Some(msg) = self.flash_pending.take() {
+            self.stats.flash_frames += 1;
+            if let Some(status) = self.flash_rx.on_message(&mut self.store, &msg, scratch, now_ms) {
+                self.transmit(base, Bus::Base, &Message::FlashStatus(status), now_s, &mut emcy);
+            }
+        }
+        if let Some(status) = self.flash_rx.poll(&self.store, now_ms) {
+            self.transmit(base, Bus::Base, &Message::FlashStatus(status), now_s, &mut emcy);
+        }
+
+        // 4. Faults and requests.
+        let online = self.joints.iter().all(|j| j.feedback.is_some());
+        if self.estop {
+            emcy = emcy.or(self.latch(FaultCode::EStop, 0, now_s, FaultReason::EStop));
+        }
+        let newly_faulted = joint_mask(|i| self.joints[i].faulted);
+        if newly_faulted != 0 {
+            let first = (0..DOF).find(|&i| newly_faulted & (1 << i) != 0).unwrap_or(0);
+            let code = self.joints[first].feedback.map_or(FaultCode::Generic, |f| f.fault);
+            let code = if code == FaultCode::None { FaultCode::Generic } else { code };
+            emcy = emcy.or(self.latch(code, newly_faulted, now_s, FaultReason::DriveFault(first)));
+            for j in &mut self.joints {
+                j.faulted = false;
+            }
+        }
+        let pose_fresh = self.pose_valid
+            && self.pose.is_some_and(|(_, t)| now_us.saturating_sub(t) <= self.config.pose_timeout_us);
+        if self.ctl.state() == State::Running && !pose_fresh {
+            emcy = emcy.or(self.latch(FaultCode::ObjectPoseLost, 0, now_s, FaultReason::ObjectPoseLost));
+        }
+        if self.reset_request {
+            self.reset_request = false;
+            let all_fresh = self.joints.iter().all(|j| j.fresh);
+            let estop_ok = !self.estop || self.estop_released;
+            if self.latched.is_some() && all_fresh && estop_ok && self.transport_ok && !tx_failed_before {
+                // The ramp must have ended (Fault); a reset during it waits for a later one.
+                if self.ctl.reset() || self.ctl.state() == State::Idle {
+                    self.latched = None;
+                    self.estop = false;
+                    self.estop_released = false;
+                    self.emcy_counter = self.emcy_counter.wrapping_add(1);
+                    emcy = emcy.or(Some(EmcyRepr {
+                        node: Node::Controller,
+                        fault: FaultCode::None,
+                        error_register: ErrorRegister::EMPTY,
+                        counter: self.emcy_counter,
+                        detail: 0,
+                    }));
+                }
+            }
+        }
+        let model_ok = bank.active().is_some();
+        if self.stop_request {
+            self.stop_request = false;
+            self.start_request = false;
+            self.ctl.request_stop(now_s);
+        }
+        if self.ctl.state() == State::Idle
+            && self.latched.is_none()
+            && model_ok
+            && pose_fresh
+            && self.drives_enabled()
+            && (self.config.autostart || self.start_request)
+        {
+            self.start_request = false;
+            self.ctl.start();
+        }
+
+        // 5. Controller.
+        let mut fb = JointFeedback { q: JointVector::zeros(), fresh: [true; DOF] };
+        for (i, j) in self.joints.iter().enumerate() {
+            if let Some(f) = j.feedback {
+                fb.q[i] = f.position.to_f32();
+            }
+            // Before every joint has answered once nothing can be stale: nothing runs yet.
+            fb.fresh[i] = j.fresh || !online || !self.sent_any;
+        }
+        let object = self.pose.map_or(
+            ObjectPose { rotation: Rotation3::identity(), position: Vector3::zeros() },
+            |(p, _)| p,
+        );
+        // Without a model the robot must not move: the commands stay zero.
+        let qdot = match bank.active() {
+            Some(model) => {
+                let out = self.ctl.step(model, now_s, &fb, &object);
+                self.last_winner = match out.state {
+                    State::Running => out.winner.or(self.last_winner),
+                    _ => None,
+                };
+                out.qdot
+            }
+            None => JointVector::zeros(),
+        };
+        if self.latched.is_none() {
+            if let Some(reason) = self.ctl.fault() {
+                let (code, detail) = match reason {
+                    FaultReason::StaleFeedback(_) => {
+                        (FaultCode::FeedbackStale, joint_mask(|i| !fb.fresh[i]))
+                    }
+                    FaultReason::EStop => (FaultCode::EStop, 0),
+                    _ => (FaultCode::ModelFault, 0),
+                };
+                self.latched = Some(Latched { code, detail });
+                self.emcy_counter = self.emcy_counter.wrapping_add(1);
+                emcy = emcy.or(Some(EmcyRepr {
+                    node: Node::Controller,
+                    fault: code,
+                    error_register: code.error_register(),
+                    counter: self.emcy_counter,
+                    detail,
+                }));
+            }
+        }
+
+        // 6. Commands, NMT start, EMCY, heartbeats.
+        if !self.nmt_started {
+            self.nmt_started = true;
+            let start = Message::Nmt(NmtRepr { command: NmtCommand::Start, target: None });
+            self.transmit(arm, Bus::Arm, &start, now_s, &mut emcy);
+            self.transmit(base, Bus::Base, &start, now_s, &mut emcy);
+        }
+        self.has_model = bank.active().is_some();
+        let phase = self.phase();
+        self.seq = if self.sent_any { self.seq.wrapping_add(1) } else { 1 };
+        self.sent_any = true;
+        let control = |i: usize| -> ControlWord {
+            let state = self.joints[i].feedback.map(|f| f.status.state());
+            let cmd = match (phase, state) {
+                (Phase::Fault, _) if matches!(self.ctl.state(), State::Fault) => DriveCommand::QuickStop,
+                (Phase::NoModel, _) => DriveCommand::Shutdown,
+                (_, Some(DriveState::SwitchOnDisabled)) => DriveCommand::Shutdown,
+                (_, Some(DriveState::ReadyToSwitchOn)) => DriveCommand::SwitchOn,
+                (_, Some(DriveState::QuickStopActive)) => DriveCommand::DisableVoltage,
+                _ => DriveCommand::EnableOperation,
+            };
+            cmd.controlword()
+        };
+        let mut arm_cmd = ArmCommandRepr::uniform(self.seq, ControlWord::default());
+        for (k, j) in Joint::ARM.iter().enumerate() {
+            arm_cmd.axes[k].control = control(j.index());
+            arm_cmd.axes[k].velocity = CmdVelocity::saturating_from_si(f64::from(qdot[j.index()]));
+        }
+        let mut base_cmd = BaseCommandRepr::uniform(self.seq, ControlWord::default());
+        for (k, j) in Joint::BASE.iter().enumerate() {
+            base_cmd.axes[k].control = control(j.index());
+            base_cmd.axes[k].velocity = CmdVelocity::saturating_from_si(f64::from(qdot[j.index()]));
+        }
+        self.transmit(arm, Bus::Arm, &Message::ArmCommand(arm_cmd), now_s, &mut emcy);
+        self.transmit(base, Bus::Base, &Message::BaseCommand(base_cmd), now_s, &mut emcy);
+        if let Some(e) = emcy {
+            self.stats.emcy_sent += 1;
+            self.transmit(arm, Bus::Arm, &Message::Emcy(e), now_s, &mut None);
+            self.transmit(base, Bus::Base, &Message::Emcy(e), now_s, &mut None);
+        }
+        if rel_us >= self.next_hb_us {
+            self.next_hb_us = rel_us + self.config.heartbeat_us;
+            self.hb_counter = self.hb_counter.wrapping_add(1);
+            let hb = Message::Heartbeat(HeartbeatRepr {
+                node: Node::Controller,
+                state: if self.hb_counter == 1 { NmtState::BootUp } else { NmtState::Operational },
+                counter: self.hb_counter,
+                error_register: self.latched.map_or(ErrorRegister::EMPTY, |l| l.code.error_register()),
+            });
+            self.transmit(arm, Bus::Arm, &hb, now_s, &mut None);
+            self.transmit(base, Bus::Base, &hb, now_s, &mut None);
+        }
+    }
+
+    fn transmit<T: CanBus + ?Sized>(
+        &mut self,
+        bus: &mut T,
+        which: Bus,
+        msg: &Message,
+        now_s: Real,
+        emcy: &mut Option<EmcyRepr>,
+    ) {
+        self.stats.tx_frames += 1;
+        match send(bus, &encode(msg), &mut self.stats.tx_errors) {
+            Ok(()) => {}
+            Err(e) => {
+                let code = if e == BusError::NetworkDown { FaultCode::NetworkDown } else { FaultCode::TxOverrun };
+                self.tx_failed = true;
+                let detail = which as u32 | (self.stats.tx_errors << 8);
+                if let Some(x) = self.latch(code, detail, now_s, FaultReason::Transport) {
+                    *emcy = emcy.or(Some(x));
+                }
+            }
+        }
+    }
+
+    fn receive<T: CanBus + ?Sized>(
+        &mut self,
+        bus: &mut T,
+        which: Bus,
+        expected: u8,
+        now_s: Real,
+        emcy: &mut Option<EmcyRepr>,
+    ) {
+        let mut ok = true;
+        for _ in 0..self.config.max_rx_per_cycle {
+            let frame = match bus.receive() {
+                Ok(Some(f)) => f,
+                Ok(None) => break,
+                Err(BusError::Overrun) => {
+                    self.stats.rx_overruns += 1;
+                    continue;
+                }
+                Err(e) => {
+                    ok = false;
+                    let code = if e == BusError::NetworkDown { FaultCode::NetworkDown } else { FaultCode::TxOverrun };
+                    if let Some(x) = self.latch(code, which as u32, now_s, FaultReason::Transport) {
+                        *emcy = emcy.or(Some(x));
+                    }
+                    break;
+                }
+            };
+            self.stats.rx_frames += 1;
+            match decode_frame(&frame) {
+                Ok(msg) => self.on_message(msg, which, expected),
+                Err(DecodeError::UnknownId { .. }) => self.stats.rx_unknown_id += 1,
+                Err(DecodeError::Length { .. }) => self.stats.rx_bad_length += 1,
+                Err(_) => self.stats.rx_bad_contents += 1,
+            }
+        }
+        // The transport is healthy again once both buses read without error in a cycle.
+        if which == Bus::Arm {
+            self.transport_ok = ok;
+        } else {
+            self.transport_ok &= ok;
+        }
+    }
+
+    fn on_message(&mut self, msg: Message, which: Bus, expected: u8) {
+        match msg {
+            Message::Feedback(f) if f.joint.bus() == which => {
+                let j = &mut self.joints[f.joint.index()];
+                let was_faulted = j.feedback.is_some_and(|p| p.fault != FaultCode::None || is_fault_state(p));
+                let is_faulted = f.fault != FaultCode::None || is_fault_state(f);
+                if is_faulted && !was_faulted {
+                    j.faulted = true;
+                }
+                if f.cmd_seq == expected && self.sent_any && j.fresh {
+                    self.stats.rx_duplicate_feedback += 1;
+                } else if f.cmd_seq == expected && self.sent_any {
+                    j.fresh = true;
+                } else {
+                    self.stats.rx_stale_feedback += 1;
+                }
+                j.feedback = Some(f);
+            }
+            Message::ObjectPose(p) => {
+                self.pose_valid = p.valid;
+                if p.valid {
+                    let [x, y, z] = p.position_m();
+                    let [w, i, jq, k] = p.orientation_unit();
+                    let q = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(w, i, jq, k));
+                    let rotation: Rotation3<f64> = q.to_rotation_matrix();
+                    let pose = ObjectPose {
+                        rotation: nalgebra::convert(rotation),
+                        position: Vector3::new(x as Real, y as Real, z as Real),
+                    };
+                    self.pose = Some((pose, self.now_us));
+                }
+            }
+            Message::EStop(e) => match e.action {
+                EStopAction::Engage => {
+                    self.estop = true;
+                    self.estop_released = false;
+                }
+                EStopAction::Release => self.estop_released = true,
+            },
+            Message::Nmt(n) if matches!(n.target, None | Some(Node::Controller)) => match n.command {
+                NmtCommand::FaultReset => self.reset_request = true,
+                NmtCommand::Start => self.start_request = true,
+                NmtCommand::Stop | NmtCommand::QuickStop | NmtCommand::EnterPreOperational => {
+                    self.stop_request = true
+                }
+                NmtCommand::ResetNode | NmtCommand::ResetCommunication => {}
+            },
+            Message::FlashBegin(_) | Message::FlashData(_) | Message::FlashEnd(_) if which == Bus::Base => {
+                if self.flash_pending.is_some() {
+                    self.stats.flash_deferred += 1;
+                } else {
+                    self.flash_pending = Some(msg);
+                }
+            }
+            _ => self.stats.rx_ignored += 1,
+        }
+    }
+
+}
+
+fn is_fault_state(f: FeedbackRepr) -> bool {
+    matches!(f.status.state(), DriveState::Fault | DriveState::FaultReactionActive)
+}

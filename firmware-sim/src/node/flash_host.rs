@@ -1,0 +1,251 @@
+//! The host side of the model flash (`docs/can-protocol.md` §7): sends a signed image as
+//! `FlashBegin`, `FlashData` segments and `FlashEnd`, stop-and-wait, each frame retried after
+//! [`ACK_TIMEOUT_US`] up to [`RETRIES`] times, and follows the firmware's `NextSeq`. `asvm flash`
+//! runs it on SocketCAN; the lock-step tests run it on the in-process bus.
+
+use crate::can::message::Message;
+use crate::can::msg::flash::{
+    Crc32, FlashAction, FlashBeginRepr, FlashDataRepr, FlashEndRepr, FlashPhase, FlashReason, FlashStatusRepr, Slot,
+    SEGMENT_PAYLOAD,
+};
+
+/// Time to wait for a `FlashStatus` before sending again (µs).
+pub const ACK_TIMEOUT_US: u64 = 50_000;
+/// Resends of one frame before giving up.
+pub const RETRIES: u32 = 3;
+
+/// How a transfer ended.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum FlashOutcome {
+    /// Verified and running from `slot`.
+    Activated {
+        /// The now active slot.
+        slot: Option<Slot>,
+    },
+    /// Verified and stored, not activated (`VerifyOnly`).
+    Verified,
+    /// Refused by the firmware with `reason`, in `phase` (the old model keeps running).
+    Refused {
+        /// The reason code.
+        reason: FlashReason,
+        /// What the sender was doing.
+        stage: Stage,
+    },
+    /// No answer after the retries.
+    NoAnswer {
+        /// What the sender was waiting for.
+        stage: Stage,
+    },
+    /// The image cannot be sent (empty or more than 65 535 segments).
+    BadImage,
+}
+
+/// The sender's stage.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Stage {
+    /// `FlashBegin` sent.
+    Begin,
+    /// Data segments.
+    Data,
+    /// `FlashEnd` sent.
+    End,
+    /// Verified; waiting for the switch at a cycle boundary.
+    Activation,
+}
+
+/// What to do after [`FlashSender::step`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SenderStep {
+    /// Transmit this message (base bus).
+    Send(Message),
+    /// Nothing to send now.
+    Wait,
+    /// Finished.
+    Done(FlashOutcome),
+}
+
+/// Counters of a transfer.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub struct SenderStats {
+    /// Frames sent, including resends.
+    pub frames: u32,
+    /// Resends after a timeout.
+    pub resends: u32,
+    /// `BadSequence` answers followed.
+    pub resyncs: u32,
+}
+
+/// The stop-and-wait sender of one image.
+#[derive(Clone, Debug)]
+pub struct FlashSender<'a> {
+    image: &'a [u8],
+    crc: u32,
+    action: FlashAction,
+    format_version: u16,
+    stage: Stage,
+    next_seq: u16,
+    last: Option<Message>,
+    last_us: u64,
+    tries: u32,
+    done: Option<FlashOutcome>,
+    stats: SenderStats,
+}
+
+impl<'a> FlashSender<'a> {
+    /// A transfer of `image` (a signed model image) ending with `action`.
+    #[must_use]
+    pub fn new(image: &'a [u8], action: FlashAction) -> Self {
+        let segments = image.len().div_ceil(SEGMENT_PAYLOAD);
+        let bad = image.is_empty() || segments > usize::from(u16::MAX) || u32::try_from(image.len()).is_err();
+        Self {
+            image,
+            crc: Crc32::of(image),
+            action,
+            format_version: asvm_core::format::FORMAT_VERSION,
+            stage: Stage::Begin,
+            next_seq: 0,
+            last: None,
+            last_us: 0,
+            tries: 0,
+            done: bad.then_some(FlashOutcome::BadImage),
+            stats: SenderStats::default(),
+        }
+    }
+
+    /// Announce another format version in `FlashBegin` (for refusal tests).
+    #[must_use]
+    pub fn with_format_version(mut self, v: u16) -> Self {
+        self.format_version = v;
+        self
+    }
+
+    /// Counters.
+    #[must_use]
+    pub fn stats(&self) -> SenderStats {
+        self.stats
+    }
+
+    /// Segments already acknowledged.
+    #[must_use]
+    pub fn acknowledged(&self) -> u16 {
+        self.next_seq
+    }
+
+    fn segments(&self) -> u16 {
+        self.image.len().div_ceil(SEGMENT_PAYLOAD) as u16
+    }
+
+    fn data(&self, seq: u16) -> Option<Message> {
+        let start = usize::from(seq) * SEGMENT_PAYLOAD;
+        let end = (start + SEGMENT_PAYLOAD).min(self.image.len());
+        FlashDataRepr::new(seq, self.image.get(start..end)?).map(Message::FlashData)
+    }
+
+    fn next_frame(&self) -> Option<Message> {
+        match self.stage {
+            Stage::Begin => Some(Message::FlashBegin(FlashBeginRepr {
+                image_size: self.image.len() as u32,
+                image_crc: self.crc,
+                slot: None,
+                resume: false,
+                format_version: self.format_version,
+            })),
+            Stage::Data => self.data(self.next_seq),
+            Stage::End => Some(Message::FlashEnd(FlashEndRepr {
+                segment_count: self.segments(),
+                image_crc: self.crc,
+                action: self.action,
+            })),
+            Stage::Activation => None,
+        }
+    }
+
+    fn finish(&mut self, outcome: FlashOutcome) -> SenderStep {
+        self.done = Some(outcome);
+        SenderStep::Done(outcome)
+    }
+
+    fn emit(&mut self, now_us: u64) -> SenderStep {
+        match self.next_frame() {
+            Some(m) => {
+                self.last = Some(m);
+                self.last_us = now_us;
+                self.tries = 0;
+                self.stats.frames += 1;
+                SenderStep::Send(m)
+            }
+            None => {
+                self.last = None;
+                self.last_us = now_us;
+                self.tries = 0;
+                SenderStep::Wait
+            }
+        }
+    }
+
+    /// Advance at `now_us` with the `FlashStatus` just received, if any.
+    pub fn step(&mut self, now_us: u64, status: Option<&FlashStatusRepr>) -> SenderStep {
+        if let Some(d) = self.done {
+            return SenderStep::Done(d);
+        }
+        if let Some(st) = status {
+            return self.on_status(now_us, st);
+        }
+        if self.last.is_none() && self.stage == Stage::Begin {
+            return self.emit(now_us);
+        }
+        if now_us.saturating_sub(self.last_us) < ACK_TIMEOUT_US {
+            return SenderStep::Wait;
+        }
+        if self.tries >= RETRIES {
+            let stage = self.stage;
+            return self.finish(FlashOutcome::NoAnswer { stage });
+        }
+        self.tries += 1;
+        self.last_us = now_us;
+        match self.last {
+            Some(m) => {
+                self.stats.frames += 1;
+                self.stats.resends += 1;
+                SenderStep::Send(m)
+            }
+            None => SenderStep::Wait,
+        }
+    }
+
+    fn on_status(&mut self, now_us: u64, st: &FlashStatusRepr) -> SenderStep {
+        let stage = self.stage;
+        if st.reason == FlashReason::BadSequence && stage == Stage::Data {
+            self.stats.resyncs += 1;
+            self.next_seq = st.next_seq;
+            return self.emit(now_us);
+        }
+        if st.reason != FlashReason::Ok {
+            return self.finish(FlashOutcome::Refused { reason: st.reason, stage });
+        }
+        match stage {
+            Stage::Begin | Stage::Data => {
+                if stage == Stage::Data {
+                    self.next_seq = st.next_seq;
+                }
+                self.stage = if self.next_seq >= self.segments() { Stage::End } else { Stage::Data };
+                if st.phase != FlashPhase::Receiving {
+                    return SenderStep::Wait; // a stray status (e.g. of an earlier session)
+                }
+                self.emit(now_us)
+            }
+            Stage::End | Stage::Activation => match (st.phase, self.action) {
+                (FlashPhase::Activated, _) => self.finish(FlashOutcome::Activated { slot: st.active_slot }),
+                (FlashPhase::Verified, FlashAction::VerifyOnly) => self.finish(FlashOutcome::Verified),
+                (FlashPhase::Verified, _) => {
+                    self.stage = Stage::Activation;
+                    self.emit(now_us)
+                }
+                (FlashPhase::Idle, FlashAction::Abort) => {
+                    self.finish(FlashOutcome::Refused { reason: FlashReason::Aborted, stage })
+                }
+                _ => SenderStep::Wait,
+            },
+        }
+    }
+}
