@@ -6,7 +6,7 @@
 //! it keeps every intermediate value finite in f32 (squared distances stay below 10³⁷).
 
 use crate::model::{BaseDs, BaseDsKind, Class, Model};
-use crate::scalar::Scalar;
+use crate::scalar::{Scalar, ScalarKind};
 
 /// Inputs are clamped to ±1e18 per coordinate before evaluation.
 pub const COORD_LIMIT: f64 = 1e18;
@@ -64,57 +64,126 @@ fn clamp_point<T: Scalar, const N: usize>(x: &[T; N]) -> Result<[T; N], EvalErro
     Ok(out)
 }
 
+/// The kernel exp(−λr²) in f32 is 2^(−u) with u = λ·log₂e·r²; it is dropped as negligible
+/// (below 2^−125 ≈ 2.4e−38, where f32 turns subnormal) once round(u) exceeds this.
+const F32_KERNEL_LIMIT: u32 = 125;
+
+/// 2^(−u) for 0 ≤ u < 125.5, `None` from there on (also for u = +∞), within 2.1e−7 relative
+/// (≈ 3.4 units of 2^−24): u = n − w with n = round(u) and |w| ≤ ½, a degree-5 polynomial for
+/// 2^w (near-minimax, 9e−8), then n subtracted from the exponent field. No call, one branch:
+/// this is the kernel of every support vector. `u` must not be negative or NaN.
+#[inline(always)]
+fn exp2_neg_f32(u: f32) -> Option<f32> {
+    // 1.5·2²³: adding it rounds u to an integer n, which lands in the low mantissa bits.
+    const ROUND: f32 = 12_582_912.0;
+    const C1: f32 = 0.693_147;
+    const C2: f32 = 0.240_222_42;
+    const C3: f32 = 0.055_507_34;
+    const C4: f32 = 0.009_671_511;
+    const C5: f32 = 0.001_326_470_9;
+    let m = u + ROUND;
+    let mb = m.to_bits();
+    // n ≤ 125 keeps 2^−n·p normal (p ≥ 2^−½); larger u (and u ≥ 2²², and +∞) give larger bits.
+    if mb > ROUND.to_bits() + F32_KERNEL_LIMIT {
+        return None;
+    }
+    let n = m - ROUND; // round(u), exactly
+    let w = n - u; // exactly, |w| ≤ ½
+    let w2 = w * w;
+    let p = (1.0 + C1 * w) + w2 * ((C2 + C3 * w) + w2 * (C4 + C5 * w)); // 2^w
+    // The low bits of m hold n (two's complement); shifted by 23 only n·2²³ survives.
+    Some(f32::from_bits(p.to_bits().wrapping_sub(mb << 23)))
+}
+
+/// What the kernel needs of λ: λ·log₂e for f32 (see [`exp2_neg_f32`]), λ itself for f64.
+#[inline(always)]
+fn kernel_scale<T: Scalar>(lam: T) -> T {
+    if T::KIND == ScalarKind::F32 {
+        lam * T::from_f64(core::f64::consts::LOG2_E)
+    } else {
+        lam
+    }
+}
+
+/// exp(−λr²) given `scale` = [`kernel_scale`]`(λ)`, or `None` where it is negligible: below
+/// 2^−125 in f32, exactly 0 in f64 (libm's exp, to full f64 accuracy). The f32 branch goes
+/// through `to_f64`/`from_f64`, which for `T = f32` are an exact round trip that compiles away.
+#[inline(always)]
+fn kernel<T: Scalar>(scale: T, r2: T) -> Option<T> {
+    if T::KIND == ScalarKind::F32 {
+        exp2_neg_f32((scale * r2).to_f64() as f32).map(|k| T::from_f64(k as f64))
+    } else {
+        let k = (-(scale * r2)).exp();
+        if k == T::ZERO {
+            None
+        } else {
+            Some(k)
+        }
+    }
+}
+
+/// d = x − c, ‖d‖² and dᵀv (the sums start from their first term, not from 0).
+#[inline(always)]
+fn offset<T: Scalar, const N: usize>(x: &[T; N], c: &[T; N], v: &[T; N]) -> ([T; N], T, T) {
+    let mut d = [T::ZERO; N];
+    for i in 0..N {
+        d[i] = x[i] - c[i];
+    }
+    let (mut r2, mut s) = match (d.first(), v.first()) {
+        (Some(&d0), Some(&v0)) => (d0 * d0, d0 * v0),
+        _ => (T::ZERO, T::ZERO),
+    };
+    for i in 1..N {
+        r2 += d[i] * d[i];
+        s += d[i] * v[i];
+    }
+    (d, r2, s)
+}
+
 impl<T: Scalar, const N: usize, const S: usize, const K: usize> Class<T, N, S, K> {
     /// h(x) and ∇h(x) (written to `grad`) in one pass over the support vectors.
     ///
     /// `x` must be finite and within ±[`COORD_LIMIT`] ([`Model::evaluate`] ensures both).
+    ///
+    /// In f32 the kernel is computed by a polynomial (within 2.1e−7 relative of exp, plus the
+    /// rounding of λr² that any exp of it has) and kernel values below 2^−125 are dropped; in f64
+    /// it is libm's exp.
     #[inline]
     pub fn value_and_gradient(&self, x: &[T; N], grad: &mut [T; N]) -> T {
         let lam = self.precision;
         let two_lam = lam + lam;
+        let scale = kernel_scale(lam);
         let mut h = self.bias;
-        *grad = [T::ZERO; N];
+        // ∇h / 2λ = gv − gd: the factor 2λ common to every gradient term is applied once at the
+        // end, and the two sums are kept apart so that neither waits on the other.
+        let mut gv = [T::ZERO; N];
+        let mut gd = [T::ZERO; N];
         for c in &self.centres {
-            let mut d = [T::ZERO; N];
-            let mut r2 = T::ZERO;
-            let mut s = T::ZERO;
-            for i in 0..N {
-                d[i] = x[i] - c.x[i];
-                r2 += d[i] * d[i];
-                s += d[i] * c.v[i];
-            }
-            let k = (-(lam * r2)).exp();
-            if k == T::ZERO {
-                continue;
-            }
+            let (d, r2, s) = offset(x, &c.x, &c.v);
+            let Some(k) = kernel(scale, r2) else { continue };
             // Contribution k·(ay + 2λ β dᵀv̂); gradient 2λk(βv̂ − d·coef).
             let coef = c.ay + two_lam * c.beta * s;
-            h += k * coef;
-            let kk = two_lam * k;
-            let kb = kk * c.beta;
-            let kc = kk * coef;
+            let kc = k * coef;
+            let kb = k * c.beta;
+            h += kc;
             for i in 0..N {
-                grad[i] += kb * c.v[i] - kc * d[i];
+                gv[i] += kb * c.v[i];
+                gd[i] += kc * d[i];
             }
         }
         // The attractor term −2λk*γᵀ(x − x*) is a centre at x* with weight vector −γ.
-        let mut d = [T::ZERO; N];
-        let mut r2 = T::ZERO;
-        let mut s = T::ZERO;
-        for i in 0..N {
-            d[i] = x[i] - self.attractor[i];
-            r2 += d[i] * d[i];
-            s += d[i] * self.gamma[i];
-        }
-        let k = (-(lam * r2)).exp();
-        if k != T::ZERO {
+        let (d, r2, s) = offset(x, &self.attractor, &self.gamma);
+        if let Some(k) = kernel(scale, r2) {
             let coef = -(two_lam * s);
-            h += k * coef;
-            let kk = two_lam * k;
-            let kc = kk * coef;
+            let kc = k * coef;
+            h += kc;
             for i in 0..N {
-                grad[i] -= kk * self.gamma[i] + kc * d[i];
+                gv[i] -= k * self.gamma[i];
+                gd[i] += kc * d[i];
             }
+        }
+        for i in 0..N {
+            grad[i] = two_lam * (gv[i] - gd[i]);
         }
         h
     }

@@ -11,6 +11,7 @@ pub mod data;
 pub mod error;
 pub mod examples;
 pub mod fit;
+pub mod flash;
 pub mod hfun;
 pub mod model_io;
 pub mod problem;

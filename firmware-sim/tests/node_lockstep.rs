@@ -263,3 +263,16 @@ fn lost_object_pose_stops_the_reach() {
     // stop begins in the cycle that reads it.
     assert!(stop_cycle - from <= 11, "{} cycles", stop_cycle - from);
 }
+
+#[test]
+fn drives_that_boot_after_the_firmware_are_started_by_their_heartbeat() {
+    let arm = TestBus::new();
+    let base = TestBus::new();
+    let mut b = Bench::new(&arm, &base, flash_with(&test_image(0.0)), Scenario::Static, static_start(1));
+    b.rig_alive = false;
+    b.run(300); // the firmware's NMT Start at boot is lost
+    assert_eq!(b.fw.phase(), Phase::Enabling);
+    b.rig_alive = true;
+    assert!(reach(&mut b, 10_000).is_some(), "{:?} {:?}", b.fw.phase(), b.fw.fault());
+    assert_eq!(b.fw.fault(), None);
+}

@@ -16,7 +16,7 @@
 //! - [`units`], [`cia402`], [`codes`]: scaled values, controlword/statusword/states, fault codes.
 //! - [`busload`]: worst-case frame times and the per-bus load of a layout.
 //! - [`transport`]: the [`CanBus`] trait; [`sim_bus`]: the in-process bus for lock-step tests;
-//!   [`fault_injector`]: seeded drop / corrupt / ENOBUFS.
+//!   [`fault_injector`]: seeded drop / corrupt / ENOBUFS; `socketcan` (feature `std`): SocketCAN.
 //!
 //! Everything here is `no_std`, allocation-free, free of `unsafe`, and never panics on any input:
 //! a malformed frame is a [`DecodeError`].
@@ -32,6 +32,8 @@ pub mod ids;
 pub mod message;
 pub mod msg;
 pub mod sim_bus;
+#[cfg(feature = "std")]
+pub mod socketcan;
 pub mod transport;
 pub mod units;
 

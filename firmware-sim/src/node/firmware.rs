@@ -37,6 +37,9 @@ use crate::robot::{IkConfig, JointVector, RobotParams, DOF};
 
 use super::send;
 
+/// An NMT fault reset stays pending this many cycles, waiting for its cause to be gone.
+pub const RESET_WINDOW_CYCLES: u16 = 100;
+
 /// Settings of the firmware node.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FirmwareConfig {
@@ -192,7 +195,9 @@ pub struct Firmware<F: FlashStorage, const M: usize, const S: usize, const K: us
     nmt_started: bool,
     start_request: bool,
     stop_request: bool,
-    reset_request: bool,
+    /// Cycles left in which an NMT fault reset still applies (it waits up to
+    /// [`RESET_WINDOW_CYCLES`] for the cause to be gone, e.g. the drives' first fresh answers).
+    reset_request: u16,
     emcy_counter: u8,
     hb_counter: u8,
     next_hb_us: u64,
@@ -202,6 +207,8 @@ pub struct Firmware<F: FlashStorage, const M: usize, const S: usize, const K: us
     now_us: u64,
     flash_pending: Option<Message>,
     last_winner: Option<usize>,
+    /// Drives whose heartbeat says boot-up or pre-operational: they get an NMT Start.
+    nmt_start_mask: u16,
 }
 
 fn joint_mask(mask_of: impl Fn(usize) -> bool) -> u32 {
@@ -244,7 +251,7 @@ impl<F: FlashStorage, const M: usize, const S: usize, const K: usize> Firmware<F
             nmt_started: false,
             start_request: false,
             stop_request: false,
-            reset_request: false,
+            reset_request: 0,
             emcy_counter: 0,
             hb_counter: 0,
             next_hb_us: 0,
@@ -254,6 +261,7 @@ impl<F: FlashStorage, const M: usize, const S: usize, const K: usize> Firmware<F
             now_us: 0,
             flash_pending: None,
             last_winner: None,
+            nmt_start_mask: 0,
         }
     }
 
@@ -409,13 +417,19 @@ impl<F: FlashStorage, const M: usize, const S: usize, const K: usize> Firmware<F
         if self.ctl.state() == State::Running && !pose_fresh {
             emcy = emcy.or(self.latch(FaultCode::ObjectPoseLost, 0, now_s, FaultReason::ObjectPoseLost));
         }
-        if self.reset_request {
-            self.reset_request = false;
+        if self.reset_request > 0 {
+            self.reset_request -= 1;
             let all_fresh = self.joints.iter().all(|j| j.fresh);
             let estop_ok = !self.estop || self.estop_released;
+            if !estop_ok {
+                // An E-stop not yet released refuses the reset outright: only a reset after the
+                // release clears it.
+                self.reset_request = 0;
+            }
             if self.latched.is_some() && all_fresh && estop_ok && self.transport_ok && !tx_failed_before {
                 // The ramp must have ended (Fault); a reset during it waits for a later one.
                 if self.ctl.reset() || self.ctl.state() == State::Idle {
+                    self.reset_request = 0;
                     self.latched = None;
                     self.estop = false;
                     self.estop_released = false;
@@ -501,6 +515,16 @@ impl<F: FlashStorage, const M: usize, const S: usize, const K: usize> Firmware<F
             self.transmit(base, Bus::Base, &start, now_s, &mut emcy);
         }
         self.has_model = bank.active().is_some();
+        for j in Joint::ALL {
+            if self.nmt_start_mask & (1 << j.index()) != 0 {
+                let start = Message::Nmt(NmtRepr { command: NmtCommand::Start, target: Some(Node::Drive(j)) });
+                match j.bus() {
+                    Bus::Arm => self.transmit(arm, Bus::Arm, &start, now_s, &mut emcy),
+                    Bus::Base => self.transmit(base, Bus::Base, &start, now_s, &mut emcy),
+                }
+            }
+        }
+        self.nmt_start_mask = 0;
         let phase = self.phase();
         self.seq = if self.sent_any { self.seq.wrapping_add(1) } else { 1 };
         self.sent_any = true;
@@ -643,6 +667,13 @@ impl<F: FlashStorage, const M: usize, const S: usize, const K: usize> Firmware<F
                     self.pose = Some((pose, self.now_us));
                 }
             }
+            Message::Heartbeat(h) => match h.node {
+                // The NMT master starts a drive that (re)booted or fell back to pre-operational.
+                Node::Drive(j) if j.bus() == which && matches!(h.state, NmtState::BootUp | NmtState::PreOperational) => {
+                    self.nmt_start_mask |= 1 << j.index();
+                }
+                _ => self.stats.rx_ignored += 1,
+            },
             Message::EStop(e) => match e.action {
                 EStopAction::Engage => {
                     self.estop = true;
@@ -651,7 +682,7 @@ impl<F: FlashStorage, const M: usize, const S: usize, const K: usize> Firmware<F
                 EStopAction::Release => self.estop_released = true,
             },
             Message::Nmt(n) if matches!(n.target, None | Some(Node::Controller)) => match n.command {
-                NmtCommand::FaultReset => self.reset_request = true,
+                NmtCommand::FaultReset => self.reset_request = RESET_WINDOW_CYCLES,
                 NmtCommand::Start => self.start_request = true,
                 NmtCommand::Stop | NmtCommand::QuickStop | NmtCommand::EnterPreOperational => {
                     self.stop_request = true

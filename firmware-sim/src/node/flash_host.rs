@@ -89,6 +89,7 @@ pub struct FlashSender<'a> {
     tries: u32,
     done: Option<FlashOutcome>,
     stats: SenderStats,
+    ack_timeout_us: u64,
 }
 
 impl<'a> FlashSender<'a> {
@@ -109,7 +110,15 @@ impl<'a> FlashSender<'a> {
             tries: 0,
             done: bad.then_some(FlashOutcome::BadImage),
             stats: SenderStats::default(),
+            ack_timeout_us: ACK_TIMEOUT_US,
         }
+    }
+
+    /// Wait this long for each answer instead of [`ACK_TIMEOUT_US`] (a slow or emulated link).
+    #[must_use]
+    pub fn with_ack_timeout_us(mut self, us: u64) -> Self {
+        self.ack_timeout_us = us.max(1);
+        self
     }
 
     /// Announce another format version in `FlashBegin` (for refusal tests).
@@ -194,7 +203,7 @@ impl<'a> FlashSender<'a> {
         if self.last.is_none() && self.stage == Stage::Begin {
             return self.emit(now_us);
         }
-        if now_us.saturating_sub(self.last_us) < ACK_TIMEOUT_US {
+        if now_us.saturating_sub(self.last_us) < self.ack_timeout_us {
             return SenderStep::Wait;
         }
         if self.tries >= RETRIES {

@@ -79,6 +79,8 @@ pub struct Bench<'b> {
     pub k: u64,
     /// Whether the firmware runs (false = killed).
     pub firmware_alive: bool,
+    /// Whether the drives run (false = not powered yet: their frames are lost).
+    pub rig_alive: bool,
 }
 
 /// The start of the bench runs: flange 0.3–0.5 m from the object, seeded.
@@ -133,6 +135,7 @@ impl<'b> Bench<'b> {
             log: Vec::new(),
             k: 0,
             firmware_alive: true,
+            rig_alive: true,
         }
     }
 
@@ -150,14 +153,20 @@ impl<'b> Bench<'b> {
             self.fw.cycle(t, &mut self.fw_arm, &mut self.fw_base, &mut bank, &mut self.scratch);
             self.active = bank.active_index();
         }
-        // The fimware's frames are on the bus: the drives answer at once.
+        if !self.rig_alive {
+            while let Ok(Some(_)) = self.rig_arm.receive() {}
+            while let Ok(Some(_)) = self.rig_base.receive() {}
+        }
+        // The firmware's frames are on the bus: the drives answer at once.
         while let Ok(Some(f)) = self.rig_arm.receive() {
             self.rig.on_frame(t + 100, Bus::Arm, &f, &mut self.rig_arm);
         }
         while let Ok(Some(f)) = self.rig_base.receive() {
             self.rig.on_frame(t + 100, Bus::Base, &f, &mut self.rig_base);
         }
-        self.rig.tick(t + 500, &mut self.rig_arm, &mut self.rig_base);
+        if self.rig_alive {
+            self.rig.tick(t + 500, &mut self.rig_arm, &mut self.rig_base);
+        }
         let mut host = Vec::new();
         while let Ok(Some(f)) = self.host_base.receive() {
             if let Ok(m) = decode_frame(&f) {

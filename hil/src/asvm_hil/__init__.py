@@ -9,6 +9,7 @@ from .env import HilConfig, config
 from .buses import open_bus, link_info
 from .recorder import BusRecorder, read_log
 from .binaries import find_binary, repo_root
+from .programs import Program, Robot, asvm, read_json, start, timing
 
 __all__ = [
     "HilConfig",
@@ -19,4 +20,10 @@ __all__ = [
     "read_log",
     "find_binary",
     "repo_root",
+    "Program",
+    "Robot",
+    "asvm",
+    "read_json",
+    "start",
+    "timing",
 ]

@@ -1,0 +1,113 @@
+//! `asvm flash MODEL --bus IF [--key KEY]`: sends a signed model image to the running firmware
+//! over SocketCAN with the stop-and-wait protocol of `docs/can-protocol.md` §7
+//! ([`firmware_sim::node::FlashSender`]) and reports how the firmware answered.
+
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+use firmware_sim::can::message::{decode_frame, encode, Message};
+use firmware_sim::can::msg::flash::FlashAction;
+use firmware_sim::can::socketcan::SocketCanBus;
+use firmware_sim::can::CanBus;
+use firmware_sim::node::{FlashOutcome, FlashSender, SenderStep};
+
+use crate::error::{Result, TrainError};
+use crate::sign::{read_secret, sign_model};
+
+/// The image to send: MODEL as it is if it is already signed (or if no key is given: the firmware
+/// then refuses it), else MODEL signed with `key`.
+pub fn image_for(model: &Path, key: Option<&Path>) -> Result<Vec<u8>> {
+    let bytes = std::fs::read(model).map_err(|e| TrainError::io(model, e))?;
+    match key {
+        None => Ok(bytes),
+        Some(k) => {
+            let kp = read_secret(k)?;
+            sign_model(&bytes, &kp).map_err(|msg| TrainError::Dataset { path: model.into(), msg })
+        }
+    }
+}
+
+/// Runs a transfer of `image` on `bus`, calling `progress(acknowledged segments, total)`.
+/// Gives up after `timeout` overall.
+pub fn send_image(
+    bus: &mut SocketCanBus,
+    image: &[u8],
+    action: FlashAction,
+    timeout: Duration,
+    ack_timeout: Duration,
+    mut progress: impl FnMut(u16, u16),
+) -> std::result::Result<FlashOutcome, String> {
+    let start = Instant::now();
+    let mut sender = FlashSender::new(image, action).with_ack_timeout_us(ack_timeout.as_micros() as u64);
+    let total = image.len().div_ceil(firmware_sim::can::msg::flash::SEGMENT_PAYLOAD) as u16;
+    let mut status = None;
+    loop {
+        let now_us = start.elapsed().as_micros() as u64;
+        match sender.step(now_us, status.take().as_ref()) {
+            SenderStep::Send(m) => {
+                bus.transmit(&encode(&m)).map_err(|e| format!("{}: {e}", bus.name()))?;
+                progress(sender.acknowledged(), total);
+            }
+            SenderStep::Wait => {}
+            SenderStep::Done(o) => return Ok(o),
+        }
+        if start.elapsed() > timeout {
+            return Err(format!("no result after {:.1} s", timeout.as_secs_f64()));
+        }
+        // Wait for the firmware's answer (other traffic on the bus is skipped).
+        let deadline = Instant::now() + Duration::from_millis(5);
+        while status.is_none() && Instant::now() < deadline {
+            match bus.receive_timeout(deadline.saturating_duration_since(Instant::now())) {
+                Ok(Some(f)) => {
+                    if let Ok(Message::FlashStatus(s)) = decode_frame(&f) {
+                        status = Some(s);
+                    }
+                }
+                Ok(None) => break,
+                Err(e) => return Err(format!("{}: {e}", bus.name())),
+            }
+        }
+    }
+}
+
+/// `asvm flash`: the whole command. Returns the outcome line to print.
+pub fn flash_cmd(
+    model: &Path,
+    bus: &str,
+    key: Option<&Path>,
+    verify_only: bool,
+    timeout: Duration,
+    ack_timeout: Duration,
+) -> Result<String> {
+    let image = image_for(model, key)?;
+    let mut can = SocketCanBus::open(bus).map_err(|e| TrainError::Parameter(format!("CAN interface {bus}: {e}")))?;
+    let action = if verify_only { FlashAction::VerifyOnly } else { FlashAction::VerifyAndActivate };
+    let t0 = Instant::now();
+    let mut last_pct = u32::MAX;
+    let outcome = send_image(&mut can, &image, action, timeout, ack_timeout, |acked, total| {
+        let pct = u32::from(acked) * 100 / u32::from(total.max(1));
+        if pct / 10 != last_pct / 10 {
+            last_pct = pct;
+            eprintln!("asvm flash: {acked}/{total} segments");
+        }
+    })
+    .map_err(|msg| TrainError::Dataset { path: model.into(), msg })?;
+    let secs = t0.elapsed().as_secs_f64();
+    match outcome {
+        FlashOutcome::Activated { slot } => {
+            Ok(format!("activated: {} bytes in {secs:.2} s, running from slot {slot:?}", image.len()))
+        }
+        FlashOutcome::Verified => Ok(format!("verified (not activated): {} bytes in {secs:.2} s", image.len())),
+        FlashOutcome::Refused { reason, stage } => Err(TrainError::Dataset {
+            path: model.into(),
+            msg: format!("refused by the firmware: {reason:?} ({}) during {stage:?}; the old model keeps running", reason.to_u8()),
+        }),
+        FlashOutcome::NoAnswer { stage } => Err(TrainError::Dataset {
+            path: model.into(),
+            msg: format!("no answer from the firmware on {bus} during {stage:?} (after retries)"),
+        }),
+        FlashOutcome::BadImage => {
+            Err(TrainError::Dataset { path: model.into(), msg: "empty or too large to flash".into() })
+        }
+    }
+}

@@ -1,0 +1,212 @@
+//! `asvm-firmware`: the robot controller firmware as a Linux program on SocketCAN.
+//!
+//! Runs [`firmware_sim::node::Firmware`] at 1 kHz on an absolute-deadline schedule (monotonic
+//! clock, no drift), on the arm and base CAN FD interfaces, with the model store in a flash
+//! directory (files standing in for flash pages). Prints the cycle statistics as JSON on exit
+//! (SIGINT, SIGTERM or `--duration`).
+
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+use asvm_core::profile::{Standard, MAX_CENTRES, MAX_CLASSES, MAX_COMPONENTS};
+use firmware_sim::can::socketcan::SocketCanBus;
+use firmware_sim::controller::ControllerConfig;
+use firmware_sim::flash::{FileFlash, ModelStore, Profile, TrustedKey, SIG_TRAILER_LEN};
+use firmware_sim::host::{json_f64, stop_flag, trace_file, write_atomic, Args, Schedule, Tracing};
+use firmware_sim::node::{Firmware, FirmwareConfig, FirmwareStats, ModelBank};
+use firmware_sim::plant::controller_params;
+use firmware_sim::robot::{IkConfig, RobotParams};
+
+const HELP: &str = "\
+asvm-firmware: the A-SVM robot controller on SocketCAN (1 kHz)
+
+USAGE:
+  asvm-firmware --arm-bus IF --base-bus IF --flash-dir DIR --trusted-key KEY.pub [options]
+
+OPTIONS:
+  --arm-bus IF          CAN FD interface of the arm bus (e.g. vcan0; mtu 72)
+  --base-bus IF         CAN FD interface of the base bus (e.g. vcan1)
+  --flash-dir DIR       model store: slot-a.bin, slot-b.bin, meta-a.bin, meta-b.bin (created erased)
+  --trusted-key FILE    the 32-byte Ed25519 public key models must be signed with (asvm keygen)
+  --duration S          stop after S seconds (default: run until SIGINT/SIGTERM)
+  --no-autostart        wait for an NMT Start addressed to the controller before moving
+  --status FILE         write the node's status as JSON every 100 ms (atomically)
+  --trace FILE          one JSON line per frame sent: time, bus, id, data, decoded signals
+  --late-us US          a tick waking more than US after its deadline is late (default 500)
+  --stale-cycles N      cycles without fresh feedback of a joint before the stop (1..255, default 3)
+  --pose-timeout-ms MS  the object pose is stale after MS ms (default 50)
+  -h, --help            this text
+
+On exit it prints one JSON object: cycles, late and missed ticks, wake-up latency, period and work
+time (p50/p99/max, µs), the final phase and fault, and the firmware's frame counters.
+Exit status: 0 after a clean stop, 1 if the buses or the flash directory cannot be opened, 2 for
+bad arguments.";
+
+/// The flash page of the file flash (bytes).
+const PAGE: usize = 256;
+
+type FwModel = Standard<f32, 3>;
+
+fn stats_json(s: &FirmwareStats) -> String {
+    format!(
+        "{{\"cycles\":{},\"rx_frames\":{},\"rx_unknown_id\":{},\"rx_bad_length\":{},\"rx_bad_contents\":{},\
+         \"rx_ignored\":{},\"rx_stale_feedback\":{},\"rx_duplicate_feedback\":{},\"rx_overruns\":{},\"tx_errors\":{},\
+         \"tx_frames\":{},\"emcy_sent\":{},\"flash_frames\":{},\"flash_deferred\":{},\"model_switches\":{}}}",
+        s.cycles,
+        s.rx_frames,
+        s.rx_unknown_id,
+        s.rx_bad_length,
+        s.rx_bad_contents,
+        s.rx_ignored,
+        s.rx_stale_feedback,
+        s.rx_duplicate_feedback,
+        s.rx_overruns,
+        s.tx_errors,
+        s.tx_frames,
+        s.emcy_sent,
+        s.flash_frames,
+        s.flash_deferred,
+        s.model_switches
+    )
+}
+
+fn main() {
+    let args = Args::from_env("asvm-firmware");
+    if args.flag("-h") || args.flag("--help") {
+        println!("{HELP}");
+        return;
+    }
+    args.check_known(
+        &[
+            "--arm-bus",
+            "--base-bus",
+            "--flash-dir",
+            "--trusted-key",
+            "--duration",
+            "--status",
+            "--trace",
+            "--late-us",
+            "--stale-cycles",
+            "--pose-timeout-ms",
+        ],
+        &["--no-autostart"],
+    );
+    let arm_if = args.required("--arm-bus");
+    let base_if = args.required("--base-bus");
+    let flash_dir = PathBuf::from(args.required("--flash-dir"));
+    let key_path = PathBuf::from(args.required("--trusted-key"));
+    let duration: Option<f64> = args.value("--duration").map(|v| {
+        v.parse().ok().filter(|d: &f64| *d > 0.0).unwrap_or_else(|| args.fail("--duration: a positive number of seconds"))
+    });
+    let late_us: u64 = args.parsed("--late-us", 500);
+    let stale_cycles: u8 = args.parsed("--stale-cycles", 3);
+    if stale_cycles == 0 {
+        args.fail("--stale-cycles must be 1..255");
+    }
+    let pose_timeout_ms: u64 = args.parsed("--pose-timeout-ms", 50);
+    let status_path = args.value("--status").map(PathBuf::from);
+    let trace_path = args.value("--trace").map(PathBuf::from);
+
+    let fatal = |what: String| -> ! {
+        eprintln!("asvm-firmware: {what}");
+        std::process::exit(1)
+    };
+    let key_bytes = std::fs::read(&key_path).unwrap_or_else(|e| fatal(format!("{}: {e}", key_path.display())));
+    let key: [u8; 32] = key_bytes
+        .as_slice()
+        .try_into()
+        .unwrap_or_else(|_| fatal(format!("{}: {} bytes, a public key has 32", key_path.display(), key_bytes.len())));
+    let slot_len = (FwModel::MAX_BYTES + SIG_TRAILER_LEN).div_ceil(PAGE) * PAGE;
+    let flash = FileFlash::open(&flash_dir, slot_len, PAGE)
+        .unwrap_or_else(|e| fatal(format!("flash directory {}: {e}", flash_dir.display())));
+    let open = |name: &str| SocketCanBus::open(name).unwrap_or_else(|e| fatal(format!("CAN interface {name}: {e}")));
+    let clock = Instant::now();
+    let trace = trace_path.map(|p| trace_file(&p).unwrap_or_else(|e| fatal(format!("{}: {e}", p.display()))));
+    let mut arm = Tracing::new(open(&arm_if), "arm", trace.clone(), clock);
+    let mut base = Tracing::new(open(&base_if), "base", trace.clone(), clock);
+
+    let mut scratch = vec![0u8; slot_len];
+    type P = Profile<f32, 3, MAX_CLASSES, MAX_CENTRES, MAX_COMPONENTS>;
+    let store: ModelStore<FileFlash, P> = ModelStore::boot(flash, TrustedKey::from_bytes(key), &mut scratch);
+    let mut a: Box<FwModel> = Box::new(FwModel::new(0.0, 0.0));
+    let mut b: Box<FwModel> = Box::new(FwModel::new(0.0, 0.0));
+    let mut bank = ModelBank::new(&mut a, &mut b);
+    let params = controller_params(&RobotParams::<f64>::lwr4_omnirob());
+    let config = FirmwareConfig {
+        autostart: !args.flag("--no-autostart"),
+        pose_timeout_us: pose_timeout_ms * 1000,
+        ..FirmwareConfig::default()
+    };
+    let ctl_config = ControllerConfig { stale_cycles, ..ControllerConfig::default() };
+    let mut fw: Firmware<FileFlash, MAX_CLASSES, MAX_CENTRES, MAX_COMPONENTS> = Firmware::new(
+        config,
+        params,
+        IkConfig::lwr4_omnirob(),
+        ctl_config,
+        store,
+        &mut bank,
+        &mut scratch,
+    );
+    eprintln!(
+        "asvm-firmware: arm {arm_if}, base {base_if}, flash {}, active slot {:?}, phase {:?}",
+        flash_dir.display(),
+        fw.store().active_slot(),
+        fw.phase()
+    );
+
+    let stop = stop_flag();
+    let mut sched = Schedule::new(Duration::from_millis(1), Duration::from_micros(late_us));
+    let mut last_status = 0u64;
+    let mut last_phase = fw.phase();
+    let mut last_fault = fw.fault();
+    let status_json = |fw: &Firmware<FileFlash, MAX_CLASSES, MAX_CENTRES, MAX_COMPONENTS>, now_us: u64| {
+        format!(
+            "{{\"t_us\":{now_us},\"phase\":\"{:?}\",\"controller\":\"{:?}\",\"fault\":{},\"winner\":{},\"seq\":{},\
+             \"active_slot\":{},\"stats\":{}}}",
+            fw.phase(),
+            fw.controller_state(),
+            fw.fault().map_or("null".into(), |f| format!("\"{f:?}\"")),
+            fw.winner().map_or("null".into(), |w| w.to_string()),
+            fw.seq(),
+            fw.store().active_slot().map_or("null".into(), |s| format!("\"{s:?}\"")),
+            stats_json(&fw.stats())
+        )
+    };
+    while !stop.load(std::sync::atomic::Ordering::SeqCst) {
+        let now_us = sched.wait();
+        if duration.is_some_and(|d| now_us as f64 * 1e-6 >= d) {
+            break;
+        }
+        fw.cycle(now_us, &mut arm, &mut base, &mut bank, &mut scratch);
+        sched.done();
+        if fw.phase() != last_phase || fw.fault() != last_fault {
+            last_phase = fw.phase();
+            last_fault = fw.fault();
+            eprintln!("asvm-firmware: t={:.3} s phase {last_phase:?} fault {last_fault:?}", now_us as f64 * 1e-6);
+        }
+        if let Some(p) = &status_path {
+            if now_us.saturating_sub(last_status) >= 100_000 {
+                last_status = now_us;
+                let _ = write_atomic(p, &status_json(&fw, now_us));
+            }
+        }
+    }
+    arm.flush();
+    base.flush();
+    let now_us = sched.now_us();
+    if let Some(p) = &status_path {
+        let _ = write_atomic(p, &status_json(&fw, now_us));
+    }
+    println!(
+        "{{\"program\":\"asvm-firmware\",\"run_s\":{},\"ticks\":{},\"late\":{},\"missed\":{},\"late_threshold_us\":{late_us},\
+         \"latency_us\":{},\"period_us\":{},\"work_us\":{},\"status\":{}}}",
+        json_f64(now_us as f64 * 1e-6),
+        sched.latency_us.len(),
+        sched.late,
+        sched.missed,
+        Schedule::summary(&sched.latency_us),
+        Schedule::summary(&sched.period_us),
+        Schedule::summary(&sched.work_us),
+        status_json(&fw, now_us)
+    );
+}
