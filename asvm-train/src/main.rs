@@ -43,6 +43,34 @@ enum Cmd {
         #[arg(short, long)]
         output: PathBuf,
     },
+    /// Write the built-in 3-D pitcher model (three grasp points, object frame; trained once and
+    /// cached) to a file: what `asvm robot` and the CAN-in-the-loop tests run.
+    RobotModel {
+        /// The model file to write.
+        #[arg(short, long)]
+        output: PathBuf,
+    },
+    /// Send a model to the running firmware over CAN (SocketCAN, base bus) and activate it.
+    Flash {
+        /// The model file (signed, or signed on the fly with --key).
+        model: PathBuf,
+        /// The CAN FD interface of the base bus (e.g. vcan1).
+        #[arg(long)]
+        bus: String,
+        /// Sign with this secret key (from `asvm keygen`) before sending.
+        #[arg(long)]
+        key: Option<PathBuf>,
+        /// Verify and store only; do not activate.
+        #[arg(long)]
+        verify_only: bool,
+        /// Give up after this many seconds.
+        #[arg(long, default_value_t = 60.0)]
+        timeout: f64,
+        /// Wait this many ms for each answer before resending (3 resends), default 50 (the
+        /// protocol's value; more on an emulated or loaded machine).
+        #[arg(long, default_value_t = 50)]
+        ack_timeout_ms: u64,
+    },
     /// Train a model from demonstrations (CSV: class,demo[,t],x0..,v0..).
     Fit {
         /// The demonstrations.
@@ -156,7 +184,9 @@ enum Cmd {
         trajectories: Option<PathBuf>,
     },
     /// Cross-validate σ (and C) with folds split by demonstration: e_m per class, train and
-    /// test (paper Fig. 6b). Writes OUT.csv, OUT_folds.csv, OUT.png and prints the best σ.
+    /// test (paper Fig. 6b); also fit each σ on all the data and score its flow (grid
+    /// convergence, r_ROA). Writes OUT.csv, OUT_folds.csv, OUT_flow.csv, OUT.png and prints the
+    /// best σ: the least mean test e_m among those whose flow passes.
     Gridsearch {
         /// The demonstrations.
         data: PathBuf,
@@ -172,6 +202,10 @@ enum Cmd {
         /// Output stem.
         #[arg(short, long, default_value = "gridsearch.csv")]
         output: PathBuf,
+        /// Select by e_m alone: do not also fit each σ on all the data and score its flow (grid
+        /// convergence ≥ 99% and r_ROA > 0.5 per class, support vectors < 10%).
+        #[arg(long)]
+        no_flow: bool,
     },
     /// Analyse a model: DIR/report.json (SVs, e_m, r_ROA, spurious attractors, Hessian at x*,
     /// fit checks of MODEL.report.json) and figures.
@@ -356,6 +390,27 @@ fn run(cli: Cli) -> Result<()> {
             println!("wrote {} (secret, mode 0600) and {}", output.display(), public.display());
             Ok(())
         }
+        Cmd::RobotModel { output } => {
+            let (bytes, cached) = asvm_train::robot::pitcher_model(&asvm_train::robot::PitcherParams::default())?;
+            write_atomic(&output, &bytes)?;
+            println!("wrote {} ({} bytes; cached as {})", output.display(), bytes.len(), cached.display());
+            Ok(())
+        }
+        Cmd::Flash { model, bus, key, verify_only, timeout, ack_timeout_ms } => {
+            if !(timeout > 0.0 && timeout.is_finite()) {
+                return Err(TrainError::Parameter(format!("--timeout must be a positive number of seconds, got {timeout}")));
+            }
+            let line = asvm_train::flash::flash_cmd(
+                &model,
+                &bus,
+                key.as_deref(),
+                verify_only,
+                std::time::Duration::from_secs_f64(timeout),
+                std::time::Duration::from_millis(ack_timeout_ms.max(1)),
+            )?;
+            println!("{line}");
+            Ok(())
+        }
         Cmd::Sign { model, key, output } => {
             let n = asvm_train::sign::sign_file(&model, &key, &output)?;
             println!("wrote {} ({n} bytes, signed)", output.display());
@@ -414,8 +469,8 @@ fn run(cli: Cli) -> Result<()> {
             print!("{}", asvm_train::analysis::cli::simulate_cmd(&model, &starts, dt, steps, trajectories.as_deref())?);
             Ok(())
         }
-        Cmd::Gridsearch { data, sigma, c, folds, output } => {
-            print!("{}", asvm_train::analysis::cli::gridsearch_cmd(&data, &sigma, &c, folds, &output)?);
+        Cmd::Gridsearch { data, sigma, c, folds, output, no_flow } => {
+            print!("{}", asvm_train::analysis::cli::gridsearch_cmd(&data, &sigma, &c, folds, &output, !no_flow)?);
             Ok(())
         }
         Cmd::Report { model, data, test, output } => {

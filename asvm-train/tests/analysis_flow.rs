@@ -118,6 +118,7 @@ fn gridsearch_splits_by_demo_and_plots() {
         folds: 3,
         train: TrainOptions::default(),
         progress: false,
+        flow: None,
     };
     let gs = grid_search(&data, Path::new("g.csv"), &go).unwrap();
     assert_eq!(gs.folds.len(), 2 * 3 * 4);
@@ -137,4 +138,82 @@ impl Ok2 for asvm_train::analysis::gridsearch::GridSearch {
     fn sigmas_ok(&self) -> bool {
         [0.25, 0.4].contains(&self.best_sigma) && self.best_test_em.is_finite()
     }
+}
+
+fn flow_score(sigma: f64, fraction: f64, r_roa: f64, passed: bool) -> asvm_train::analysis::gridsearch::FlowScore {
+    asvm_train::analysis::gridsearch::FlowScore {
+        sigma,
+        c: 10.0,
+        grid_fraction: vec![1.0, fraction],
+        r_roa: vec![1.0, r_roa],
+        non_finite: 0,
+        sv_fraction: 0.05,
+        passed,
+        error: None,
+    }
+}
+
+fn summary_rows(rows: &[(f64, f64, f64)]) -> Vec<asvm_train::analysis::gridsearch::Summary> {
+    rows.iter()
+        .flat_map(|&(sigma, a, b)| {
+            [("a", a), ("b", b)].map(|(class, test_em)| asvm_train::analysis::gridsearch::Summary {
+                sigma,
+                c: 10.0,
+                class: class.into(),
+                train_em: 1.0,
+                test_em,
+                folds_ok: 5,
+            })
+        })
+        .collect()
+}
+
+#[test]
+fn selection_by_flow_skips_the_least_error_sigma_when_its_flow_fails() {
+    use asvm_train::analysis::gridsearch::select;
+    // σ = 0.3 has the least e_m but its flow fails; of the passing ones 1.0 has the lesser e_m.
+    let summary = summary_rows(&[(0.3, 8.0, 10.0), (0.8, 9.0, 12.0), (1.0, 9.0, 11.0)]);
+    let flow = vec![flow_score(0.3, 0.7, 0.0, false), flow_score(0.8, 1.0, 1.0, true), flow_score(1.0, 1.0, 0.9, true)];
+    assert_eq!(select(&summary, None).0 .0, 0.3, "by e_m alone");
+    let ((s, c, e), how) = select(&summary, Some(&flow));
+    assert_eq!((s, c, e), (1.0, 10.0, 10.0), "{how}");
+    // Nothing passes: the largest worst-class grid fraction wins, then r_ROA, then e_m.
+    let flow =
+        vec![flow_score(0.3, 0.7, 0.9, false), flow_score(0.8, 0.97, 0.2, false), flow_score(1.0, 0.97, 0.6, false)];
+    let ((s, _, e), how) = select(&summary, Some(&flow));
+    assert_eq!((s, e), (1.0, 10.0), "{how}");
+    assert!(how.contains("closest"));
+    // A σ with a class lacking a test error is never chosen.
+    let summary = summary_rows(&[(0.8, f64::NAN, 1.0), (1.0, 9.0, 11.0)]);
+    let flow = vec![flow_score(0.8, 1.0, 1.0, true), flow_score(1.0, 1.0, 1.0, true)];
+    assert_eq!(select(&summary, Some(&flow)).0 .0, 1.0);
+}
+
+#[test]
+fn gridsearch_scores_the_flow_of_every_sigma() {
+    use asvm_train::analysis::gridsearch::FlowOptions;
+    let data = generate(ExampleKind::Curved2d, &ExampleOptions { demos: 3, samples: 20, ..ExampleOptions::default() });
+    let go = GridOptions {
+        sigmas: vec![0.25, 1.0],
+        cs: vec![10.0],
+        folds: 3,
+        train: TrainOptions::default(),
+        progress: false,
+        flow: Some(FlowOptions {
+            grid: 9,
+            roa: RoaOptions { levels: 4, rays: 8, ..RoaOptions::default() },
+            ..FlowOptions::default()
+        }),
+    };
+    let gs = grid_search(&data, Path::new("g.csv"), &go).unwrap();
+    assert_eq!(gs.flow.len(), 2);
+    for f in &gs.flow {
+        assert!(f.error.is_none(), "{f:?}");
+        assert_eq!(f.grid_fraction.len(), 4);
+        assert!(f.r_roa.iter().all(|r| (0.0..=1.0).contains(r)), "{f:?}");
+        assert!(f.sv_fraction > 0.0 && f.sv_fraction < 1.0);
+    }
+    let chosen = gs.flow.iter().find(|f| f.sigma == gs.best_sigma).unwrap();
+    assert_eq!(chosen.passed, gs.flow.iter().any(|f| f.passed), "{}", gs.selection);
+    assert_eq!(gs.flow_csv().lines().count(), 1 + 2 * 4);
 }

@@ -8,8 +8,10 @@
 //!
 //! `ROBOT_SEEDS` sets the seeds per scenario (default 10); `ROBOT_MIN_SUCCESS` the required
 //! success fraction (default 0.7: a regression guard; the built-in model measures 84–90% per
-//! scenario over 50 seeds, short of the 98% acceptance — most misses are the trained h having a
-//! spurious local maximum where the flow crawls at ε). Safety (limits, finiteness) is required
+//! scenario over 50 seeds, short of the 98% acceptance. Of the 7 misses in `static`: 3 spurious
+//! local maxima of the trained h where the flow crawls at ε, 1 region change, 3 arm stalls with
+//! joint 8 at its soft limit while the model's velocity is not 0; see the README's quality
+//! section). Safety (limits, finiteness) is required
 //! in every run. The acceptance figure (50 seeds, ≥ 98%):
 //! `ROBOT_SEEDS=50 ROBOT_MIN_SUCCESS=0.98 cargo test -p asvm-train --test robot_scenarios -- --nocapture`.
 

@@ -66,10 +66,33 @@ def result_dir(request, hil_config):
     return hil_config.test_dir(request.node.nodeid)
 
 
+def pytest_configure(config):  # noqa: D103 - pytest hook
+    config.addinivalue_line(
+        "markers",
+        "can_filters(filters): what can_log records: None = every frame (the default), a list = "
+        "python-can can_filters (kernel-side), e.g. NO_FEEDBACK")
+
+
+#: Every id but the 10 000 feedback frames/s (0x180..0x1BF): E-stop, NMT, commands, EMCY
+#: (0x000..0x0FF), object pose, heartbeats (0x700..0x73F) and the flash transfer (0x7C0..0x7C3).
+NO_FEEDBACK = [
+    {"can_id": 0x000, "can_mask": 0x700},
+    {"can_id": 0x200, "can_mask": 0x7FF},
+    {"can_id": 0x700, "can_mask": 0x7C0},
+    {"can_id": 0x7C0, "can_mask": 0x7FC},
+]
+
+
 @pytest.fixture
-def can_log(can_interfaces, hil_config, result_dir):
-    """Records every frame on both buses to ``<result_dir>/candump.log`` for the whole test."""
-    rec = BusRecorder(hil_config.buses, result_dir / "candump.log")
+def can_log(request, can_interfaces, hil_config, result_dir):
+    """Records the frames on both buses to ``<result_dir>/candump.log`` for the whole test: every
+    frame, or only the ids of the test's ``can_filters([...])`` marker (kernel-side filters). The
+    program tests record everything but the feedback frames (``NO_FEEDBACK``): under the emulated
+    CPU a Python recorder cannot take all of the programs' 12 000 frames/s without slowing them
+    down; one test records every frame for a few seconds."""
+    marker = request.node.get_closest_marker("can_filters")
+    filters = marker.args[0] if marker is not None else None
+    rec = BusRecorder(hil_config.buses, result_dir / "candump.log", filters)
     rec.start()
     t0 = time.monotonic()
     yield rec

@@ -4,7 +4,7 @@ use std::path::{Path, PathBuf};
 
 use rayon::prelude::*;
 
-use super::gridsearch::{grid_search, parse_range, GridOptions};
+use super::gridsearch::{grid_search, parse_range, FlowOptions, GridOptions};
 use super::plot::plot_gridsearch;
 use super::report::{report_files, summary, ReportOptions};
 use super::{load_field, model_scale, simulate, SimOptions};
@@ -121,14 +121,21 @@ pub fn simulate_cmd(model: &Path, starts: &Path, dt: f64, steps: usize, trajecto
 }
 
 /// `asvm gridsearch`: writes `OUT.csv` (means), `OUT_folds.csv` and `OUT.png`; returns a summary.
-pub fn gridsearch_cmd(data: &Path, sigma: &str, c: &str, folds: usize, output: &Path) -> Result<String> {
+pub fn gridsearch_cmd(data: &Path, sigma: &str, c: &str, folds: usize, output: &Path, flow: bool) -> Result<String> {
     let sigmas = parse_range(sigma, "--sigma")?;
     let cs = parse_range(c, "--C")?;
     let ds = Dataset::load(data)?;
     if let Some(dir) = output.parent().filter(|p| !p.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).map_err(|e| TrainError::io(dir, e))?;
     }
-    let go = GridOptions { sigmas, cs, folds, train: TrainOptions::default(), progress: true };
+    let go = GridOptions {
+        sigmas,
+        cs,
+        folds,
+        train: TrainOptions::default(),
+        progress: true,
+        flow: flow.then(FlowOptions::default),
+    };
     let gs = grid_search(&ds, data, &go)?;
     let stem = output.with_extension("");
     let csv = stem.with_extension("csv");
@@ -138,8 +145,18 @@ pub fn gridsearch_cmd(data: &Path, sigma: &str, c: &str, folds: usize, output: &
     write_atomic(&fcsv, gs.folds_csv().as_bytes())?;
     plot_gridsearch(&gs, &png, &format!("e_m vs σ ({folds}-fold CV over demonstrations)"))?;
     let mut s = gs.summary_csv();
-    s += &format!("best sigma = {} (C = {}, mean test e_m {:.3}%)\n", gs.best_sigma, gs.best_c, gs.best_test_em);
-    s += &format!("wrote {}, {}, {}\n", csv.display(), fcsv.display(), png.display());
+    let mut written = vec![csv.display().to_string(), fcsv.display().to_string(), png.display().to_string()];
+    if flow {
+        let flow_csv = PathBuf::from(format!("{}_flow.csv", stem.display()));
+        write_atomic(&flow_csv, gs.flow_csv().as_bytes())?;
+        s += &gs.flow_csv();
+        written.push(flow_csv.display().to_string());
+    }
+    s += &format!(
+        "best sigma = {} (C = {}, mean test e_m {:.3}%; {})\n",
+        gs.best_sigma, gs.best_c, gs.best_test_em, gs.selection
+    );
+    s += &format!("wrote {}\n", written.join(", "));
     Ok(s)
 }
 

@@ -1,4 +1,6 @@
-//! `asvm demo`: built-in data → σ grid search → fit at the best σ → report, for every scenario.
+//! `asvm demo`: built-in data → σ grid search (test e_m by cross-validation, plus the flow score
+//! of a fit on all the data: grid convergence and r_ROA, see [`super::gridsearch`]) → fit at the
+//! selected σ → report, for every scenario.
 //!
 //! Hook for more scenarios (e.g. the robot ones): add an entry to [`scenarios`]; each scenario
 //! only needs to produce a [`Dataset`] and a σ range.
@@ -9,7 +11,7 @@ use std::time::Instant;
 use asvm_core::ScalarKind;
 
 use super::field_from_bytes;
-use super::gridsearch::{grid_search, GridOptions};
+use super::gridsearch::{grid_search_with, FlowOptions, GridOptions};
 use super::plot::plot_gridsearch;
 use super::report::{report, summary, ReportOptions};
 use crate::data::{ClassData, Dataset, Demo};
@@ -40,14 +42,14 @@ pub fn scenarios() -> Vec<Scenario> {
         Scenario {
             name: "curved-2d".into(),
             data: generate(ExampleKind::Curved2d, &ExampleOptions::default()),
-            sigmas: vec![0.2, 0.3, 0.45, 0.7],
+            sigmas: vec![0.3, 0.45, 0.6, 0.8, 1.0, 1.2],
             folds: 5,
             thin: 4,
         },
         Scenario {
             name: "curved-3d".into(),
             data: generate(ExampleKind::Curved3d, &ExampleOptions::default()),
-            sigmas: vec![0.25, 0.4, 0.6],
+            sigmas: vec![0.25, 0.4, 0.6, 0.8, 1.0],
             folds: 5,
             thin: 4,
         },
@@ -99,11 +101,17 @@ pub fn run_scenario(s: &Scenario, dir: &Path, progress: bool) -> Result<(Vec<Pat
         folds: s.folds,
         train: TrainOptions::default(),
         progress,
+        flow: Some(FlowOptions::default()),
     };
-    let gs = grid_search(&search_data, &data_path, &go)?;
+    // e_m is cross-validated on thinned demonstrations (fast); the flow is scored on fits to all
+    // of them, as the final model is fitted.
+    let gs = grid_search_with(&search_data, Some(&s.data), &data_path, &go)?;
     let gcsv = out.join("gridsearch.csv");
     write_atomic(&gcsv, gs.summary_csv().as_bytes())?;
     files.push(gcsv);
+    let gflow = out.join("gridsearch_flow.csv");
+    write_atomic(&gflow, gs.flow_csv().as_bytes())?;
+    files.push(gflow);
     let gfolds = out.join("gridsearch_folds.csv");
     write_atomic(&gfolds, gs.folds_csv().as_bytes())?;
     files.push(gfolds);
@@ -140,6 +148,17 @@ pub fn run_scenario(s: &Scenario, dir: &Path, progress: bool) -> Result<(Vec<Pat
         t_fit,
         t0.elapsed().as_secs_f64() - t_search - t_fit
     );
+    text += &format!("σ selection: {}\n", gs.selection);
+    for f in &gs.flow {
+        text += &format!(
+            "  σ = {:<5} flow {}: grid convergence {} r_ROA {} SVs {:.1}%\n",
+            f.sigma,
+            if f.passed { "passes" } else { "fails " },
+            f.grid_fraction.iter().map(|v| format!("{:.1}%", 100.0 * v)).collect::<Vec<_>>().join(" "),
+            f.r_roa.iter().map(|v| format!("{v:.2}")).collect::<Vec<_>>().join(" "),
+            100.0 * f.sv_fraction
+        );
+    }
     text += "test e_m at best σ: ";
     for r in gs.at(gs.best_sigma, gs.best_c) {
         text += &format!("{} {:.2}%  ", r.class, r.test_em);

@@ -1,11 +1,22 @@
-//! σ (and C) grid search by k-fold cross-validation over demonstrations: the paper's Fig. 6b.
+//! σ (and C) grid search by k-fold cross-validation over demonstrations (the paper's Fig. 6b),
+//! optionally scored by the learned flow as well.
+//!
+//! The paper (§4, Conclusions) notes that spurious attractors "can be avoided by a careful choice of
+//! model parameters through grid search", and reports r_ROA against σ (Fig. 9). The velocity error
+//! e_m alone does not see them: on the built-in examples it is flat in σ (the modulation rarely
+//! acts at the data points), while the flow from starts between and beyond the demonstrations
+//! ends in spurious maxima of h at small σ. With [`FlowOptions`] every (σ, C) is also fitted on
+//! the whole data set, simulated from a grid of starts over 1.5× the data's bounding box, and
+//! its r_ROA computed; the selected (σ, C) is then the one with the least mean test e_m among
+//! those whose flow passes ([`FlowScore::passed`]), or, if none passes, the one whose flow comes
+//! closest (largest worst-class grid convergence, then largest worst-class r_ROA, then least e_m).
 
 use std::path::Path;
 
 use asvm_core::ScalarKind;
 use rayon::prelude::*;
 
-use super::{bar, field_from_trained, velocity_error};
+use super::{bar, field_from_trained, grid_convergence, roa, velocity_error, Region, RoaOptions, SimOptions};
 use crate::data::{ClassData, Dataset};
 use crate::error::{Result, TrainError};
 use crate::train::{train, TrainOptions};
@@ -88,6 +99,135 @@ pub struct GridSearch {
     pub best_test_em: f64,
     /// Labels in class order.
     pub labels: Vec<String>,
+    /// The flow score of every (σ, C) (empty without [`GridOptions::flow`]).
+    pub flow: Vec<FlowScore>,
+    /// How the best (σ, C) was chosen, in words.
+    pub selection: String,
+}
+
+/// Scoring each (σ, C) by its flow: a fit on the whole data set, a grid of simulated starts and
+/// r_ROA (the quantities of `asvm report`, on a coarser grid).
+#[derive(Debug, Clone)]
+pub struct FlowOptions {
+    /// Starts per axis over 1.5× the data's bounding box (0: 21 in 2-D, 7 in 3-D, 4 above).
+    pub grid: usize,
+    /// r_ROA settings (default 10 levels, 24 rays in 2-D, 48 in 3-D and above).
+    pub roa: RoaOptions,
+    /// Simulation of each start.
+    pub sim: SimOptions,
+    /// A (σ, C) passes when, for every class, at least this fraction of the grid starts it wins
+    /// end converged at its attractor (default 0.99)...
+    pub min_fraction: f64,
+    /// ...its r_ROA exceeds this (default 0.5)...
+    pub min_r_roa: f64,
+    /// ...and the support vectors are fewer than this fraction of the training points (default
+    /// 0.1, the paper's figure), with no non-finite value anywhere.
+    pub max_sv_fraction: f64,
+}
+
+impl Default for FlowOptions {
+    fn default() -> Self {
+        FlowOptions {
+            grid: 0,
+            roa: RoaOptions { levels: 10, ..RoaOptions::default() },
+            sim: SimOptions { stop_rel: 1.0, ..SimOptions::default() },
+            min_fraction: 0.99,
+            min_r_roa: 0.5,
+            max_sv_fraction: 0.1,
+        }
+    }
+}
+
+/// The flow of a model fitted at one (σ, C) on the whole data set.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct FlowScore {
+    /// σ.
+    pub sigma: f64,
+    /// C.
+    pub c: f64,
+    /// Per class: the fraction of the grid starts it wins that end converged at its attractor.
+    pub grid_fraction: Vec<f64>,
+    /// Per class: r_ROA.
+    pub r_roa: Vec<f64>,
+    /// Grid starts with a non-finite value on the way.
+    pub non_finite: usize,
+    /// Support vectors over all training points.
+    pub sv_fraction: f64,
+    /// Every criterion of [`FlowOptions`] holds.
+    pub passed: bool,
+    /// Training error, if the fit failed.
+    pub error: Option<String>,
+}
+
+impl FlowScore {
+    /// Worst class's grid fraction (NaN-safe: a class that wins no start counts as 1).
+    pub fn worst_fraction(&self) -> f64 {
+        self.grid_fraction.iter().map(|f| if f.is_nan() { 1.0 } else { *f }).fold(f64::INFINITY, f64::min)
+    }
+    /// Worst class's r_ROA.
+    pub fn worst_r_roa(&self) -> f64 {
+        self.r_roa.iter().copied().fold(f64::INFINITY, f64::min)
+    }
+}
+
+/// Fits `data` at (σ, C) and scores its flow.
+pub fn flow_score(data: &Dataset, path: &Path, train_opts: &TrainOptions, o: &FlowOptions) -> FlowScore {
+    let quiet = |_: &str, _: String| {};
+    let mc = data.classes.len();
+    let fail = |e: String| FlowScore {
+        sigma: train_opts.sigma,
+        c: train_opts.c,
+        grid_fraction: vec![0.0; mc],
+        r_roa: vec![0.0; mc],
+        non_finite: 0,
+        sv_fraction: f64::NAN,
+        passed: false,
+        error: Some(e),
+    };
+    let field = match train(data, path, train_opts, &quiet).and_then(|(m, _)| field_from_trained(&m, ScalarKind::F32)) {
+        Ok(f) => f,
+        Err(e) => return fail(e.to_string()),
+    };
+    let f = field.as_ref();
+    let n = f.dim();
+    let k = if o.grid > 0 {
+        o.grid
+    } else if n == 2 {
+        21
+    } else if n == 3 {
+        7
+    } else {
+        4
+    };
+    let starts = Region::around(Some(data), f, 1.5).grid(k);
+    let (g, _) = grid_convergence(f, &starts, &o.sim, false);
+    let ro = RoaOptions {
+        rays: if o.roa.rays > 0 {
+            o.roa.rays
+        } else if n == 2 {
+            24
+        } else {
+            48
+        },
+        ..o.roa.clone()
+    };
+    let r_roa: Vec<f64> = (0..f.classes()).into_par_iter().map(|m| roa(f, m, &ro).r_roa).collect();
+    let svs: usize = (0..f.classes()).map(|m| f.support_vectors(m).len()).sum();
+    let mut s = FlowScore {
+        sigma: train_opts.sigma,
+        c: train_opts.c,
+        grid_fraction: g.fraction.clone(),
+        r_roa,
+        non_finite: g.non_finite,
+        sv_fraction: svs as f64 / data.len().max(1) as f64,
+        passed: false,
+        error: None,
+    };
+    s.passed = s.non_finite == 0
+        && s.worst_fraction() >= o.min_fraction
+        && s.worst_r_roa() > o.min_r_roa
+        && s.sv_fraction < o.max_sv_fraction;
+    s
 }
 
 /// Grid-search settings.
@@ -103,6 +243,9 @@ pub struct GridOptions {
     pub train: TrainOptions,
     /// Show progress bars.
     pub progress: bool,
+    /// Also score each (σ, C) by its flow, fitted on `flow_data` (or the searched data when
+    /// `None`), and select by it (see the module documentation).
+    pub flow: Option<FlowOptions>,
 }
 
 fn split(data: &Dataset, fold: usize, folds: usize) -> (Dataset, Dataset) {
@@ -132,7 +275,20 @@ fn nanmean(v: impl Iterator<Item = f64>) -> (f64, usize) {
 }
 
 /// Runs the grid search, in parallel over (σ, C, fold).
+///
+/// `flow_data` is the data set the flow score fits (default `data`): the demo searches e_m on
+/// thinned demonstrations but scores the flow of fits on all of them, as it finally fits.
 pub fn grid_search(data: &Dataset, path: &Path, o: &GridOptions) -> Result<GridSearch> {
+    grid_search_with(data, None, path, o)
+}
+
+/// [`grid_search`] with the flow scored on `flow_data`.
+pub fn grid_search_with(
+    data: &Dataset,
+    flow_data: Option<&Dataset>,
+    path: &Path,
+    o: &GridOptions,
+) -> Result<GridSearch> {
     if o.folds < 2 {
         return Err(TrainError::Parameter("--folds must be at least 2".into()));
     }
@@ -178,32 +334,99 @@ pub fn grid_search(data: &Dataset, path: &Path, o: &GridOptions) -> Result<GridS
     });
     b.finish_and_clear();
     let folds_res: Vec<FoldResult> = results.into_iter().flatten().collect();
+    let flow: Vec<FlowScore> = match &o.flow {
+        None => vec![],
+        Some(fo) => {
+            let fd = flow_data.unwrap_or(data);
+            let pairs: Vec<(f64, f64)> = o.sigmas.iter().flat_map(|&s| o.cs.iter().map(move |&c| (s, c))).collect();
+            let b = bar(pairs.len() as u64, "flow score", o.progress);
+            let out = pool.install(|| {
+                pairs
+                    .par_iter()
+                    .map(|&(sigma, c)| {
+                        let r = flow_score(fd, path, &TrainOptions { sigma, c, ..o.train.clone() }, fo);
+                        b.inc(1);
+                        r
+                    })
+                    .collect()
+            });
+            b.finish_and_clear();
+            out
+        }
+    };
     let mut summary = vec![];
-    let mut best = (f64::NAN, f64::NAN, f64::INFINITY);
     for &s in &o.sigmas {
         for &c in &o.cs {
-            let mut class_means = vec![];
             for l in &labels {
                 let sel = || folds_res.iter().filter(|r| r.sigma == s && r.c == c && &r.class == l);
                 let (train_em, _) = nanmean(sel().map(|r| r.train_em));
                 let (test_em, n) = nanmean(sel().map(|r| r.test_em));
-                class_means.push(test_em);
                 summary.push(Summary { sigma: s, c, class: l.clone(), train_em, test_em, folds_ok: n });
-            }
-            // Every class must have a value for a σ to be eligible.
-            if class_means.iter().all(|v| v.is_finite()) {
-                let mean = class_means.iter().sum::<f64>() / class_means.len() as f64;
-                if mean < best.2 {
-                    best = (s, c, mean);
-                }
             }
         }
     }
+    let (best, selection) = select(&summary, o.flow.as_ref().map(|_| flow.as_slice()));
     if !best.2.is_finite() {
         let err = folds_res.iter().find_map(|r| r.error.clone()).unwrap_or_else(|| "no test points".into());
         return Err(TrainError::Parameter(format!("grid search: no (σ, C) gave a test error for every class ({err})")));
     }
-    Ok(GridSearch { folds: folds_res, summary, best_sigma: best.0, best_c: best.1, best_test_em: best.2, labels })
+    Ok(GridSearch {
+        folds: folds_res,
+        summary,
+        best_sigma: best.0,
+        best_c: best.1,
+        best_test_em: best.2,
+        labels,
+        flow,
+        selection,
+    })
+}
+
+/// Chooses (σ, C) from the per-class means and, with `flow`, the flow scores: returns
+/// ((σ, C, mean test e_m), how). Eligible are the (σ, C) with a finite test e_m for every class.
+/// Without `flow`: the least mean test e_m. With it: the least mean test e_m among those whose
+/// flow passes; if none passes, the one whose flow comes closest (largest worst-class grid
+/// fraction, then largest worst-class r_ROA, then least e_m). The mean is NaN when nothing is
+/// eligible.
+pub fn select(summary: &[Summary], flow: Option<&[FlowScore]>) -> ((f64, f64, f64), String) {
+    let mut pairs: Vec<(f64, f64)> = vec![];
+    for r in summary {
+        if !pairs.contains(&(r.sigma, r.c)) {
+            pairs.push((r.sigma, r.c));
+        }
+    }
+    let mut best = (f64::NAN, f64::NAN, f64::INFINITY);
+    // (worst grid fraction, worst r_ROA, −mean e_m) and its (σ, C).
+    type Closest = ((f64, f64, f64), (f64, f64));
+    let mut closest: Option<Closest> = None;
+    for (s, c) in pairs {
+        let means: Vec<f64> = summary.iter().filter(|r| r.sigma == s && r.c == c).map(|r| r.test_em).collect();
+        // Every class must have a value for a (σ, C) to be eligible.
+        if means.is_empty() || !means.iter().all(|v| v.is_finite()) {
+            continue;
+        }
+        let mean = means.iter().sum::<f64>() / means.len() as f64;
+        let fs = flow.and_then(|f| f.iter().find(|f| f.sigma == s && f.c == c));
+        if flow.is_none() || fs.is_some_and(|f| f.passed) {
+            if mean < best.2 {
+                best = (s, c, mean);
+            }
+        } else if let Some(f) = fs {
+            let key = (f.worst_fraction(), f.worst_r_roa(), -mean);
+            if closest.as_ref().is_none_or(|(k, _)| key.partial_cmp(k) == Some(std::cmp::Ordering::Greater)) {
+                closest = Some((key, (s, c)));
+            }
+        }
+    }
+    if flow.is_none() {
+        (best, "least mean test e_m".into())
+    } else if best.2.is_finite() {
+        (best, "least mean test e_m among the (σ, C) whose flow passes".into())
+    } else if let Some((k, (s, c))) = closest {
+        ((s, c, -k.2), "no (σ, C) passes the flow criteria: the one whose flow comes closest".into())
+    } else {
+        ((f64::NAN, f64::NAN, f64::NAN), String::new())
+    }
 }
 
 impl GridSearch {
@@ -231,6 +454,27 @@ impl GridSearch {
                 r.svs,
                 r.error.as_deref().unwrap_or("").replace([',', '\n'], ";")
             );
+        }
+        s
+    }
+
+    /// CSV of the flow scores: `sigma,C,class,grid_fraction,r_roa,sv_fraction,non_finite,passed`.
+    pub fn flow_csv(&self) -> String {
+        let mut s = String::from("sigma,C,class,grid_fraction,r_roa,sv_fraction,non_finite,passed\n");
+        for f in &self.flow {
+            for (k, l) in self.labels.iter().enumerate() {
+                s += &format!(
+                    "{},{},{},{:.4},{:.3},{:.4},{},{}\n",
+                    f.sigma,
+                    f.c,
+                    l,
+                    f.grid_fraction.get(k).copied().unwrap_or(f64::NAN),
+                    f.r_roa.get(k).copied().unwrap_or(f64::NAN),
+                    f.sv_fraction,
+                    f.non_finite,
+                    f.passed
+                );
+            }
         }
         s
     }
