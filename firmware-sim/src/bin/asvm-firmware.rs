@@ -35,6 +35,8 @@ OPTIONS:
   --late-us US          a tick waking more than US after its deadline is late (default 500)
   --stale-cycles N      cycles without fresh feedback of a joint before the stop (1..255, default 3)
   --pose-timeout-ms MS  the object pose is stale after MS ms (default 50)
+  --feedback-lag N      feedback echoing one of the last 1+N commands is fresh (default 0: only
+                        the last one, as the protocol says; more only on emulated machines)
   -h, --help            this text
 
 On exit it prints one JSON object: cycles, late and missed ticks, wake-up latency, period and work
@@ -88,6 +90,7 @@ fn main() {
             "--late-us",
             "--stale-cycles",
             "--pose-timeout-ms",
+            "--feedback-lag",
         ],
         &["--no-autostart"],
     );
@@ -135,6 +138,10 @@ fn main() {
     let config = FirmwareConfig {
         autostart: !args.flag("--no-autostart"),
         pose_timeout_us: pose_timeout_ms * 1000,
+        feedback_lag: args.parsed("--feedback-lag", 0),
+        // The socket buffers hold far more than a cycle brings; after a stall of the process
+        // the backlog must drain at once, or every later cycle reads old feedback.
+        max_rx_per_cycle: 100_000,
         ..FirmwareConfig::default()
     };
     let ctl_config = ControllerConfig { stale_cycles, ..ControllerConfig::default() };

@@ -50,13 +50,18 @@ pub struct FirmwareConfig {
     pub pose_timeout_us: u64,
     /// Heartbeat period (µs, default 100 000).
     pub heartbeat_us: u64,
-    /// Most frames read per bus and cycle (default 64); the rest wait for the next cycle.
+    /// Most frames read per bus and cycle (default 256); the rest wait for the next cycle. A
+    /// bound on the cycle's work under a flood; it must exceed what a cycle normally brings.
     pub max_rx_per_cycle: usize,
+    /// Feedback echoing one of the last `1 + feedback_lag` commands counts as fresh (default 0:
+    /// only the last command's, as the protocol says). Only for links slower than the protocol's
+    /// timing, e.g. an emulated machine.
+    pub feedback_lag: u8,
 }
 
 impl Default for FirmwareConfig {
     fn default() -> Self {
-        Self { autostart: true, pose_timeout_us: 50_000, heartbeat_us: 100_000, max_rx_per_cycle: 64 }
+        Self { autostart: true, pose_timeout_us: 50_000, heartbeat_us: 100_000, max_rx_per_cycle: 256, feedback_lag: 0 }
     }
 }
 
@@ -644,9 +649,10 @@ impl<F: FlashStorage, const M: usize, const S: usize, const K: usize> Firmware<F
                 if is_faulted && !was_faulted {
                     j.faulted = true;
                 }
+                let echo_ok = expected.wrapping_sub(f.cmd_seq) <= self.config.feedback_lag;
                 if f.cmd_seq == expected && self.sent_any && j.fresh {
                     self.stats.rx_duplicate_feedback += 1;
-                } else if f.cmd_seq == expected && self.sent_any {
+                } else if echo_ok && self.sent_any {
                     j.fresh = true;
                 } else {
                     self.stats.rx_stale_feedback += 1;

@@ -41,8 +41,9 @@ class BusRecorder:
     that interface. Use as a context manager, or call ``start()`` / ``stop()``.
     """
 
-    def __init__(self, channels, path: Path | str) -> None:
+    def __init__(self, channels, path: Path | str, filters=None) -> None:
         self.channels = list(channels)
+        self.filters = filters  # python-can can_filters (kernel-side), None = every frame
         self.path = Path(path)
         self._buses: list[can.BusABC] = []
         self._notifier: can.Notifier | None = None
@@ -52,7 +53,7 @@ class BusRecorder:
     def start(self) -> "BusRecorder":
         self.path.parent.mkdir(parents=True, exist_ok=True)
         for ch in self.channels:
-            bus = open_bus(ch, fd=True)
+            bus = open_bus(ch, fd=True, can_filters=self.filters) if self.filters else open_bus(ch, fd=True)
             set_rcvbuf(bus)
             self._buses.append(bus)
         self._writer = can.Logger(str(self.path))  # .log -> CanutilsLogWriter
