@@ -91,7 +91,7 @@ fn exp2_neg_f32(u: f32) -> Option<f32> {
     let w = n - u; // exactly, |w| ≤ ½
     let w2 = w * w;
     let p = (1.0 + C1 * w) + w2 * ((C2 + C3 * w) + w2 * (C4 + C5 * w)); // 2^w
-    // The low bits of m hold n (two's complement); shifted by 23 only n·2²³ survives.
+                                                                        // The low bits of m hold n (two's complement); shifted by 23 only n·2²³ survives.
     Some(f32::from_bits(p.to_bits().wrapping_sub(mb << 23)))
 }
 

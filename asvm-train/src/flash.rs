@@ -100,7 +100,10 @@ pub fn flash_cmd(
         FlashOutcome::Verified => Ok(format!("verified (not activated): {} bytes in {secs:.2} s", image.len())),
         FlashOutcome::Refused { reason, stage } => Err(TrainError::Dataset {
             path: model.into(),
-            msg: format!("refused by the firmware: {reason:?} ({}) during {stage:?}; the old model keeps running", reason.to_u8()),
+            msg: format!(
+                "refused by the firmware: {reason:?} ({}) during {stage:?}; the old model keeps running",
+                reason.to_u8()
+            ),
         }),
         FlashOutcome::NoAnswer { stage } => Err(TrainError::Dataset {
             path: model.into(),

@@ -398,7 +398,9 @@ fn run(cli: Cli) -> Result<()> {
         }
         Cmd::Flash { model, bus, key, verify_only, timeout, ack_timeout_ms } => {
             if !(timeout > 0.0 && timeout.is_finite()) {
-                return Err(TrainError::Parameter(format!("--timeout must be a positive number of seconds, got {timeout}")));
+                return Err(TrainError::Parameter(format!(
+                    "--timeout must be a positive number of seconds, got {timeout}"
+                )));
             }
             let line = asvm_train::flash::flash_cmd(
                 &model,

@@ -182,3 +182,31 @@ fn bad_options() {
     let e = c.fit_fails(&f, &["--solver", "magic"]);
     assert!(e.contains("--solver 'magic'"), "{e}");
 }
+
+/// `asvm flash`: a missing interface, a missing model and a bad timeout are one-line errors with
+/// exit code 2 (the transfer itself runs on vcan in the HIL suite).
+#[test]
+fn flash_errors_name_their_cause() {
+    let c = Case::new();
+    let model = c.file("m.asvm", "not a model");
+    let run = |args: &[&str]| {
+        let out = Command::new(env!("CARGO_BIN_EXE_asvm")).arg("flash").args(args).output().unwrap();
+        let err = String::from_utf8(out.stderr).unwrap();
+        assert_eq!(out.status.code(), Some(2), "stderr: {err}");
+        assert_eq!(err.lines().count(), 1, "{err}");
+        err
+    };
+    let m = model.to_str().unwrap();
+    let err = run(&[m, "--bus", "asvmnope9"]);
+    assert!(err.contains("CAN interface asvmnope9"), "{err}");
+    let missing = c.dir.path().join("missing.asvm");
+    let err = run(&[missing.to_str().unwrap(), "--bus", "asvmnope9"]);
+    assert!(err.contains("missing.asvm"), "{err}");
+    let err = run(&[m, "--bus", "asvmnope9", "--timeout", "0"]);
+    assert!(err.contains("--timeout"), "{err}");
+    // --key with a model that does not frame: the signing refuses it, naming the file.
+    let key = c.dir.path().join("key");
+    assert!(Command::new(env!("CARGO_BIN_EXE_asvm")).args(["keygen", "-o"]).arg(&key).status().unwrap().success());
+    let err = run(&[m, "--bus", "asvmnope9", "--key", key.to_str().unwrap()]);
+    assert!(err.contains("m.asvm"), "{err}");
+}

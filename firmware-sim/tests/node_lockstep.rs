@@ -104,7 +104,11 @@ fn stale_joint_stops_every_joint_within_three_cycles() {
     let mut b = Bench::new(&arm, &base, flash_with(&test_image(0.0)), Scenario::Static, static_start(2));
     b.run_to_running(300);
     let silent_from = b.now_us();
-    b.rig.set_faults(DriveFaults { silent_mask: 1 << Joint::A3.index(), silent_from_us: silent_from, ..Default::default() });
+    b.rig.set_faults(DriveFaults {
+        silent_mask: 1 << Joint::A3.index(),
+        silent_from_us: silent_from,
+        ..Default::default()
+    });
     let first_missing = b.commands().len(); // this cycle's command is the first one A3 ignores
     b.run(400);
     let cmds = b.commands();
@@ -115,7 +119,11 @@ fn stale_joint_stops_every_joint_within_three_cycles() {
     assert_eq!(code, FaultCode::FeedbackStale);
     assert_eq!(detail, 1 << Joint::A3.index());
     let stop_cycle = cmds.iter().position(|c| c.0 == t_emcy).unwrap();
-    assert!(stop_cycle - first_missing <= 3, "stop began {} cycles after the first missing feedback", stop_cycle - first_missing);
+    assert!(
+        stop_cycle - first_missing <= 3,
+        "stop began {} cycles after the first missing feedback",
+        stop_cycle - first_missing
+    );
     let zero_at = assert_coordinated_stop(&cmds, stop_cycle);
     eprintln!("stop ramp: {zero_at} cycles");
     let last = cmds.last().unwrap();
@@ -131,7 +139,11 @@ fn stuck_sequence_echo_is_stale_feedback() {
     let mut b = Bench::new(&arm, &base, flash_with(&test_image(0.0)), Scenario::Static, static_start(3));
     b.run_to_running(200);
     let from = b.commands().len();
-    b.rig.set_faults(DriveFaults { stuck_seq_mask: 1 << Joint::Yaw.index(), stuck_from_us: b.now_us(), ..Default::default() });
+    b.rig.set_faults(DriveFaults {
+        stuck_seq_mask: 1 << Joint::Yaw.index(),
+        stuck_from_us: b.now_us(),
+        ..Default::default()
+    });
     b.run(50);
     let emcy = controller_emcys(&b);
     assert_eq!(emcy.len(), 1, "{emcy:?}");
@@ -241,7 +253,10 @@ fn enobufs_is_a_transmit_overrun_fault() {
     let mut b = Bench::new(&arm, &base, flash_with(&test_image(0.0)), Scenario::Static, static_start(3));
     b.run_to_running(300);
     // A budget of 1 ns per window: every frame is refused with ENOBUFS.
-    base.set_budget(Some(firmware_sim::can::Budget { rates: firmware_sim::can::busload::BitRates::FD_1M_5M, window_ns: 1 }));
+    base.set_budget(Some(firmware_sim::can::Budget {
+        rates: firmware_sim::can::busload::BitRates::FD_1M_5M,
+        window_ns: 1,
+    }));
     b.run(5);
     assert_eq!(b.fw.fault(), Some(FaultCode::TxOverrun));
     assert_eq!(b.fw.controller_state(), State::Stopping);

@@ -23,10 +23,7 @@ pub const Q0: [f32; 10] = [0.0, 0.0, 0.0, 0.3, 0.6, -0.2, -1.2, 0.1, 0.8, 0.0];
 
 /// A static object in front of the robot.
 pub fn object() -> ObjectPose {
-    ObjectPose {
-        rotation: Rotation3::from_axis_angle(&Vector3::z_axis(), 0.3),
-        position: Vector3::new(1.0, 0.2, 0.87),
-    }
+    ObjectPose { rotation: Rotation3::from_axis_angle(&Vector3::z_axis(), 0.3), position: Vector3::new(1.0, 0.2, 0.87) }
 }
 
 /// The model: its support vectors fill a box from the object's origin to past the flange.
@@ -45,7 +42,8 @@ pub fn model() -> CtlModel {
 
 /// A started controller on `model`.
 pub fn controller(model: &CtlModel) -> Controller<'_, 3, 34, 1> {
-    let mut c = Controller::new(model, RobotParams::lwr4_omnirob(), IkConfig::lwr4_omnirob(), ControllerConfig::default());
+    let mut c =
+        Controller::new(model, RobotParams::lwr4_omnirob(), IkConfig::lwr4_omnirob(), ControllerConfig::default());
     c.start();
     c
 }

@@ -99,7 +99,10 @@ fn main() {
     let flash_dir = PathBuf::from(args.required("--flash-dir"));
     let key_path = PathBuf::from(args.required("--trusted-key"));
     let duration: Option<f64> = args.value("--duration").map(|v| {
-        v.parse().ok().filter(|d: &f64| *d > 0.0).unwrap_or_else(|| args.fail("--duration: a positive number of seconds"))
+        v.parse()
+            .ok()
+            .filter(|d: &f64| *d > 0.0)
+            .unwrap_or_else(|| args.fail("--duration: a positive number of seconds"))
     });
     let late_us: u64 = args.parsed("--late-us", 500);
     let stale_cycles: u8 = args.parsed("--stale-cycles", 3);
@@ -145,15 +148,8 @@ fn main() {
         ..FirmwareConfig::default()
     };
     let ctl_config = ControllerConfig { stale_cycles, ..ControllerConfig::default() };
-    let mut fw: Firmware<FileFlash, MAX_CLASSES, MAX_CENTRES, MAX_COMPONENTS> = Firmware::new(
-        config,
-        params,
-        IkConfig::lwr4_omnirob(),
-        ctl_config,
-        store,
-        &mut bank,
-        &mut scratch,
-    );
+    let mut fw: Firmware<FileFlash, MAX_CLASSES, MAX_CENTRES, MAX_COMPONENTS> =
+        Firmware::new(config, params, IkConfig::lwr4_omnirob(), ctl_config, store, &mut bank, &mut scratch);
     eprintln!(
         "asvm-firmware: arm {arm_if}, base {base_if}, flash {}, active slot {:?}, phase {:?}",
         flash_dir.display(),

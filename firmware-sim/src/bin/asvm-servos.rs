@@ -73,7 +73,10 @@ fn main() {
         faults = faults.parse_into(&spec).unwrap_or_else(|| args.fail(&format!("--fail: bad fault {spec:?}")));
     }
     let duration: Option<f64> = args.value("--duration").map(|v| {
-        v.parse().ok().filter(|d: &f64| *d > 0.0).unwrap_or_else(|| args.fail("--duration: a positive number of seconds"))
+        v.parse()
+            .ok()
+            .filter(|d: &f64| *d > 0.0)
+            .unwrap_or_else(|| args.fail("--duration: a positive number of seconds"))
     });
     let mut scene = SceneConfig::default();
     scene.event_time = args.parsed::<f64>("--event-ms", 500.0) * 1e-3;

@@ -212,6 +212,11 @@ impl ControlLoop {
         self.fault
     }
 
+    /// Per joint, the consecutive cycles without fresh feedback (saturating).
+    pub fn stale_counts(&self) -> [u8; DOF] {
+        self.stale
+    }
+
     /// The settings.
     pub fn config(&self) -> &ControllerConfig {
         &self.config

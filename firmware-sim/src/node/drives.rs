@@ -537,7 +537,10 @@ impl DriveRig {
             let silent = self.silent(i, rel);
             let d = &mut self.drives[i];
             let armed = d.nmt == NmtState::Operational
-                && matches!(d.state, DriveState::OperationEnabled | DriveState::SwitchedOn | DriveState::QuickStopActive);
+                && matches!(
+                    d.state,
+                    DriveState::OperationEnabled | DriveState::SwitchedOn | DriveState::QuickStopActive
+                );
             if armed && d.last_valid_us.is_some_and(|t0| rel.saturating_sub(t0) > self.config.watchdog_us) {
                 d.watchdog_tripped = true;
                 self.stats.watchdog_trips += 1;
@@ -555,7 +558,8 @@ impl DriveRig {
 
         // Ramps.
         for i in 0..DOF {
-            let decel = if Joint::ALL[i].bus() == Bus::Arm { self.config.quick_stop_arm } else { self.config.quick_stop_base };
+            let decel =
+                if Joint::ALL[i].bus() == Bus::Arm { self.config.quick_stop_arm } else { self.config.quick_stop_base };
             let stopped_speed = self.config.stopped_speed;
             let qdot = self.servos.qdot[i];
             let d = &mut self.drives[i];

@@ -417,8 +417,8 @@ impl<F: FlashStorage, const M: usize, const S: usize, const K: usize> Firmware<F
                 j.faulted = false;
             }
         }
-        let pose_fresh = self.pose_valid
-            && self.pose.is_some_and(|(_, t)| now_us.saturating_sub(t) <= self.config.pose_timeout_us);
+        let pose_fresh =
+            self.pose_valid && self.pose.is_some_and(|(_, t)| now_us.saturating_sub(t) <= self.config.pose_timeout_us);
         if self.ctl.state() == State::Running && !pose_fresh {
             emcy = emcy.or(self.latch(FaultCode::ObjectPoseLost, 0, now_s, FaultReason::ObjectPoseLost));
         }
@@ -475,10 +475,8 @@ impl<F: FlashStorage, const M: usize, const S: usize, const K: usize> Firmware<F
             // Before every joint has answered once nothing can be stale: nothing runs yet.
             fb.fresh[i] = j.fresh || !online || !self.sent_any;
         }
-        let object = self.pose.map_or(
-            ObjectPose { rotation: Rotation3::identity(), position: Vector3::zeros() },
-            |(p, _)| p,
-        );
+        let object =
+            self.pose.map_or(ObjectPose { rotation: Rotation3::identity(), position: Vector3::zeros() }, |(p, _)| p);
         // Without a model the robot must not move: the commands stay zero.
         let qdot = match bank.active() {
             Some(model) => {
@@ -495,7 +493,8 @@ impl<F: FlashStorage, const M: usize, const S: usize, const K: usize> Firmware<F
             if let Some(reason) = self.ctl.fault() {
                 let (code, detail) = match reason {
                     FaultReason::StaleFeedback(_) => {
-                        (FaultCode::FeedbackStale, joint_mask(|i| !fb.fresh[i]))
+                        let (stale, limit) = (self.ctl.stale_counts(), self.ctl.config().stale_cycles);
+                        (FaultCode::FeedbackStale, joint_mask(|i| stale[i] >= limit))
                     }
                     FaultReason::EStop => (FaultCode::EStop, 0),
                     _ => (FaultCode::ModelFault, 0),
@@ -675,7 +674,9 @@ impl<F: FlashStorage, const M: usize, const S: usize, const K: usize> Firmware<F
             }
             Message::Heartbeat(h) => match h.node {
                 // The NMT master starts a drive that (re)booted or fell back to pre-operational.
-                Node::Drive(j) if j.bus() == which && matches!(h.state, NmtState::BootUp | NmtState::PreOperational) => {
+                Node::Drive(j)
+                    if j.bus() == which && matches!(h.state, NmtState::BootUp | NmtState::PreOperational) =>
+                {
                     self.nmt_start_mask |= 1 << j.index();
                 }
                 _ => self.stats.rx_ignored += 1,
@@ -690,9 +691,7 @@ impl<F: FlashStorage, const M: usize, const S: usize, const K: usize> Firmware<F
             Message::Nmt(n) if matches!(n.target, None | Some(Node::Controller)) => match n.command {
                 NmtCommand::FaultReset => self.reset_request = RESET_WINDOW_CYCLES,
                 NmtCommand::Start => self.start_request = true,
-                NmtCommand::Stop | NmtCommand::QuickStop | NmtCommand::EnterPreOperational => {
-                    self.stop_request = true
-                }
+                NmtCommand::Stop | NmtCommand::QuickStop | NmtCommand::EnterPreOperational => self.stop_request = true,
                 NmtCommand::ResetNode | NmtCommand::ResetCommunication => {}
             },
             Message::FlashBegin(_) | Message::FlashData(_) | Message::FlashEnd(_) if which == Bus::Base => {
@@ -705,7 +704,6 @@ impl<F: FlashStorage, const M: usize, const S: usize, const K: usize> Firmware<F
             _ => self.stats.rx_ignored += 1,
         }
     }
-
 }
 
 fn is_fault_state(f: FeedbackRepr) -> bool {

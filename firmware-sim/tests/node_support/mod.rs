@@ -7,7 +7,9 @@ use firmware_sim::can::msg::emcy::EmcyRepr;
 use firmware_sim::can::{Bus, CanBus, CanFrame, Endpoint, SimBus};
 use firmware_sim::controller::ControllerConfig;
 use firmware_sim::node::{DriveRig, Firmware, FirmwareConfig, ModelBank, RigConfig};
-use firmware_sim::plant::{controller_params, random_start, ObjectSim, Scenario, SceneConfig, ServoConfig, Servos, SplitMix};
+use firmware_sim::plant::{
+    controller_params, random_start, ObjectSim, Scenario, SceneConfig, ServoConfig, Servos, SplitMix,
+};
 use firmware_sim::robot::{forward_kinematics, IkConfig, JointVector, RobotParams};
 use nalgebra::Vector3;
 
