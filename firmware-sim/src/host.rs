@@ -28,6 +28,30 @@ impl Args {
         Self { items: std::env::args().skip(1).collect(), program }
     }
 
+    /// The process arguments of `program`, checked: `-h` / `--help` prints `help` and exits 0;
+    /// an option not in `known` (taking a value) or `flags` (bare) exits 2.
+    #[must_use]
+    pub fn checked(program: &'static str, help: &str, known: &[&str], flags: &[&str]) -> Self {
+        let args = Self::from_env(program);
+        if args.flag("-h") || args.flag("--help") {
+            std::println!("{help}");
+            std::process::exit(0);
+        }
+        args.check_known(known, flags);
+        args
+    }
+
+    /// `--duration S` as seconds, if given (a positive number, else exit 2).
+    #[must_use]
+    pub fn duration(&self) -> Option<f64> {
+        self.value("--duration").map(|v| {
+            v.parse()
+                .ok()
+                .filter(|d: &f64| *d > 0.0)
+                .unwrap_or_else(|| self.fail("--duration: a positive number of seconds"))
+        })
+    }
+
     /// Exits with `message` (status 2).
     pub fn fail(&self, message: &str) -> ! {
         std::eprintln!("{}: {message} (see --help)", self.program);

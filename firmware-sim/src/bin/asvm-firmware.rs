@@ -73,12 +73,9 @@ fn stats_json(s: &FirmwareStats) -> String {
 }
 
 fn main() {
-    let args = Args::from_env("asvm-firmware");
-    if args.flag("-h") || args.flag("--help") {
-        println!("{HELP}");
-        return;
-    }
-    args.check_known(
+    let args = Args::checked(
+        "asvm-firmware",
+        HELP,
         &[
             "--arm-bus",
             "--base-bus",
@@ -98,12 +95,7 @@ fn main() {
     let base_if = args.required("--base-bus");
     let flash_dir = PathBuf::from(args.required("--flash-dir"));
     let key_path = PathBuf::from(args.required("--trusted-key"));
-    let duration: Option<f64> = args.value("--duration").map(|v| {
-        v.parse()
-            .ok()
-            .filter(|d: &f64| *d > 0.0)
-            .unwrap_or_else(|| args.fail("--duration: a positive number of seconds"))
-    });
+    let duration = args.duration();
     let late_us: u64 = args.parsed("--late-us", 500);
     let stale_cycles: u8 = args.parsed("--stale-cycles", 3);
     if stale_cycles == 0 {

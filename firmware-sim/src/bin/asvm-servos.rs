@@ -42,12 +42,9 @@ The start configuration puts the flange 0.4-0.8 m from the object. Exit status: 
 stop, 1 if a bus cannot be opened, 2 for bad arguments.";
 
 fn main() {
-    let args = Args::from_env("asvm-servos");
-    if args.flag("-h") || args.flag("--help") {
-        println!("{HELP}");
-        return;
-    }
-    args.check_known(
+    let args = Args::checked(
+        "asvm-servos",
+        HELP,
         &[
             "--arm-bus",
             "--base-bus",
@@ -72,12 +69,7 @@ fn main() {
     for spec in args.values("--fail") {
         faults = faults.parse_into(&spec).unwrap_or_else(|| args.fail(&format!("--fail: bad fault {spec:?}")));
     }
-    let duration: Option<f64> = args.value("--duration").map(|v| {
-        v.parse()
-            .ok()
-            .filter(|d: &f64| *d > 0.0)
-            .unwrap_or_else(|| args.fail("--duration: a positive number of seconds"))
-    });
+    let duration = args.duration();
     let mut scene = SceneConfig::default();
     scene.event_time = args.parsed::<f64>("--event-ms", 500.0) * 1e-3;
     let status_path = args.value("--status").map(PathBuf::from);
