@@ -291,3 +291,64 @@ fn drives_that_boot_after_the_firmware_are_started_by_their_heartbeat() {
     assert!(reach(&mut b, 10_000).is_some(), "{:?} {:?}", b.fw.phase(), b.fw.fault());
     assert_eq!(b.fw.fault(), None);
 }
+
+#[test]
+fn a_drive_heartbeat_lost_for_250_ms_is_a_fault() {
+    let arm = TestBus::new();
+    let base = TestBus::new();
+    let mut b = Bench::new(&arm, &base, flash_with(&test_image(0.0)), Scenario::Static, static_start(2));
+    b.run_to_running(300);
+    let from = b.now_us();
+    b.rig.set_faults(DriveFaults {
+        no_heartbeat_mask: 1 << Joint::A5.index(),
+        no_heartbeat_from_us: from,
+        ..Default::default()
+    });
+    b.run(500);
+    let last_hb = b
+        .log
+        .iter()
+        .filter(|s| matches!(s.msg, Some(Message::Heartbeat(h)) if h.node == Node::Drive(Joint::A5)))
+        .map(|s| s.t_us)
+        .max()
+        .unwrap();
+    let emcy = controller_emcys(&b);
+    assert_eq!(emcy.len(), 1, "{emcy:?}");
+    assert_eq!((emcy[0].1, emcy[0].2), (FaultCode::HeartbeatLost, 1 << Joint::A5.index()));
+    let after = emcy[0].0 - last_hb;
+    // Consumer time 250 ms: the first cycle more than 250 ms after the last heartbeat.
+    assert!(after > 250_000 && after <= 252_000, "{after} µs after the last heartbeat");
+    assert_eq!(b.fw.controller_state(), State::Fault);
+}
+
+#[test]
+fn drives_in_pre_operational_lose_the_controller_heartbeat() {
+    let arm = TestBus::new();
+    let base = TestBus::new();
+    let mut b = Bench::new(&arm, &base, flash_with(&test_image(0.0)), Scenario::Static, static_start(3));
+    b.run_to_running(100);
+    // Pre-operational: the drives ignore the cyclic commands (no watchdog), then the controller dies.
+    let preop = Message::Nmt(NmtRepr { command: NmtCommand::EnterPreOperational, target: None });
+    b.host_send(Bus::Arm, &preop);
+    b.host_send(Bus::Base, &preop);
+    b.run(1);
+    b.firmware_alive = false;
+    let last_hb = b
+        .log
+        .iter()
+        .filter(|s| matches!(s.msg, Some(Message::Heartbeat(h)) if h.node == Node::Controller))
+        .map(|s| s.t_us)
+        .max()
+        .unwrap();
+    b.run(400);
+    let lost: Vec<_> = b.emcys().into_iter().filter(|(_, _, e)| e.fault == FaultCode::HeartbeatLost).collect();
+    assert_eq!(lost.len(), 10, "{lost:?}");
+    for (t, _, e) in &lost {
+        let after = t - last_hb;
+        // The bench logs frames at the cycle start; the drives saw the heartbeat 0.1 ms into its
+        // cycle and check at 0.5 ms: the first check more than 250 ms later is in the cycle
+        // 250 ms after.
+        assert!((250_000..=252_000).contains(&after), "{:?}: {after} µs", e.node);
+    }
+    assert!(Joint::ALL.iter().all(|j| b.rig.drive_fault(*j) == FaultCode::HeartbeatLost));
+}

@@ -87,9 +87,11 @@ def robot(kit, hil_config, out: Path, servo_args=(), fw_args=(), trace=False) ->
                                  "--flash-dir", flash, "--trusted-key", kit["pub"],
                                  "--stale-cycles", T["stale_cycles"], "--pose-timeout-ms", T["pose_timeout_ms"],
                                  "--feedback-lag", T["feedback_lag"],
+                                 "--heartbeat-consumer-ms", T["heartbeat_consumer_ms"],
                                  *fw_args], out, "firmware", trace)
     sv = start("asvm-servos", ["--arm-bus", hil_config.arm_bus, "--base-bus", hil_config.base_bus,
-                               "--watchdog-ms", T["watchdog_ms"], *servo_args], out, "servos", trace)
+                               "--watchdog-ms", T["watchdog_ms"],
+                               "--heartbeat-consumer-ms", T["heartbeat_consumer_ms"], *servo_args], out, "servos", trace)
     return Robot(fw, sv, kit["grasps"])
 
 

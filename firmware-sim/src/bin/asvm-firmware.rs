@@ -35,6 +35,7 @@ OPTIONS:
   --late-us US          a tick waking more than US after its deadline is late (default 500)
   --stale-cycles N      cycles without fresh feedback of a joint before the stop (1..255, default 3)
   --pose-timeout-ms MS  the object pose is stale after MS ms (default 50)
+  --heartbeat-consumer-ms MS  a drive heartbeat older than MS ms is lost (default 250)
   --feedback-lag N      feedback echoing one of the last 1+N commands is fresh (default 0: only
                         the last one, as the protocol says; more only on emulated machines)
   -h, --help            this text
@@ -88,6 +89,7 @@ fn main() {
             "--stale-cycles",
             "--pose-timeout-ms",
             "--feedback-lag",
+            "--heartbeat-consumer-ms",
         ],
         &["--no-autostart"],
     );
@@ -134,6 +136,7 @@ fn main() {
         autostart: !args.flag("--no-autostart"),
         pose_timeout_us: pose_timeout_ms * 1000,
         feedback_lag: args.parsed("--feedback-lag", 0),
+        heartbeat_consumer_us: args.parsed::<u64>("--heartbeat-consumer-ms", 250) * 1000,
         // The socket buffers hold far more than a cycle brings; after a stall of the process
         // the backlog must drain at once, or every later cycle reads old feedback.
         max_rx_per_cycle: 100_000,

@@ -29,10 +29,12 @@ OPTIONS:
   --fail SPEC          inject a fault (repeatable):
                          silent:J[@MS]     joint J (A1..A7, X, Y, Yaw) stops answering at MS ms
                          stuck-seq:J[@MS]  joint J echoes a stuck command sequence number
+                         no-heartbeat:J[@MS]  joint J stops sending heartbeats
                          garbage[:N]       a garbage frame every N ticks (default 10): unknown ids,
                                            wrong lengths, repeated feedback
   --event-ms MS        time of the scenario's event (default 500 ms after the start)
   --watchdog-ms MS     drive command watchdog (default 5)
+  --heartbeat-consumer-ms MS  the controller's heartbeat is lost after MS ms (default 250)
   --duration S         stop after S seconds (default: until SIGINT/SIGTERM)
   --status FILE        JSON status every 100 ms (atomically): joints, flange, object, drive states
   --trace FILE         one JSON line per frame sent (time, bus, id, data, decoded signals)
@@ -53,6 +55,7 @@ fn main() {
             "--fail",
             "--event-ms",
             "--watchdog-ms",
+            "--heartbeat-consumer-ms",
             "--duration",
             "--status",
             "--trace",
@@ -94,7 +97,11 @@ fn main() {
     if watchdog_ms == 0 {
         args.fail("--watchdog-ms must be positive");
     }
-    let rig_config = RigConfig { watchdog_us: watchdog_ms * 1000, ..RigConfig::default() };
+    let rig_config = RigConfig {
+        watchdog_us: watchdog_ms * 1000,
+        heartbeat_consumer_us: args.parsed::<u64>("--heartbeat-consumer-ms", 250) * 1000,
+        ..RigConfig::default()
+    };
     let mut rig = DriveRig::new(rig_config, Servos::new(ServoConfig::default(), params, q0), object);
     rig.set_faults(faults);
     eprintln!("asvm-servos: arm {arm_if}, base {base_if}, scenario {}, seed {seed}", scenario.name());

@@ -40,6 +40,10 @@ pub struct RigConfig {
     pub quick_stop_base: f64,
     /// Below this speed a ramp counts as finished (default 1e-3).
     pub stopped_speed: f64,
+    /// Heartbeat consumer time of the controller's heartbeat (µs, default 250 000): once seen, a
+    /// controller heartbeat older than this is `HeartbeatLost` (quick stop + fault) in
+    /// Pre-operational and Operational.
+    pub heartbeat_consumer_us: u64,
 }
 
 impl Default for RigConfig {
@@ -51,6 +55,7 @@ impl Default for RigConfig {
             quick_stop_arm: 10.0,
             quick_stop_base: 2.0,
             stopped_speed: 1e-3,
+            heartbeat_consumer_us: 250_000,
         }
     }
 }
@@ -70,11 +75,15 @@ pub struct DriveFaults {
     /// Send one garbage frame (unknown id, wrong length or a repeated feedback) every this many
     /// ticks (0 = never).
     pub garbage_every: u32,
+    /// Joints that keep answering commands but send no heartbeat from `no_heartbeat_from_us`.
+    pub no_heartbeat_mask: u16,
+    /// When their heartbeats stop.
+    pub no_heartbeat_from_us: u64,
 }
 
 impl DriveFaults {
     /// Parses a `--fail` value: `silent:J[@MS]`, `stuck-seq:J[@MS]` (J a joint name such as `A3`
-    /// or `Yaw`, MS the start in ms), `garbage[:EVERY]`.
+    /// or `Yaw`, MS the start in ms), `no-heartbeat:J[@MS]`, `garbage[:EVERY]`.
     #[must_use]
     pub fn parse_into(mut self, spec: &str) -> Option<Self> {
         let (kind, rest) = spec.split_once(':').unwrap_or((spec, ""));
@@ -89,6 +98,10 @@ impl DriveFaults {
             "stuck-seq" => {
                 self.stuck_seq_mask |= 1 << joint()?.index();
                 self.stuck_from_us = at_us;
+            }
+            "no-heartbeat" => {
+                self.no_heartbeat_mask |= 1 << joint()?.index();
+                self.no_heartbeat_from_us = at_us;
             }
             "garbage" => self.garbage_every = if arg.is_empty() { 10 } else { arg.parse().ok().filter(|n| *n > 0)? },
             _ => return None,
@@ -259,6 +272,8 @@ pub struct DriveRig {
     rng: SplitMix,
     last_feedback: Option<CanFrame>,
     tracker_lost: bool,
+    /// When the controller's heartbeat was last seen, per bus (arm, base).
+    controller_hb_us: [Option<u64>; 2],
 }
 
 impl DriveRig {
@@ -282,6 +297,7 @@ impl DriveRig {
             rng: SplitMix(0x5EED),
             last_feedback: None,
             tracker_lost: false,
+            controller_hb_us: [None; 2],
         }
     }
 
@@ -371,6 +387,9 @@ impl DriveRig {
                         self.on_nmt(i, rel, n.command, out);
                     }
                 }
+            }
+            Message::Heartbeat(h) if h.node == Node::Controller => {
+                self.controller_hb_us[bus as usize] = Some(rel);
             }
             Message::EStop(e) => {
                 for i in 0..DOF {
@@ -556,6 +575,25 @@ impl DriveRig {
             }
         }
 
+        // Heartbeat consumers (the controller's heartbeat on the drive's bus).
+        for i in 0..DOF {
+            let qdot = self.servos.qdot[i];
+            let silent = self.silent(i, rel);
+            let d = &mut self.drives[i];
+            let seen = self.controller_hb_us[d.joint.bus() as usize];
+            let watching = matches!(d.nmt, NmtState::Operational | NmtState::PreOperational);
+            if watching && seen.is_some_and(|t| rel.saturating_sub(t) > self.config.heartbeat_consumer_us) {
+                if let Some(emcy) = d.raise(FaultCode::HeartbeatLost, u32::from(Node::Controller.node_id()), qdot) {
+                    if !silent {
+                        let frame = encode(&Message::Emcy(emcy));
+                        self.stats.sent += 1;
+                        let bus: &mut dyn CanBus = if d.joint.bus() == Bus::Arm { arm } else { base };
+                        let _ = send(bus, &frame, &mut self.stats.tx_errors);
+                    }
+                }
+            }
+        }
+
         // Ramps.
         for i in 0..DOF {
             let decel =
@@ -613,7 +651,8 @@ impl DriveRig {
         if rel >= self.next_hb_us {
             self.next_hb_us = rel + self.config.heartbeat_us;
             for i in 0..DOF {
-                if self.silent(i, rel) {
+                let mute = self.faults.no_heartbeat_mask & (1 << i) != 0 && rel >= self.faults.no_heartbeat_from_us;
+                if self.silent(i, rel) || mute {
                     continue;
                 }
                 let d = &mut self.drives[i];

@@ -50,6 +50,9 @@ pub struct FirmwareConfig {
     pub pose_timeout_us: u64,
     /// Heartbeat period (µs, default 100 000).
     pub heartbeat_us: u64,
+    /// Heartbeat consumer time (µs, default 250 000): a drive whose heartbeat was seen once and
+    /// is older than this is `HeartbeatLost` (coordinated stop, FAULT).
+    pub heartbeat_consumer_us: u64,
     /// Most frames read per bus and cycle (default 256); the rest wait for the next cycle. A
     /// bound on the cycle's work under a flood; it must exceed what a cycle normally brings.
     pub max_rx_per_cycle: usize,
@@ -61,7 +64,14 @@ pub struct FirmwareConfig {
 
 impl Default for FirmwareConfig {
     fn default() -> Self {
-        Self { autostart: true, pose_timeout_us: 50_000, heartbeat_us: 100_000, max_rx_per_cycle: 256, feedback_lag: 0 }
+        Self {
+            autostart: true,
+            pose_timeout_us: 50_000,
+            heartbeat_us: 100_000,
+            heartbeat_consumer_us: 250_000,
+            max_rx_per_cycle: 256,
+            feedback_lag: 0,
+        }
     }
 }
 
@@ -214,6 +224,8 @@ pub struct Firmware<F: FlashStorage, const M: usize, const S: usize, const K: us
     last_winner: Option<usize>,
     /// Drives whose heartbeat says boot-up or pre-operational: they get an NMT Start.
     nmt_start_mask: u16,
+    /// When each drive's heartbeat was last seen (µs, the caller's clock).
+    drive_hb_us: [Option<u64>; DOF],
 }
 
 fn joint_mask(mask_of: impl Fn(usize) -> bool) -> u32 {
@@ -267,6 +279,7 @@ impl<F: FlashStorage, const M: usize, const S: usize, const K: usize> Firmware<F
             flash_pending: None,
             last_winner: None,
             nmt_start_mask: 0,
+            drive_hb_us: [None; DOF],
         }
     }
 
@@ -416,6 +429,13 @@ impl<F: FlashStorage, const M: usize, const S: usize, const K: usize> Firmware<F
             for j in &mut self.joints {
                 j.faulted = false;
             }
+        }
+        let lost = joint_mask(|i| {
+            self.drive_hb_us[i].is_some_and(|t| now_us.saturating_sub(t) > self.config.heartbeat_consumer_us)
+        });
+        if lost != 0 {
+            let first = (0..DOF).find(|&i| lost & (1 << i) != 0).unwrap_or(0);
+            emcy = emcy.or(self.latch(FaultCode::HeartbeatLost, lost, now_s, FaultReason::DriveFault(first)));
         }
         let pose_fresh =
             self.pose_valid && self.pose.is_some_and(|(_, t)| now_us.saturating_sub(t) <= self.config.pose_timeout_us);
@@ -673,11 +693,12 @@ impl<F: FlashStorage, const M: usize, const S: usize, const K: usize> Firmware<F
                 }
             }
             Message::Heartbeat(h) => match h.node {
-                // The NMT master starts a drive that (re)booted or fell back to pre-operational.
-                Node::Drive(j)
-                    if j.bus() == which && matches!(h.state, NmtState::BootUp | NmtState::PreOperational) =>
-                {
-                    self.nmt_start_mask |= 1 << j.index();
+                Node::Drive(j) if j.bus() == which => {
+                    self.drive_hb_us[j.index()] = Some(self.now_us);
+                    // The NMT master starts a drive that (re)booted or fell back to pre-operational.
+                    if matches!(h.state, NmtState::BootUp | NmtState::PreOperational) {
+                        self.nmt_start_mask |= 1 << j.index();
+                    }
                 }
                 _ => self.stats.rx_ignored += 1,
             },

@@ -25,7 +25,7 @@ def timing() -> dict:
     to ~200 ms at worst (measured: see the HIL metrics), so these real-time thresholds would trip
     on emulation stalls, not on the faults under test; there the suite widens them (stale 250
     cycles, feedback echoing any of the last 100 commands counts as fresh, watchdog 500 ms,
-    pose 1 s, ack 500 ms) and the fault tests assert the reaction
+    pose 1 s, ack 500 ms, heartbeat consumers 5 s) and the fault tests assert the reaction
     against the configured value. ``HIL_TIMING=real|emulated`` overrides the choice. The exact
     3-cycle and 5 ms reactions are asserted in simulated time by the lock-step tests
     (firmware-sim/tests/node_lockstep.rs).
@@ -33,9 +33,9 @@ def timing() -> dict:
     mode = os.environ.get("HIL_TIMING") or ("emulated" if os.environ.get("HIL_BACKEND") == "vm" else "real")
     if mode == "real":
         return {"mode": "real", "stale_cycles": 3, "feedback_lag": 0, "watchdog_ms": 5, "pose_timeout_ms": 50,
-                "ack_timeout_ms": 50, "slack_ms": 20}
+                "ack_timeout_ms": 50, "heartbeat_consumer_ms": 250, "slack_ms": 20}
     return {"mode": "emulated", "stale_cycles": 250, "feedback_lag": 100, "watchdog_ms": 500,
-            "pose_timeout_ms": 1000, "ack_timeout_ms": 500, "slack_ms": 1000}
+            "pose_timeout_ms": 1000, "ack_timeout_ms": 500, "heartbeat_consumer_ms": 5000, "slack_ms": 1000}
 
 
 def asvm(*args, cwd=None, check=True, timeout=600):
