@@ -49,10 +49,10 @@ fn step_and_simulation_do_not_allocate() {
     let before = ALLOCS.load(Ordering::SeqCst);
     c.start();
     for k in 0..2000u32 {
-        let t = k as f32 * 0.001;
+        let t = k as f64 * 0.001;
         let obj = ObjectPose {
-            rotation: Rotation3::from_axis_angle(&Vector3::z_axis(), 0.3 * t),
-            position: Vector3::new(1.0 + 0.05 * t, 0.2, 0.87),
+            rotation: Rotation3::from_axis_angle(&Vector3::z_axis(), 0.3 * t as f32),
+            position: Vector3::new(1.0 + 0.05 * t as f32, 0.2, 0.87),
         };
         let mut fb = JointFeedback::fresh(q);
         if k == 1500 {

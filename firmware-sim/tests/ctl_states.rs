@@ -19,7 +19,7 @@ fn object() -> ObjectPose {
 fn run(
     c: &mut Controller<'_, 4, 4, 1>,
     q: &mut JointVector<f32>,
-    t: &mut f32,
+    t: &mut f64,
     n: usize,
 ) -> firmware_sim::controller::StepOutput {
     let mut last = None;
@@ -47,7 +47,7 @@ fn idle_until_started_then_moves() {
     assert!(o.qdot.norm() > 1e-3);
 }
 
-fn running() -> (ctl_common::TestModel, JointVector<f32>, f32) {
+fn running() -> (ctl_common::TestModel, JointVector<f32>, f64) {
     (ctl_common::model(), q0(), 0.0)
 }
 
@@ -124,7 +124,7 @@ fn non_finite_inputs_and_bad_time_fault() {
         match case {
             0 => fb.q[4] = f32::NAN,
             1 => obj.position.x = f32::INFINITY,
-            2 => now = f32::NAN,
+            2 => now = f64::NAN,
             _ => now = t,
         }
         let o = c.step(now, &fb, &obj);
@@ -161,4 +161,19 @@ fn orientation_is_held_while_reaching() {
     run(&mut c, &mut q, &mut t, 3000);
     let r1 = forward_kinematics(&params, &q).rotation;
     assert!(r0.angle_to(&r1) < 0.05, "orientation drifted {} rad", r0.angle_to(&r1));
+}
+
+/// After hours of operation 1 ms steps are still distinct and advancing (the controller's time is
+/// f64: in f32 they stop being distinct after about 4.6 h, a false `BadTime` fault).
+#[test]
+fn a_day_of_operation_keeps_time_advancing() {
+    let m = ctl_common::model();
+    let mut c = Controller::new(&m, RobotParams::lwr4_omnirob(), IkConfig::lwr4_omnirob(), ControllerConfig::default());
+    let q = q0();
+    let day = 24.0 * 3600.0;
+    for k in 0..2000 {
+        let o = c.step(day + k as f64 * 0.001, &JointFeedback::fresh(q), &object());
+        assert_ne!(o.state, State::Fault, "cycle {k}: {:?}", c.fault());
+    }
+    assert!(c.fault().is_none());
 }

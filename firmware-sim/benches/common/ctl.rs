@@ -62,8 +62,8 @@ impl Loop {
     }
 
     /// The inputs of the next step.
-    pub fn inputs(&self) -> (f32, JointFeedback) {
-        (self.k as f32 * 0.001, JointFeedback::fresh(self.q))
+    pub fn inputs(&self) -> (f64, JointFeedback) {
+        (self.k as f64 * 0.001, JointFeedback::fresh(self.q))
     }
 
     /// Applies a step's output.

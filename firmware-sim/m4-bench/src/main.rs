@@ -94,7 +94,7 @@ fn bench_eval<T: Scalar, const N: usize, const S: usize>(b: &mut Bench, scalar: 
 }
 
 #[inline(never)]
-fn step_call(c: &mut Controller<'_, 3, 34, 1>, now: f32, fb: &JointFeedback, obj: &ObjectPose) -> StepOutput {
+fn step_call(c: &mut Controller<'_, 3, 34, 1>, now: f64, fb: &JointFeedback, obj: &ObjectPose) -> StepOutput {
     c.step(now, fb, obj)
 }
 

@@ -31,6 +31,12 @@ use crate::robot::{ik_step_with_jacobian, pose_and_jacobian, IkConfig, IkError, 
 /// The firmware scalar.
 pub type Real = f32;
 
+/// Time (s) on the caller's monotonic clock. f64, not [`Real`]: in f32 consecutive 1 ms steps
+/// stop being distinct after about 4.6 hours of operation (the spacing of f32 at 16 384 s is
+/// 2 ms), while f64 resolves a microsecond for centuries. Only differences of times are used, as
+/// [`Real`] durations.
+pub type Time = f64;
+
 /// The controller's state.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum State {
@@ -161,10 +167,10 @@ pub struct ControlLoop {
     stop_faulted: bool,
     prev_qdot: JointVector<Real>,
     stop_from: JointVector<Real>,
-    stop_start: Real,
+    stop_start: Time,
     stop_duration: Real,
     stale: [u8; DOF],
-    last_now: Option<Real>,
+    last_now: Option<Time>,
     last_object: Option<ObjectPose>,
     object_velocity: Vector3<Real>,
     object_omega: Vector3<Real>,
@@ -242,7 +248,7 @@ impl ControlLoop {
     }
 
     /// Running → Stopping (ramp, then Idle). Returns whether the state changed.
-    pub fn request_stop(&mut self, now: Real) -> bool {
+    pub fn request_stop(&mut self, now: Time) -> bool {
         if self.state == State::Running {
             self.begin_stop(now, false);
             true
@@ -252,13 +258,13 @@ impl ControlLoop {
     }
 
     /// E-stop: from any state but Fault, a fault stop (latched).
-    pub fn estop(&mut self, now: Real) {
+    pub fn estop(&mut self, now: Time) {
         self.trigger_fault(now, FaultReason::EStop);
     }
 
     /// A fault found outside the controller (a drive fault, the transport, the object pose):
     /// the coordinated stop, then Fault latched. No effect if a fault is already latched.
-    pub fn fault_stop(&mut self, now: Real, reason: FaultReason) {
+    pub fn fault_stop(&mut self, now: Time, reason: FaultReason) {
         self.trigger_fault(now, reason);
     }
 
@@ -279,7 +285,7 @@ impl ControlLoop {
         }
     }
 
-    fn trigger_fault(&mut self, now: Real, reason: FaultReason) {
+    fn trigger_fault(&mut self, now: Time, reason: FaultReason) {
         match self.state {
             State::Fault => {}
             State::Stopping if self.stop_faulted => {}
@@ -300,7 +306,7 @@ impl ControlLoop {
         }
     }
 
-    fn begin_stop(&mut self, now: Real, faulted: bool) {
+    fn begin_stop(&mut self, now: Time, faulted: bool) {
         self.state = State::Stopping;
         self.stop_faulted = faulted;
         let now = if now.is_finite() { now } else { self.last_now.unwrap_or(0.0) };
@@ -318,8 +324,8 @@ impl ControlLoop {
         self.winner = None;
     }
 
-    fn stop_command(&mut self, now: Real) -> JointVector<Real> {
-        let elapsed = if now.is_finite() { now - self.stop_start } else { self.stop_duration };
+    fn stop_command(&mut self, now: Time) -> JointVector<Real> {
+        let elapsed = if now.is_finite() { (now - self.stop_start) as Real } else { self.stop_duration };
         let f = if self.stop_duration > 0.0 { 1.0 - elapsed / self.stop_duration } else { 0.0 };
         if f.is_nan() || f <= 0.0 {
             self.state = if self.stop_faulted { State::Fault } else { State::Idle };
@@ -335,9 +341,9 @@ impl ControlLoop {
     }
 
     /// Updates the object-velocity estimate from a new pose.
-    fn track_object(&mut self, now: Real, object: &ObjectPose) {
+    fn track_object(&mut self, now: Time, object: &ObjectPose) {
         if let (Some(prev), Some(t0)) = (self.last_object, self.last_now) {
-            let dt = now - t0;
+            let dt = (now - t0) as Real;
             if dt > 0.0 {
                 let v = (object.position - prev.position) / dt;
                 let w = log_map(&(object.rotation * prev.rotation.inverse())) / dt;
@@ -405,12 +411,12 @@ impl ControlLoop {
     pub fn step<const M: usize, const S: usize, const K: usize>(
         &mut self,
         model: &Model<Real, 3, M, S, K>,
-        now: Real,
+        now: Time,
         feedback: &JointFeedback,
         object: &ObjectPose,
     ) -> StepOutput {
         // Time and inputs.
-        let assumed = self.last_now.map_or(0.0, |t| t + self.config.dt);
+        let assumed = self.last_now.map_or(0.0, |t| t + Time::from(self.config.dt));
         let now = if !now.is_finite() {
             self.trigger_fault(assumed, FaultReason::NonFiniteInput);
             assumed
@@ -454,7 +460,7 @@ impl ControlLoop {
     fn run<const M: usize, const S: usize, const K: usize>(
         &mut self,
         model: &Model<Real, 3, M, S, K>,
-        now: Real,
+        now: Time,
         feedback: &JointFeedback,
         object: &ObjectPose,
     ) -> StepOutput {
@@ -513,7 +519,7 @@ impl<'m, const M: usize, const S: usize, const K: usize> Controller<'m, M, S, K>
     }
 
     /// One control cycle at time `now` (s); see [`ControlLoop::step`].
-    pub fn step(&mut self, now: Real, feedback: &JointFeedback, object: &ObjectPose) -> StepOutput {
+    pub fn step(&mut self, now: Time, feedback: &JointFeedback, object: &ObjectPose) -> StepOutput {
         self.inner.step(self.model, now, feedback, object)
     }
 }

@@ -31,7 +31,7 @@ use crate::can::msg::heartbeat::HeartbeatRepr;
 use crate::can::msg::nmt::NmtRepr;
 use crate::can::units::CmdVelocity;
 use crate::can::{Bus, BusError, CanBus, DecodeError, Joint, Node};
-use crate::controller::{ControlLoop, ControllerConfig, FaultReason, JointFeedback, ObjectPose, Real, State};
+use crate::controller::{ControlLoop, ControllerConfig, FaultReason, JointFeedback, ObjectPose, Real, State, Time};
 use crate::flash::{FlashReceiver, FlashStorage, ModelStore, Profile};
 use crate::robot::{IkConfig, JointVector, RobotParams, DOF};
 
@@ -345,7 +345,7 @@ impl<F: FlashStorage, const M: usize, const S: usize, const K: usize> Firmware<F
         })
     }
 
-    fn latch(&mut self, code: FaultCode, detail: u32, now_s: Real, reason: FaultReason) -> Option<EmcyRepr> {
+    fn latch(&mut self, code: FaultCode, detail: u32, now_s: Time, reason: FaultReason) -> Option<EmcyRepr> {
         self.ctl.fault_stop(now_s, reason);
         if self.latched.is_some() {
             return None;
@@ -374,7 +374,7 @@ impl<F: FlashStorage, const M: usize, const S: usize, const K: usize> Firmware<F
         let t0 = *self.start_us.get_or_insert(now_us);
         let rel_us = now_us.saturating_sub(t0);
         // The controller's clock starts at one cycle so that the first step is "after" nothing.
-        let now_s = (rel_us as f64 * 1e-6) as Real + self.ctl.config().dt;
+        let now_s: Time = rel_us as f64 * 1e-6 + Time::from(self.ctl.config().dt);
         let now_ms = rel_us / 1000;
         self.now_us = now_us;
         self.stats.cycles += 1;
@@ -600,7 +600,7 @@ impl<F: FlashStorage, const M: usize, const S: usize, const K: usize> Firmware<F
         bus: &mut T,
         which: Bus,
         msg: &Message,
-        now_s: Real,
+        now_s: Time,
         emcy: &mut Option<EmcyRepr>,
     ) {
         self.stats.tx_frames += 1;
@@ -622,7 +622,7 @@ impl<F: FlashStorage, const M: usize, const S: usize, const K: usize> Firmware<F
         bus: &mut T,
         which: Bus,
         expected: u8,
-        now_s: Real,
+        now_s: Time,
         emcy: &mut Option<EmcyRepr>,
     ) {
         let mut ok = true;

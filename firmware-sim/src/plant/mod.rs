@@ -472,7 +472,7 @@ pub fn simulate<const M: usize, const S: usize, const K: usize>(
             }
         }
         let fb = JointFeedback::fresh(servos.measured().cast::<Real>());
-        let step = ctl.step(t as Real, &fb, &object.pose());
+        let step = ctl.step(t, &fb, &object.pose());
         let cmd: JointVector<f64> = step.qdot.cast();
         if cmd.iter().any(|v| !v.is_finite()) {
             out.nonfinite_commands += 1;
