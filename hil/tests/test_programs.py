@@ -186,11 +186,13 @@ def test_object_moved_mid_reach_reaches_the_new_regions_grasp_point(model_kit, h
     try:
         reached, _ = r.wait_reach(timeout=150)
         st = r.servos.status_now()
-        assert reached is not None, f"distances {r.distances()}"
-        # The object did move (by the scenario's 0.05, 0.2 m offset).
-        assert abs(st["object"][1] - 0.4) < 1e-6, st["object"]
         fw = r.firmware.status_now()
+        assert reached is not None, f"distances {r.distances()}"
+        # The object did move (by the scenario's 0.05, 0.2 m offset) before the reach, and the
+        # grasp point reached is that of the region the controller is in after the move.
+        assert abs(st["object"][1] - 0.4) < 1e-6, st["object"]
         assert fw["fault"] is None
+        assert fw["winner"] == reached, (fw["winner"], reached)
     finally:
         r.stop()
 
