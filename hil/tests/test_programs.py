@@ -222,9 +222,10 @@ def test_servo_that_stops_answering_stops_every_joint_within_three_cycles(
     cmds_between = [m for m in log[last_a3:emcy] if m.arbitration_id == ARM_CMD]
     hil_metric(f"commands between the last A3 feedback and the EMCY (stale after {T['stale_cycles']})",
                len(cmds_between), "")
-    # The stop starts with the command sent with the EMCY (same cycle): within the configured
-    # stale count (+1 for the command already on the bus when the last feedback arrived).
-    assert len(cmds_between) <= T["stale_cycles"] + 1, len(cmds_between)
+    # The stop starts with the command sent with the EMCY (same cycle), after the configured stale
+    # count of cycles without A3: +1 for the command already on the bus when the last feedback
+    # arrived, +1 if that feedback arrived while a cycle was running (read only by the next one).
+    assert len(cmds_between) <= T["stale_cycles"] + 2, len(cmds_between)
     # From the EMCY on, every command's velocities scale down together and end at zero with
     # quick stop.
     after = [db.decode_message(ARM_CMD, bytes(m.data), decode_choices=False)
@@ -279,10 +280,14 @@ def test_estop_frame_stops_the_next_cycle(model_kit, hil_config, result_dir, can
     can_log.stop()
     log = frames(can_log.path)
     i_stop = next(i for i, m in enumerate(log) if m.arbitration_id == ESTOP)
-    i_emcy = next(i for i, m in enumerate(log) if m.arbitration_id == EMCY_CONTROLLER and i > i_stop)
+    i_emcy = next(i for i, m in enumerate(log)
+                  if m.arbitration_id == EMCY_CONTROLLER and m.channel == hil_config.arm_bus and i > i_stop)
     n = sum(1 for m in log[i_stop:i_emcy] if m.arbitration_id == ARM_CMD)
     hil_metric("commands between the E-stop frame and the controller's EMCY", n, "")
-    assert n <= 1, n  # the next cycle (one command may already be on the bus)
+    # The stop starts in the next cycle, the first that reads the frame; on the arm bus its EMCY
+    # follows that cycle's command: 1 command in between if the frame arrived while the firmware
+    # slept, 2 if it arrived while a cycle was running (between its read and its send).
+    assert 1 <= n <= 2, n
     e = db.decode_message(EMCY_CONTROLLER, bytes(log[i_emcy].data), decode_choices=False)
     assert e["ErrorCode"] == 0x9000
 
