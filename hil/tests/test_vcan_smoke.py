@@ -175,11 +175,16 @@ def test_candump_log_reads_back(hil_config, bus_factory, can_log, result_dir):
     fd_line = [ln for ln in lines if ln.split()[2].startswith("100##")]
     assert len(fd_line) == 1 and fd_line[0].split()[1] == hil_config.buses[0], lines
     assert fd_line[0].split()[2].startswith("100##1"), fd_line  # FD, flags nibble 1 = BRS
-    back = sorted(read_log(path), key=lambda m: m.timestamp)
+    back = read_log(path)
     assert len(back) == len(sent)
-    for got, msg in zip(back, sent):
+    # Neither the log's order nor the kernel timestamps are a reliable order under the emulated
+    # CPU (its two vCPUs deliver frames in their own softirqs), so every frame sent is matched by
+    # its channel and identifier (unique in FRAMES) instead.
+    by_key = {(m.channel, m.arbitration_id): m for m in back}
+    assert len(by_key) == len(sent), back
+    for msg in sent:
+        got = by_key.get((msg.channel, msg.arbitration_id))
         assert_same(got, msg, from_log=True)
-        assert got.channel == msg.channel
 
 
 def test_guest_environment(hil_config):
