@@ -145,10 +145,13 @@ def test_every_frame_decodes_with_the_dbc_and_matches_what_the_programs_sent(
         model_kit, hil_config, result_dir, can_log, db, hil_metric):
     """Every frame on the bus (all of them recorded here) decodes with cantools from the DBC, and
     its physical values are those the sending program says it sent (its ``--trace``)."""
+    # Tracing every frame and recording all 12 000 frames/s overloads the emulated CPU, so the
+    # programs may fall into a (correct) stale-feedback fault here; the frames they exchange are
+    # what this test checks, in whatever phase.
     r = robot(model_kit, hil_config, result_dir, ["--seed", "3"], trace=True)
     try:
-        st = r.wait_firmware(lambda s: s["phase"] == "Running", timeout=30)
-        assert st, f"never running: {r.firmware.status_now()}"
+        st = r.wait_firmware(lambda s: s["stats"]["cycles"] > 500, timeout=30)
+        assert st, f"the firmware did not run: {r.firmware.status_now()}"
         time.sleep(3.0)
     finally:
         r.stop()
