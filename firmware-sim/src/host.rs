@@ -126,11 +126,11 @@ pub struct Schedule {
     next: u64,
     late_threshold: Duration,
     /// Wake-up latencies (µs) of every tick.
-    pub latency_us: Vec<u32>,
+    pub latency_us: Histogram,
     /// Intervals between successive tick starts (µs).
-    pub period_us: Vec<u32>,
+    pub period_us: Histogram,
     /// Work time per tick (µs).
-    pub work_us: Vec<u32>,
+    pub work_us: Histogram,
     /// Ticks that woke late.
     pub late: u64,
     /// Ticks skipped because the loop fell more than a period behind.
@@ -147,9 +147,9 @@ impl Schedule {
             period,
             next: 0,
             late_threshold,
-            latency_us: Vec::new(),
-            period_us: Vec::new(),
-            work_us: Vec::new(),
+            latency_us: Histogram::new(),
+            period_us: Histogram::new(),
+            work_us: Histogram::new(),
             late: 0,
             missed: 0,
             last_start: None,
@@ -180,9 +180,9 @@ impl Schedule {
         if lat > self.late_threshold {
             self.late += 1;
         }
-        self.latency_us.push(lat.as_micros().min(u128::from(u32::MAX)) as u32);
+        self.latency_us.record(lat);
         if let Some(prev) = self.last_start {
-            self.period_us.push(woke.duration_since(prev).as_micros().min(u128::from(u32::MAX)) as u32);
+            self.period_us.record(woke.duration_since(prev));
         }
         self.last_start = Some(woke);
         // Skip deadlines that are already over (no catch-up burst).
@@ -195,20 +195,84 @@ impl Schedule {
     /// Records the end of the tick's work.
     pub fn done(&mut self) {
         if let Some(s) = self.last_start {
-            self.work_us.push(s.elapsed().as_micros().min(u128::from(u32::MAX)) as u32);
+            self.work_us.record(s.elapsed());
         }
     }
+}
 
-    /// `{"p50":..,"p99":..,"max":..}` of samples (µs).
+/// A fixed-size histogram of durations: 10 µs buckets up to 100 ms plus the exact maximum, so
+/// the loop records a tick without allocating, for any length of run. Percentiles are the upper
+/// edge of their bucket (at most 10 µs high); durations beyond 100 ms count in the last bucket.
+pub struct Histogram {
+    counts: Vec<u32>,
+    n: u64,
+    max_us: u64,
+}
+
+impl Histogram {
+    const BUCKET_US: u64 = 10;
+    const BUCKETS: usize = 10_000;
+
+    /// Empty (allocated once, here).
     #[must_use]
-    pub fn summary(samples: &[u32]) -> String {
-        if samples.is_empty() {
+    pub fn new() -> Self {
+        Self { counts: std::vec![0; Self::BUCKETS], n: 0, max_us: 0 }
+    }
+
+    /// Adds one sample.
+    pub fn record(&mut self, d: Duration) {
+        let us = d.as_micros().min(u128::from(u64::MAX)) as u64;
+        let b = ((us / Self::BUCKET_US) as usize).min(Self::BUCKETS - 1);
+        self.counts[b] = self.counts[b].saturating_add(1);
+        self.n += 1;
+        self.max_us = self.max_us.max(us);
+    }
+
+    /// Samples recorded.
+    #[must_use]
+    pub fn len(&self) -> u64 {
+        self.n
+    }
+
+    /// True if nothing was recorded.
+    #[must_use]
+    pub fn is_empty(&self) -> bool {
+        self.n == 0
+    }
+
+    /// The `q`-quantile (µs), at most one bucket high.
+    #[must_use]
+    pub fn quantile(&self, q: f64) -> u64 {
+        let target = ((self.n.saturating_sub(1)) as f64 * q).round() as u64 + 1;
+        let mut seen = 0u64;
+        for (b, c) in self.counts.iter().enumerate() {
+            seen += u64::from(*c);
+            if seen >= target {
+                return ((b as u64 + 1) * Self::BUCKET_US).min(self.max_us);
+            }
+        }
+        self.max_us
+    }
+
+    /// `{"n":..,"p50":..,"p99":..,"max":..}` (µs).
+    #[must_use]
+    pub fn summary(&self) -> String {
+        if self.n == 0 {
             return "{\"n\":0}".to_string();
         }
-        let mut s = samples.to_vec();
-        s.sort_unstable();
-        let q = |f: f64| s[((s.len() - 1) as f64 * f).round() as usize];
-        std::format!("{{\"n\":{},\"p50\":{},\"p99\":{},\"max\":{}}}", s.len(), q(0.5), q(0.99), s[s.len() - 1])
+        std::format!(
+            "{{\"n\":{},\"p50\":{},\"p99\":{},\"max\":{}}}",
+            self.n,
+            self.quantile(0.5),
+            self.quantile(0.99),
+            self.max_us
+        )
+    }
+}
+
+impl Default for Histogram {
+    fn default() -> Self {
+        Self::new()
     }
 }
 

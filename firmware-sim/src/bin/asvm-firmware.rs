@@ -9,11 +9,14 @@ use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use asvm_core::profile::{Standard, MAX_CENTRES, MAX_CLASSES, MAX_COMPONENTS};
+use firmware_sim::can::codes::FaultCode;
+use firmware_sim::can::msg::flash::Slot;
 use firmware_sim::can::socketcan::SocketCanBus;
 use firmware_sim::controller::ControllerConfig;
+use firmware_sim::controller::State;
 use firmware_sim::flash::{FileFlash, ModelStore, Profile, TrustedKey, SIG_TRAILER_LEN};
 use firmware_sim::host::{json_f64, stop_flag, trace_file, write_atomic, Args, Schedule, Tracing};
-use firmware_sim::node::{Firmware, FirmwareConfig, FirmwareStats, ModelBank};
+use firmware_sim::node::{Firmware, FirmwareConfig, FirmwareStats, ModelBank, Phase};
 use firmware_sim::plant::controller_params;
 use firmware_sim::robot::{IkConfig, RobotParams};
 
@@ -70,6 +73,47 @@ fn stats_json(s: &FirmwareStats) -> String {
         s.flash_frames,
         s.flash_deferred,
         s.model_switches
+    )
+}
+
+/// What the status file and the exit line report: a copy of the node's state.
+#[derive(Clone, Copy)]
+struct Snapshot {
+    t_us: u64,
+    phase: Phase,
+    controller: State,
+    fault: Option<FaultCode>,
+    winner: Option<usize>,
+    seq: u16,
+    active_slot: Option<Slot>,
+    stats: FirmwareStats,
+}
+
+fn snapshot(fw: &Firmware<FileFlash, MAX_CLASSES, MAX_CENTRES, MAX_COMPONENTS>, t_us: u64) -> Snapshot {
+    Snapshot {
+        t_us,
+        phase: fw.phase(),
+        controller: fw.controller_state(),
+        fault: fw.fault(),
+        winner: fw.winner(),
+        seq: fw.seq(),
+        active_slot: fw.store().active_slot(),
+        stats: fw.stats(),
+    }
+}
+
+fn status_json(s: &Snapshot) -> String {
+    format!(
+        "{{\"t_us\":{},\"phase\":\"{:?}\",\"controller\":\"{:?}\",\"fault\":{},\"winner\":{},\"seq\":{},\
+         \"active_slot\":{},\"stats\":{}}}",
+        s.t_us,
+        s.phase,
+        s.controller,
+        s.fault.map_or("null".into(), |f| format!("\"{f:?}\"")),
+        s.winner.map_or("null".into(), |w| w.to_string()),
+        s.seq,
+        s.active_slot.map_or("null".into(), |a| format!("\"{a:?}\"")),
+        stats_json(&s.stats)
     )
 }
 
@@ -154,22 +198,27 @@ fn main() {
 
     let stop = stop_flag();
     let mut sched = Schedule::new(Duration::from_millis(1), Duration::from_micros(late_us));
-    let mut last_status = 0u64;
-    let mut last_phase = fw.phase();
-    let mut last_fault = fw.fault();
-    let status_json = |fw: &Firmware<FileFlash, MAX_CLASSES, MAX_CENTRES, MAX_COMPONENTS>, now_us: u64| {
-        format!(
-            "{{\"t_us\":{now_us},\"phase\":\"{:?}\",\"controller\":\"{:?}\",\"fault\":{},\"winner\":{},\"seq\":{},\
-             \"active_slot\":{},\"stats\":{}}}",
-            fw.phase(),
-            fw.controller_state(),
-            fw.fault().map_or("null".into(), |f| format!("\"{f:?}\"")),
-            fw.winner().map_or("null".into(), |w| w.to_string()),
-            fw.seq(),
-            fw.store().active_slot().map_or("null".into(), |s| format!("\"{s:?}\"")),
-            stats_json(&fw.stats())
-        )
-    };
+    // Formatting and file writes happen on a writer thread: the loop only hands over a copy of
+    // the node's state (non-blocking; a snapshot is dropped if the writer falls behind).
+    let (tx, rx) = std::sync::mpsc::sync_channel::<Snapshot>(64);
+    let writer = std::thread::spawn(move || {
+        let mut last: Option<(Phase, Option<FaultCode>)> = None;
+        for snap in rx {
+            if last != Some((snap.phase, snap.fault)) {
+                last = Some((snap.phase, snap.fault));
+                eprintln!(
+                    "asvm-firmware: t={:.3} s phase {:?} fault {:?}",
+                    snap.t_us as f64 * 1e-6,
+                    snap.phase,
+                    snap.fault
+                );
+            }
+            if let Some(p) = &status_path {
+                let _ = write_atomic(p, &status_json(&snap));
+            }
+        }
+    });
+    let mut last_sent = (0u64, fw.phase(), fw.fault());
     while !stop.load(std::sync::atomic::Ordering::SeqCst) {
         let now_us = sched.wait();
         if duration.is_some_and(|d| now_us as f64 * 1e-6 >= d) {
@@ -177,24 +226,18 @@ fn main() {
         }
         fw.cycle(now_us, &mut arm, &mut base, &mut bank, &mut scratch);
         sched.done();
-        if fw.phase() != last_phase || fw.fault() != last_fault {
-            last_phase = fw.phase();
-            last_fault = fw.fault();
-            eprintln!("asvm-firmware: t={:.3} s phase {last_phase:?} fault {last_fault:?}", now_us as f64 * 1e-6);
-        }
-        if let Some(p) = &status_path {
-            if now_us.saturating_sub(last_status) >= 100_000 {
-                last_status = now_us;
-                let _ = write_atomic(p, &status_json(&fw, now_us));
-            }
+        if fw.phase() != last_sent.1 || fw.fault() != last_sent.2 || now_us.saturating_sub(last_sent.0) >= 100_000 {
+            last_sent = (now_us, fw.phase(), fw.fault());
+            let _ = tx.try_send(snapshot(&fw, now_us));
         }
     }
     arm.flush();
     base.flush();
     let now_us = sched.now_us();
-    if let Some(p) = &status_path {
-        let _ = write_atomic(p, &status_json(&fw, now_us));
-    }
+    let last = snapshot(&fw, now_us);
+    let _ = tx.send(last);
+    drop(tx);
+    let _ = writer.join();
     println!(
         "{{\"program\":\"asvm-firmware\",\"run_s\":{},\"ticks\":{},\"late\":{},\"missed\":{},\"late_threshold_us\":{late_us},\
          \"latency_us\":{},\"period_us\":{},\"work_us\":{},\"status\":{}}}",
@@ -202,9 +245,9 @@ fn main() {
         sched.latency_us.len(),
         sched.late,
         sched.missed,
-        Schedule::summary(&sched.latency_us),
-        Schedule::summary(&sched.period_us),
-        Schedule::summary(&sched.work_us),
-        status_json(&fw, now_us)
+        sched.latency_us.summary(),
+        sched.period_us.summary(),
+        sched.work_us.summary(),
+        status_json(&last)
     );
 }

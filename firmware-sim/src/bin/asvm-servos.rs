@@ -183,7 +183,7 @@ fn main() {
         sched.latency_us.len(),
         sched.late,
         sched.missed,
-        Schedule::summary(&sched.latency_us),
+        sched.latency_us.summary(),
         status_json(&rig, now_us)
     );
 }

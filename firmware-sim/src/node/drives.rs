@@ -550,7 +550,7 @@ impl DriveRig {
         self.ticks += 1;
         let t = rel as f64 * 1e-6;
 
-        // Watchdogs.
+        // Watchdogs: the command watchdog, then the heartbeat consumer.
         for i in 0..DOF {
             let qdot = self.servos.qdot[i];
             let silent = self.silent(i, rel);
@@ -560,36 +560,24 @@ impl DriveRig {
                     d.state,
                     DriveState::OperationEnabled | DriveState::SwitchedOn | DriveState::QuickStopActive
                 );
-            if armed && d.last_valid_us.is_some_and(|t0| rel.saturating_sub(t0) > self.config.watchdog_us) {
-                d.watchdog_tripped = true;
-                self.stats.watchdog_trips += 1;
-                let detail = u32::from(d.last_seq.unwrap_or(0));
-                if let Some(emcy) = d.raise(FaultCode::CommandTimeout, detail, qdot) {
-                    if !silent {
-                        let frame = encode(&Message::Emcy(emcy));
-                        self.stats.sent += 1;
-                        let bus: &mut dyn CanBus = if d.joint.bus() == Bus::Arm { arm } else { base };
-                        let _ = send(bus, &frame, &mut self.stats.tx_errors);
-                    }
-                }
-            }
-        }
-
-        // Heartbeat consumers (the controller's heartbeat on the drive's bus).
-        for i in 0..DOF {
-            let qdot = self.servos.qdot[i];
-            let silent = self.silent(i, rel);
-            let d = &mut self.drives[i];
+            // The controller's heartbeat on the drive's bus, once seen, is consumed too.
             let seen = self.controller_hb_us[d.joint.bus() as usize];
             let watching = matches!(d.nmt, NmtState::Operational | NmtState::PreOperational);
-            if watching && seen.is_some_and(|t| rel.saturating_sub(t) > self.config.heartbeat_consumer_us) {
-                if let Some(emcy) = d.raise(FaultCode::HeartbeatLost, u32::from(Node::Controller.node_id()), qdot) {
-                    if !silent {
-                        let frame = encode(&Message::Emcy(emcy));
-                        self.stats.sent += 1;
-                        let bus: &mut dyn CanBus = if d.joint.bus() == Bus::Arm { arm } else { base };
-                        let _ = send(bus, &frame, &mut self.stats.tx_errors);
-                    }
+            let fault = if armed && d.last_valid_us.is_some_and(|t0| rel.saturating_sub(t0) > self.config.watchdog_us) {
+                d.watchdog_tripped = true;
+                self.stats.watchdog_trips += 1;
+                Some((FaultCode::CommandTimeout, u32::from(d.last_seq.unwrap_or(0))))
+            } else if watching && seen.is_some_and(|t| rel.saturating_sub(t) > self.config.heartbeat_consumer_us) {
+                Some((FaultCode::HeartbeatLost, u32::from(Node::Controller.node_id())))
+            } else {
+                None
+            };
+            if let Some(emcy) = fault.and_then(|(code, detail)| d.raise(code, detail, qdot)) {
+                if !silent {
+                    let frame = encode(&Message::Emcy(emcy));
+                    self.stats.sent += 1;
+                    let bus: &mut dyn CanBus = if d.joint.bus() == Bus::Arm { arm } else { base };
+                    let _ = send(bus, &frame, &mut self.stats.tx_errors);
                 }
             }
         }

@@ -184,13 +184,6 @@ struct JointIn {
     faulted: bool,
 }
 
-/// The fault the node has latched, as it goes into EMCY.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-struct Latched {
-    code: FaultCode,
-    detail: u32,
-}
-
 /// The firmware node over flash `F`, for models with capacities `M`, `S`, `K`.
 pub struct Firmware<F: FlashStorage, const M: usize, const S: usize, const K: usize> {
     config: FirmwareConfig,
@@ -206,8 +199,8 @@ pub struct Firmware<F: FlashStorage, const M: usize, const S: usize, const K: us
     pose_valid: bool,
     estop: bool,
     estop_released: bool,
-    latched: Option<Latched>,
-    nmt_started: bool,
+    /// The latched fault (its detail went out with its EMCY).
+    latched: Option<FaultCode>,
     start_request: bool,
     stop_request: bool,
     /// Cycles left in which an NMT fault reset still applies (it waits up to
@@ -247,7 +240,7 @@ impl<F: FlashStorage, const M: usize, const S: usize, const K: usize> Firmware<F
         let mut latched = None;
         if let Some(file) = store.active_model_file(scratch) {
             if bank.load(file).is_err() {
-                latched = Some(Latched { code: FaultCode::ModelFault, detail: 0 });
+                latched = Some(FaultCode::ModelFault);
             }
         }
         Self {
@@ -265,7 +258,6 @@ impl<F: FlashStorage, const M: usize, const S: usize, const K: usize> Firmware<F
             estop: false,
             estop_released: false,
             latched,
-            nmt_started: false,
             start_request: false,
             stop_request: false,
             reset_request: 0,
@@ -298,7 +290,7 @@ impl<F: FlashStorage, const M: usize, const S: usize, const K: usize> Firmware<F
     /// The latched fault code, if any.
     #[must_use]
     pub fn fault(&self) -> Option<FaultCode> {
-        self.latched.map(|l| l.code)
+        self.latched
     }
 
     /// The winning class of the last running cycle.
@@ -345,20 +337,31 @@ impl<F: FlashStorage, const M: usize, const S: usize, const K: usize> Firmware<F
         })
     }
 
-    fn latch(&mut self, code: FaultCode, detail: u32, now_s: Time, reason: FaultReason) -> Option<EmcyRepr> {
-        self.ctl.fault_stop(now_s, reason);
+    /// The controller's next EMCY (`FaultCode::None` = error reset).
+    fn next_emcy(&mut self, fault: FaultCode, detail: u32) -> EmcyRepr {
+        self.emcy_counter = self.emcy_counter.wrapping_add(1);
+        EmcyRepr {
+            node: Node::Controller,
+            fault,
+            error_register: fault.error_register(),
+            counter: self.emcy_counter,
+            detail,
+        }
+    }
+
+    /// Latches `code` unless a fault is latched already; returns the EMCY of the transition.
+    fn record(&mut self, code: FaultCode, detail: u32) -> Option<EmcyRepr> {
         if self.latched.is_some() {
             return None;
         }
-        self.latched = Some(Latched { code, detail });
-        self.emcy_counter = self.emcy_counter.wrapping_add(1);
-        Some(EmcyRepr {
-            node: Node::Controller,
-            fault: code,
-            error_register: code.error_register(),
-            counter: self.emcy_counter,
-            detail,
-        })
+        self.latched = Some(code);
+        Some(self.next_emcy(code, detail))
+    }
+
+    /// A fault found by the node: the controller's coordinated stop, and the latch.
+    fn latch(&mut self, code: FaultCode, detail: u32, now_s: Time, reason: FaultReason) -> Option<EmcyRepr> {
+        self.ctl.fault_stop(now_s, reason);
+        self.record(code, detail)
     }
 
     /// One control cycle at `now_us` on the two buses, with the models in `bank` and `scratch`
@@ -458,14 +461,7 @@ impl<F: FlashStorage, const M: usize, const S: usize, const K: usize> Firmware<F
                     self.latched = None;
                     self.estop = false;
                     self.estop_released = false;
-                    self.emcy_counter = self.emcy_counter.wrapping_add(1);
-                    emcy = emcy.or(Some(EmcyRepr {
-                        node: Node::Controller,
-                        fault: FaultCode::None,
-                        error_register: ErrorRegister::EMPTY,
-                        counter: self.emcy_counter,
-                        detail: 0,
-                    }));
+                    emcy = emcy.or(Some(self.next_emcy(FaultCode::None, 0)));
                 }
             }
         }
@@ -519,21 +515,13 @@ impl<F: FlashStorage, const M: usize, const S: usize, const K: usize> Firmware<F
                     FaultReason::EStop => (FaultCode::EStop, 0),
                     _ => (FaultCode::ModelFault, 0),
                 };
-                self.latched = Some(Latched { code, detail });
-                self.emcy_counter = self.emcy_counter.wrapping_add(1);
-                emcy = emcy.or(Some(EmcyRepr {
-                    node: Node::Controller,
-                    fault: code,
-                    error_register: code.error_register(),
-                    counter: self.emcy_counter,
-                    detail,
-                }));
+                emcy = emcy.or(self.record(code, detail));
             }
         }
 
         // 6. Commands, NMT start, EMCY, heartbeats.
-        if !self.nmt_started {
-            self.nmt_started = true;
+        if !self.sent_any {
+            // The first cycle: the NMT master starts every drive.
             let start = Message::Nmt(NmtRepr { command: NmtCommand::Start, target: None });
             self.transmit(arm, Bus::Arm, &start, now_s, &mut emcy);
             self.transmit(base, Bus::Base, &start, now_s, &mut emcy);
@@ -588,7 +576,7 @@ impl<F: FlashStorage, const M: usize, const S: usize, const K: usize> Firmware<F
                 node: Node::Controller,
                 state: if self.hb_counter == 1 { NmtState::BootUp } else { NmtState::Operational },
                 counter: self.hb_counter,
-                error_register: self.latched.map_or(ErrorRegister::EMPTY, |l| l.code.error_register()),
+                error_register: self.latched.map_or(ErrorRegister::EMPTY, FaultCode::error_register),
             });
             self.transmit(arm, Bus::Arm, &hb, now_s, &mut None);
             self.transmit(base, Bus::Base, &hb, now_s, &mut None);
