@@ -15,7 +15,7 @@ cd "$(dirname "$0")/.."
 root=$PWD
 check=0; [ "${1:-}" = --check ] && check=1
 crate=firmware-sim/m4-bench
-out=target/bench
+out="${BENCH_OUT:-target/bench}"
 mkdir -p "$out"
 plugin_src="${QEMU_INSNCOUNT:-$root/../shared/tools/qemu-insncount}/insncount.c"
 tdir="${M4_TARGET_DIR:-$root/$crate/target}"

@@ -103,8 +103,8 @@ if os.path.exists(m4csv):
             out.append(f"| `Controller::step` (steady state, {r['calls']} steps; first step {float(r['first_call']):,.0f}) | "
                        f"**{float(r['median_insns']):,.0f}** | {float(r['min_insns']):,.0f} – {float(r['max_insns']):,.0f} |")
     names = {"part:fk-jacobian": "FK + Jacobian (`pose_and_jacobian`)", "part:evaluate": "model evaluation (`evaluate_into`)",
-             "part:ik": "velocity IK (`ik_step_with_jacobian`: DLS + limits)", "part:sigma-min": "of which σ_min(J) (Jacobi eigenvalues of JJᵀ)",
-             "part:sincosf": "one `libm::sincosf` (FK calls it per joint)", "parse": "`Model::from_bytes`, N = 3, M = 3, S = 100 (10 kB)"}
+             "part:ik": "velocity IK (`ik_step_with_jacobian`: DLS + limits)", "part:sigma-min": "σ_min(J) by the Jacobi eigenvalues of JJᵀ (the IK runs it only when σ_min ≤ ε may hold)",
+             "part:sin-cos": "one `trig::sin_cos_f32` (the FK calls it 16 times)", "part:libm-sincosf": "one `libm::sincosf`, which it replaced (computes in f64)", "parse": "`Model::from_bytes`, N = 3, M = 3, S = 100 (10 kB)"}
     for r in rows:
         if r["what"] in names:
             out.append(f"| {names[r['what']]} | {float(r['median_insns']):,.0f} | {float(r['min_insns']):,.0f} – {float(r['max_insns']):,.0f} |")

@@ -5,7 +5,7 @@
 //! Coordinates are clamped to ±[`COORD_LIMIT`] first: beyond that no robot workspace exists, and
 //! it keeps every intermediate value finite in f32 (squared distances stay below 10³⁷).
 
-use crate::model::{BaseDs, BaseDsKind, Class, Model};
+use crate::model::{BaseDs, BaseDsKind, Centre, Class, Model};
 use crate::scalar::{Scalar, ScalarKind};
 
 /// Inputs are clamped to ±1e18 per coordinate before evaluation.
@@ -68,31 +68,48 @@ fn clamp_point<T: Scalar, const N: usize>(x: &[T; N]) -> Result<[T; N], EvalErro
 /// (below 2^−125 ≈ 2.4e−38, where f32 turns subnormal) once round(u) exceeds this.
 const F32_KERNEL_LIMIT: u32 = 125;
 
-/// 2^(−u) for 0 ≤ u < 125.5, `None` from there on (also for u = +∞), within 2.1e−7 relative
-/// (≈ 3.4 units of 2^−24): u = n − w with n = round(u) and |w| ≤ ½, a degree-5 polynomial for
-/// 2^w (near-minimax, 9e−8), then n subtracted from the exponent field. No call, one branch:
-/// this is the kernel of every support vector. `u` must not be negative or NaN.
+/// The f32 kernel is computed in units of 2^−10·c (see [`exp2_neg_f32`]), so that its polynomial
+/// can be monic (one multiplication fewer per support vector) while the kernel keeps about its
+/// magnitude (the unit is 1.358); h and ∇h are multiplied by the unit once per class.
+const F32_KERNEL_UNIT: f64 = 1.326_470_848_2e-3 * 1024.0;
+
+/// 2^(−u)/[`F32_KERNEL_UNIT`] for 0 ≤ u < 125.5, `None` from there on (also for u = +∞),
+/// within 2e−7 relative (≈ 3.3 units of 2^−24): u = n − w with n = round(u) and |w| ≤ ½, a monic
+/// quintic for 2^w/c, then n + 10 subtracted from the exponent field (2^w/c lies in
+/// [2^9.5, 2^10.1], so the result stays normal). No call, one branch: this is the kernel of every
+/// support vector. `u` must not be negative or NaN.
 #[inline(always)]
 fn exp2_neg_f32(u: f32) -> Option<f32> {
-    // 1.5·2²³: adding it rounds u to an integer n, which lands in the low mantissa bits.
-    const ROUND: f32 = 12_582_912.0;
-    const C1: f32 = 0.693_147;
-    const C2: f32 = 0.240_222_42;
-    const C3: f32 = 0.055_507_34;
-    const C4: f32 = 0.009_671_511;
-    const C5: f32 = 0.001_326_470_9;
-    let m = u + ROUND;
-    let mb = m.to_bits();
-    // n ≤ 125 keeps 2^−n·p normal (p ≥ 2^−½); larger u (and u ≥ 2²², and +∞) give larger bits.
-    if mb > ROUND.to_bits() + F32_KERNEL_LIMIT {
+    let m = u + F32_ROUND;
+    // n ≤ 125 is kept; larger u (and u ≥ 2²², and +∞) give larger bits.
+    if m.to_bits() > F32_ROUND.to_bits() + F32_KERNEL_LIMIT {
         return None;
     }
-    let n = m - ROUND; // round(u), exactly
+    Some(exp2_neg_f32_tail(u, m))
+}
+
+/// 1.5·2²³ + 10: adding it to u rounds u to an integer n and adds 10, both of which land in the
+/// low mantissa bits (the bits of 1.5·2²³ itself shift out below).
+const F32_ROUND: f32 = 12_582_912.0 + 10.0;
+
+/// The rest of [`exp2_neg_f32`] given m = u + [`F32_ROUND`] (meaningful where n ≤ 125).
+#[inline(always)]
+fn exp2_neg_f32_tail(u: f32, m: f32) -> f32 {
+    // c·(E0 + E1·w + … + E4·w⁴ + w⁵) ≈ 2^w on |w| ≤ ½ within 1.98e−7 relative, evaluated in f32
+    // (a near-minimax quintic made monic, its coefficients then tuned by a few ulps in f32), with
+    // c = 1.3264708482e−3.
+    const E0: f32 = 753.880_1;
+    const E1: f32 = 522.549_74;
+    const E2: f32 = 181.098_83;
+    const E3: f32 = 41.845_844;
+    const E4: f32 = 7.291_159_6;
+    let n = m - F32_ROUND; // round(u), exactly
     let w = n - u; // exactly, |w| ≤ ½
     let w2 = w * w;
-    let p = (1.0 + C1 * w) + w2 * ((C2 + C3 * w) + w2 * (C4 + C5 * w)); // 2^w
-                                                                        // The low bits of m hold n (two's complement); shifted by 23 only n·2²³ survives.
-    Some(f32::from_bits(p.to_bits().wrapping_sub(mb << 23)))
+    // 2^w / c
+    let p = (E0 + E1 * w) + w2 * ((E2 + E3 * w) + w2 * (E4 + w));
+    // The low bits of m hold n + 10; shifted by 23 only (n + 10)·2²³ survives.
+    f32::from_bits(p.to_bits().wrapping_sub(m.to_bits() << 23))
 }
 
 /// What the kernel needs of λ: λ·log₂e for f32 (see [`exp2_neg_f32`]), λ itself for f64.
@@ -105,9 +122,20 @@ fn kernel_scale<T: Scalar>(lam: T) -> T {
     }
 }
 
-/// exp(−λr²) given `scale` = [`kernel_scale`]`(λ)`, or `None` where it is negligible: below
-/// 2^−125 in f32, exactly 0 in f64 (libm's exp, to full f64 accuracy). The f32 branch goes
-/// through `to_f64`/`from_f64`, which for `T = f32` are an exact round trip that compiles away.
+/// The unit [`kernel`] returns its values in: [`F32_KERNEL_UNIT`] in f32, 1 in f64.
+#[inline(always)]
+fn kernel_unit<T: Scalar>() -> T {
+    if T::KIND == ScalarKind::F32 {
+        T::from_f64(F32_KERNEL_UNIT)
+    } else {
+        T::ONE
+    }
+}
+
+/// exp(−λr²) in units of [`kernel_unit`], given `scale` = [`kernel_scale`]`(λ)`, or `None` where
+/// it is negligible: below 2^−125 in f32, exactly 0 in f64 (libm's exp, to full f64 accuracy).
+/// The f32 branch goes through `to_f64`/`from_f64`, which for `T = f32` are an exact round trip
+/// that compiles away.
 #[inline(always)]
 fn kernel<T: Scalar>(scale: T, r2: T) -> Option<T> {
     if T::KIND == ScalarKind::F32 {
@@ -122,22 +150,77 @@ fn kernel<T: Scalar>(scale: T, r2: T) -> Option<T> {
     }
 }
 
-/// d = x − c, ‖d‖² and dᵀv (the sums start from their first term, not from 0).
+/// The contribution of one kernel term at offset d = x − c: h gains k·(ay + dᵀq) and ∇h gains
+/// k·q − 2λ·k·(ay + dᵀq)·d. `q` is 2λβv̂ for a centre (precomputed, see [`Centre`]) and −2λγ for
+/// the attractor term.
 #[inline(always)]
-fn offset<T: Scalar, const N: usize>(x: &[T; N], c: &[T; N], v: &[T; N]) -> ([T; N], T, T) {
+fn accumulate<T: Scalar, const N: usize>(
+    x: &[T; N],
+    c: &[T; N],
+    ay: T,
+    q: &[T; N],
+    scale: T,
+    acc: &mut (T, [T; N], [T; N]),
+) {
     let mut d = [T::ZERO; N];
     for i in 0..N {
         d[i] = x[i] - c[i];
     }
-    let (mut r2, mut s) = match (d.first(), v.first()) {
-        (Some(&d0), Some(&v0)) => (d0 * d0, d0 * v0),
-        _ => (T::ZERO, T::ZERO),
-    };
-    for i in 1..N {
-        r2 += d[i] * d[i];
-        s += d[i] * v[i];
+    let mut r2 = T::ZERO;
+    if let Some(&d0) = d.first() {
+        r2 = d0 * d0;
     }
-    (d, r2, s)
+    for &di in d.iter().skip(1) {
+        r2 += di * di;
+    }
+    let Some(k) = kernel(scale, r2) else { return };
+    let mut coef = ay;
+    for i in 0..N {
+        coef += d[i] * q[i];
+    }
+    let kc = k * coef;
+    acc.0 += kc;
+    for i in 0..N {
+        acc.1[i] += k * q[i];
+        acc.2[i] += kc * d[i];
+    }
+}
+
+/// The sums of one class's kernel terms: Σ k·coef, Σ k·q, Σ k·coef·d (kept apart so that no
+/// sum waits on another).
+type Sums<T, const N: usize> = (T, [T; N], [T; N]);
+
+/// How many support vectors [`Class::value_and_gradient`] takes side by side: 16 on hosts with
+/// SIMD (x86-64, AArch64), where the lanes' arithmetic becomes vector instructions (four SSE
+/// vectors per operation on x86-64's baseline; 16 measured about twice as fast as one after
+/// another, and faster than 4, 8 or 32); 1 on everything else (the Cortex-M4F), where one
+/// support vector after another with an early exit for a negligible kernel is cheapest. Both
+/// compute the same terms and drop the same negligible kernels; the lanes change only the order
+/// of the sums, so h and ∇h may differ between host and target in the last bits.
+pub const EVAL_LANES: usize = if cfg!(any(target_arch = "x86_64", target_arch = "aarch64")) { 16 } else { 1 };
+
+/// [`kernel`] without the branch, for the lane-wise sweep: the kernel (0 where it is negligible)
+/// and whether it is kept (the same rule as [`kernel`]'s `None`).
+#[inline(always)]
+fn kernel_lane<T: Scalar>(scale: T, r2: T) -> (T, bool) {
+    if T::KIND == ScalarKind::F32 {
+        let (k, keep) = exp2_neg_f32_select((scale * r2).to_f64() as f32);
+        (T::from_f64(k as f64), keep)
+    } else {
+        let k = (-(scale * r2)).exp();
+        (k, k != T::ZERO)
+    }
+}
+
+/// [`exp2_neg_f32`] as (value, kept) with a select instead of the early return (the value is 0
+/// where it is not kept, whatever the polynomial gave there).
+#[inline(always)]
+fn exp2_neg_f32_select(u: f32) -> (f32, bool) {
+    let m = u + F32_ROUND;
+    let mb = m.to_bits();
+    let keep = mb <= F32_ROUND.to_bits() + F32_KERNEL_LIMIT;
+    let k = exp2_neg_f32_tail(u, m);
+    (if keep { k } else { 0.0 }, keep)
 }
 
 impl<T: Scalar, const N: usize, const S: usize, const K: usize> Class<T, N, S, K> {
@@ -145,47 +228,131 @@ impl<T: Scalar, const N: usize, const S: usize, const K: usize> Class<T, N, S, K
     ///
     /// `x` must be finite and within ±[`COORD_LIMIT`] ([`Model::evaluate`] ensures both).
     ///
-    /// In f32 the kernel is computed by a polynomial (within 2.1e−7 relative of exp, plus the
-    /// rounding of λr² that any exp of it has) and kernel values below 2^−125 are dropped; in f64
-    /// it is libm's exp.
+    /// Per centre: d = x − c, k = exp(−λ‖d‖²), coef = ay + dᵀq with q = 2λβv̂ (precomputed when
+    /// the centres or λ are set), then h += k·coef and ∇h += k·q − 2λ·k·coef·d; the factor 2λ of
+    /// the second gradient sum and the kernel's unit are applied once at the end. In f32 the
+    /// kernel is computed by a polynomial (within 2e−7 relative of exp, plus the rounding of
+    /// λr² that any exp of it has) and kernel values below 2^−125 (round(λ·log₂e·‖d‖²) > 125) are
+    /// dropped; in f64 it is libm's exp, and only values that underflow to 0 are dropped. The
+    /// support vectors are taken [`EVAL_LANES`] at a time.
     #[inline]
     pub fn value_and_gradient(&self, x: &[T; N], grad: &mut [T; N]) -> T {
-        let lam = self.precision;
-        let two_lam = lam + lam;
-        let scale = kernel_scale(lam);
-        let mut h = self.bias;
-        // ∇h / 2λ = gv − gd: the factor 2λ common to every gradient term is applied once at the
-        // end, and the two sums are kept apart so that neither waits on the other.
-        let mut gv = [T::ZERO; N];
-        let mut gd = [T::ZERO; N];
-        for c in &self.centres {
-            let (d, r2, s) = offset(x, &c.x, &c.v);
-            let Some(k) = kernel(scale, r2) else { continue };
-            // Contribution k·(ay + 2λ β dᵀv̂); gradient 2λk(βv̂ − d·coef).
-            let coef = c.ay + two_lam * c.beta * s;
-            let kc = k * coef;
-            let kb = k * c.beta;
-            h += kc;
-            for i in 0..N {
-                gv[i] += kb * c.v[i];
-                gd[i] += kc * d[i];
+        let scale = kernel_scale(self.precision);
+        let sums = if EVAL_LANES == 16 { self.sweep_lanes::<16>(x, scale) } else { self.sweep(x, scale) };
+        self.finish(x, scale, sums, grad)
+    }
+
+    /// [`Class::value_and_gradient`] with one support vector after another whatever
+    /// [`EVAL_LANES`] is (what the Cortex-M4F runs; for tests on the host).
+    #[doc(hidden)]
+    pub fn value_and_gradient_sequential(&self, x: &[T; N], grad: &mut [T; N]) -> T {
+        let scale = kernel_scale(self.precision);
+        let sums = self.sweep(x, scale);
+        self.finish(x, scale, sums, grad)
+    }
+
+    /// The kernel sums, one support vector after another.
+    #[inline(always)]
+    fn sweep(&self, x: &[T; N], scale: T) -> Sums<T, N> {
+        let mut acc = (T::ZERO, [T::ZERO; N], [T::ZERO; N]);
+        // Four centres per iteration: the loop's own instructions (pointer step, count, branch)
+        // are shared, and each centre keeps its own early exit for a negligible kernel.
+        let mut quads = self.centres.chunks_exact(4);
+        for p in &mut quads {
+            if let [a, b, c, d] = p {
+                accumulate(x, &a.x, a.ay, &a.q, scale, &mut acc);
+                accumulate(x, &b.x, b.ay, &b.q, scale, &mut acc);
+                accumulate(x, &c.x, c.ay, &c.q, scale, &mut acc);
+                accumulate(x, &d.x, d.ay, &d.q, scale, &mut acc);
             }
         }
-        // The attractor term −2λk*γᵀ(x − x*) is a centre at x* with weight vector −γ.
-        let (d, r2, s) = offset(x, &self.attractor, &self.gamma);
-        if let Some(k) = kernel(scale, r2) {
-            let coef = -(two_lam * s);
-            let kc = k * coef;
-            h += kc;
+        for c in quads.remainder() {
+            accumulate(x, &c.x, c.ay, &c.q, scale, &mut acc);
+        }
+        acc
+    }
+
+    /// The kernel sums, `L` support vectors side by side (lane l takes centres l, l + L, …, the
+    /// last len mod L one after another), branch-free within a block: a negligible kernel and
+    /// its coefficient are selected to 0 (not multiplied by 0, which could meet an overflowed
+    /// coefficient far from the centre).
+    #[inline(always)]
+    fn sweep_lanes<const L: usize>(&self, x: &[T; N], scale: T) -> Sums<T, N> {
+        let mut h = [T::ZERO; L];
+        let mut gq = [[T::ZERO; L]; N];
+        let mut gd = [[T::ZERO; L]; N];
+        let mut blocks = self.centres.chunks_exact(L);
+        for b in &mut blocks {
+            let Ok(b) = <&[Centre<T, N>; L]>::try_from(b) else { continue };
+            // Lane-major copies of the block (each line below is one vector operation).
+            let mut d = [[T::ZERO; L]; N];
+            let mut q = [[T::ZERO; L]; N];
+            let mut coef = [T::ZERO; L];
+            for l in 0..L {
+                coef[l] = b[l].ay;
+            }
             for i in 0..N {
-                gv[i] -= k * self.gamma[i];
-                gd[i] += kc * d[i];
+                for l in 0..L {
+                    d[i][l] = x[i] - b[l].x[i];
+                    q[i][l] = b[l].q[i];
+                }
+            }
+            let mut r2 = [T::ZERO; L];
+            for di in &d {
+                for l in 0..L {
+                    r2[l] += di[l] * di[l];
+                }
+            }
+            for i in 0..N {
+                for l in 0..L {
+                    coef[l] += d[i][l] * q[i][l];
+                }
+            }
+            let mut k = [T::ZERO; L];
+            let mut kc = [T::ZERO; L];
+            for l in 0..L {
+                let (kl, keep) = kernel_lane(scale, r2[l]);
+                k[l] = kl;
+                kc[l] = kl * if keep { coef[l] } else { T::ZERO };
+                h[l] += kc[l];
+            }
+            for i in 0..N {
+                for l in 0..L {
+                    gq[i][l] += k[l] * q[i][l];
+                    gd[i][l] += kc[l] * d[i][l];
+                }
             }
         }
+        let mut acc = (T::ZERO, [T::ZERO; N], [T::ZERO; N]);
+        for c in blocks.remainder() {
+            accumulate(x, &c.x, c.ay, &c.q, scale, &mut acc);
+        }
+        for l in 0..L {
+            acc.0 += h[l];
+            for i in 0..N {
+                acc.1[i] += gq[i][l];
+                acc.2[i] += gd[i][l];
+            }
+        }
+        acc
+    }
+
+    /// Adds the attractor term to the sums and forms h and ∇h.
+    #[inline(always)]
+    fn finish(&self, x: &[T; N], scale: T, mut acc: Sums<T, N>, grad: &mut [T; N]) -> T {
+        let two_lam = self.precision + self.precision;
+        // The attractor term −2λk*γᵀ(x − x*) is a centre at x* with q = −2λγ.
+        let mut qa = [T::ZERO; N];
+        for (q, g) in qa.iter_mut().zip(&self.gamma) {
+            *q = -(two_lam * *g);
+        }
+        accumulate(x, &self.attractor, T::ZERO, &qa, scale, &mut acc);
+        let unit = kernel_unit::<T>();
+        let (hs, gq, gd) = acc;
         for i in 0..N {
-            grad[i] = two_lam * (gv[i] - gd[i]);
+            grad[i] = unit * (gq[i] - two_lam * gd[i]);
         }
-        h
+        self.bias + unit * hs
     }
 
     /// h(x) alone.

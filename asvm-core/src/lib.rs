@@ -23,7 +23,7 @@ pub mod model;
 pub mod scalar;
 
 pub use check::{Invalid, InvalidModel, MAGNITUDE_LIMIT};
-pub use eval::{gradient_floor, modulate, EvalError, Evaluation, COORD_LIMIT};
+pub use eval::{gradient_floor, modulate, EvalError, Evaluation, COORD_LIMIT, EVAL_LANES};
 pub use format::{FormatError, Header};
 pub use model::{BaseDs, BaseDsKind, Capacity, CapacityError, Centre, Class, Component, Label, Model};
 pub use scalar::{Scalar, ScalarKind};

@@ -78,20 +78,42 @@ impl core::fmt::Display for CapacityError {
 }
 
 /// One kernel centre of h(x): an α and/or β support vector at `x`.
+///
+/// In memory a centre also carries `q = 2λβ·v` for the λ of the class it belongs to (the
+/// evaluator's per-centre weight vector, see [`Class::value_and_gradient`]). It is not part of the
+/// model file: serialization writes `x, ay, beta, v` exactly as before, equality ignores `q`, and
+/// a [`Class`] recomputes it whenever its centres or its precision are set (which is why a
+/// class's centres and precision are reachable only through accessors and setters).
 #[serde_as]
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, Serialize, Deserialize)]
 #[serde(bound = "T: Scalar")]
+#[repr(C)]
 pub struct Centre<T, const N: usize> {
     /// Position of the training point.
     #[serde_as(as = "[_; N]")]
     pub x: [T; N],
     /// α·y: the classification weight (0 if this is not an α support vector).
     pub ay: T,
+    /// 2λβ·v for the λ of the owning class (0 outside a class): derived, not in the model file.
+    /// Kept between `ay` and `beta` so that `x, ay, q` are contiguous for the evaluator.
+    #[serde(skip, default = "zeros")]
+    pub(crate) q: [T; N],
     /// β ≥ 0: the Lyapunov weight (0 if this is not a β support vector).
     pub beta: T,
     /// The unit demonstrated velocity at `x` (meaningful where `beta > 0`).
     #[serde_as(as = "[_; N]")]
     pub v: [T; N],
+}
+
+fn zeros<T: Scalar, const N: usize>() -> [T; N] {
+    [T::ZERO; N]
+}
+
+impl<T: PartialEq, const N: usize> PartialEq for Centre<T, N> {
+    /// Compares the stored values (`x, ay, beta, v`), not the derived `q`.
+    fn eq(&self, o: &Self) -> bool {
+        self.x == o.x && self.ay == o.ay && self.beta == o.beta && self.v == o.v
+    }
 }
 
 /// Which family a base DS belongs to.
@@ -139,9 +161,14 @@ pub struct BaseDs<T, const N: usize, const K: usize> {
 }
 
 /// The learned modulation function h_m and base dynamics f_m of one class (attractor).
+///
+/// The precision and the centres are private (read them with [`Class::precision`] and
+/// [`Class::centres`], set them with [`Class::set_precision`], [`Class::set_centres`] and
+/// [`Class::push_centre`]): every centre carries a term derived from both, which the setters keep
+/// up to date.
 #[serde_as]
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(bound = "T: Scalar")]
+#[serde(bound = "T: Scalar", from = "ClassRepr<T, N, S, K>")]
 pub struct Class<T, const N: usize, const S: usize, const K: usize> {
     /// The class's name.
     pub label: Label,
@@ -149,16 +176,49 @@ pub struct Class<T, const N: usize, const S: usize, const K: usize> {
     #[serde_as(as = "[_; N]")]
     pub attractor: [T; N],
     /// Kernel precision λ = 1/(2σ²) of k(a, b) = exp(−λ‖a − b‖²).
-    pub precision: T,
+    pub(crate) precision: T,
     /// Bias b of h.
     pub bias: T,
     /// γ: the multipliers of the stationarity constraint ∇h(x*) = 0.
     #[serde_as(as = "[_; N]")]
     pub gamma: [T; N],
     /// The support vectors.
-    pub centres: Vec<Centre<T, N>, S>,
+    pub(crate) centres: Vec<Centre<T, N>, S>,
     /// The class's own stable dynamics.
     pub base: BaseDs<T, N, K>,
+}
+
+/// What a [`Class`] deserializes from: the same fields in the same order (so the same bytes),
+/// before the centres' derived terms are computed.
+#[serde_as]
+#[derive(Deserialize)]
+#[serde(bound = "T: Scalar")]
+struct ClassRepr<T, const N: usize, const S: usize, const K: usize> {
+    label: Label,
+    #[serde_as(as = "[_; N]")]
+    attractor: [T; N],
+    precision: T,
+    bias: T,
+    #[serde_as(as = "[_; N]")]
+    gamma: [T; N],
+    centres: Vec<Centre<T, N>, S>,
+    base: BaseDs<T, N, K>,
+}
+
+impl<T: Scalar, const N: usize, const S: usize, const K: usize> From<ClassRepr<T, N, S, K>> for Class<T, N, S, K> {
+    fn from(r: ClassRepr<T, N, S, K>) -> Self {
+        let mut c = Class {
+            label: r.label,
+            attractor: r.attractor,
+            precision: r.precision,
+            bias: r.bias,
+            gamma: r.gamma,
+            centres: r.centres,
+            base: r.base,
+        };
+        c.refresh();
+        c
+    }
 }
 
 /// A multi-attractor A-SVM model.
@@ -178,7 +238,15 @@ impl<T: Scalar, const N: usize> Centre<T, N> {
     /// A centre at `x` with classification weight `ay` and Lyapunov weight `beta` along the unit
     /// velocity `v`.
     pub fn new(x: [T; N], ay: T, beta: T, v: [T; N]) -> Self {
-        Self { x, ay, beta, v }
+        Self { x, ay, q: [T::ZERO; N], beta, v }
+    }
+
+    /// Sets the derived q = 2λβ·v for kernel precision `lam`.
+    fn refresh(&mut self, lam: T) {
+        let w = (lam + lam) * self.beta;
+        for i in 0..N {
+            self.q[i] = w * self.v[i];
+        }
     }
 }
 
@@ -251,7 +319,40 @@ impl<T: Scalar, const N: usize, const S: usize, const K: usize> Class<T, N, S, K
             needed: centres.len(),
             capacity: S,
         })?;
+        self.refresh();
         Ok(())
+    }
+
+    /// Appends one support vector; the `S + 1`-th is an error.
+    pub fn push_centre(&mut self, centre: Centre<T, N>) -> Result<(), CapacityError> {
+        let needed = self.centres.len() + 1;
+        let mut c = centre;
+        c.refresh(self.precision);
+        self.centres.push(c).map_err(|_| CapacityError { what: Capacity::Centres, needed, capacity: S })
+    }
+
+    /// The support vectors.
+    pub fn centres(&self) -> &[Centre<T, N>] {
+        &self.centres
+    }
+
+    /// The kernel precision λ = 1/(2σ²) of k(a, b) = exp(−λ‖a − b‖²).
+    pub fn precision(&self) -> T {
+        self.precision
+    }
+
+    /// Sets the kernel precision λ (and the centres' terms derived from it).
+    pub fn set_precision(&mut self, precision: T) {
+        self.precision = precision;
+        self.refresh();
+    }
+
+    /// Recomputes every centre's derived term from the current precision.
+    fn refresh(&mut self) {
+        let lam = self.precision;
+        for c in self.centres.iter_mut() {
+            c.refresh(lam);
+        }
     }
 }
 
@@ -288,9 +389,9 @@ impl<T: Scalar, const N: usize, const M: usize, const S: usize, const K: usize> 
             }
             let mut centres: Vec<Centre<U, N>, S> = Vec::new();
             for s in &cl.centres {
-                let _ = centres.push(Centre { x: arr(&s.x), ay: c(s.ay), beta: c(s.beta), v: arr(&s.v) });
+                let _ = centres.push(Centre::new(arr(&s.x), c(s.ay), c(s.beta), arr(&s.v)));
             }
-            let _ = out.classes.push(Class {
+            let mut class = Class {
                 label: cl.label.clone(),
                 attractor: arr(&cl.attractor),
                 precision: c(cl.precision),
@@ -298,7 +399,9 @@ impl<T: Scalar, const N: usize, const M: usize, const S: usize, const K: usize> 
                 gamma: arr(&cl.gamma),
                 centres,
                 base: BaseDs { kind: cl.base.kind, p: mat(&cl.base.p), components: comps },
-            });
+            };
+            class.refresh();
+            let _ = out.classes.push(class);
         }
         out
     }

@@ -1,6 +1,8 @@
 //! The floating-point scalar the evaluator runs in: `f32` on the target, `f64` in the trainer and
 //! in tests that compare against f64 references. All maths goes through `libm`, so host and target
-//! compute bit-identical results for the same scalar type.
+//! compute bit-identical results for the same scalar type, except for the order of the
+//! evaluator's kernel sums, which SIMD hosts take in lanes ([`crate::EVAL_LANES`]): h and ∇h of a
+//! model may differ between host and target in the last bits.
 
 use core::fmt::Debug;
 use core::ops::{Add, AddAssign, Div, Mul, MulAssign, Neg, Sub, SubAssign};

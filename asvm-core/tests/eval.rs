@@ -81,6 +81,52 @@ fn value_and_gradient_match_reference_and_f32_bound() {
     println!("f64 vs reference: {worst64:.2e}; f32 vs f64: h {worst32_h:.2e}, grad {worst32_g:.2e} (relative to 1 + sum of |terms|)");
 }
 
+/// The one-after-another sweep (what targets without SIMD run, see `EVAL_LANES`) meets the same
+/// bounds as `value_and_gradient` on the host, and agrees with it to rounding.
+#[test]
+fn sequential_sweep_matches_reference_and_f32_bound() {
+    let (mut worst64, mut worst32, mut worst_lanes) = (0.0f64, 0.0f64, 0.0f64);
+    for seed in 100..160u64 {
+        let m: M3<f64> = random_model(seed, 3, 0);
+        let m32: M3<f32> = m.convert();
+        let m_r = m32.convert::<f64>();
+        let mut rng = Rng(seed);
+        for _ in 0..50 {
+            let x: [f64; 3] = rng.point(-2.0, 2.0);
+            let x32 = x.map(|v| v as f32);
+            let x_r = x32.map(|v| v as f64);
+            for ((c, c32), c_r) in m.classes.iter().zip(&m32.classes).zip(&m_r.classes) {
+                let (hr, gr, scale) = reference_h_grad(c, &x);
+                let mut g = [0.0; 3];
+                let h = c.value_and_gradient_sequential(&x, &mut g);
+                let gscale = 1.0 + gr.iter().map(|v| v.abs()).fold(0.0, f64::max);
+                let e64 = ((h - hr).abs() / (1.0 + scale))
+                    .max(g.iter().zip(&gr).map(|(a, b)| (a - b).abs() / gscale).fold(0.0, f64::max));
+                worst64 = worst64.max(e64);
+                assert!(e64 < 1e-12, "f64 mismatch seed {seed}: {h} vs {hr}");
+
+                let (hr32, gr32, scale32) = reference_h_grad(c_r, &x_r);
+                let mut g32 = [0f32; 3];
+                let h32 = c32.value_and_gradient_sequential(&x32, &mut g32);
+                let gs = 1.0 + gr32.iter().map(|v| v.abs()).fold(0.0, f64::max);
+                let eh = (h32 as f64 - hr32).abs() / (1.0 + scale32);
+                let eg = g32.iter().zip(&gr32).map(|(a, b)| (*a as f64 - b).abs() / gs).fold(0.0, f64::max);
+                worst32 = worst32.max(eh).max(eg);
+                assert!(eh < 4e-6, "f32 h error {eh:.2e} seed {seed}");
+                assert!(eg < 4e-6, "f32 grad error {eg:.2e} seed {seed}");
+
+                let mut gl = [0f32; 3];
+                let hl = c32.value_and_gradient(&x32, &mut gl);
+                let el = ((hl - h32).abs() as f64 / (1.0 + scale32))
+                    .max(gl.iter().zip(&g32).map(|(a, b)| (a - b).abs() as f64 / gs).fold(0.0, f64::max));
+                worst_lanes = worst_lanes.max(el);
+                assert!(el < 4e-6, "lanes vs sequential {el:.2e} seed {seed}");
+            }
+        }
+    }
+    println!("sequential: f64 vs reference {worst64:.2e}; f32 vs f64 {worst32:.2e}; lanes vs sequential (f32) {worst_lanes:.2e}");
+}
+
 /// The posterior weights against an independent evaluation of the Gaussian densities.
 #[test]
 fn lpv_weights_match_direct_densities() {
@@ -212,7 +258,7 @@ proptest! {
     fn special_points_are_finite(seed in 0u64..64, pick in 0usize..64, t in 0.0f64..1.0) {
         let m: M3<f32> = winning_model(seed);
         let c = &m.classes[pick % m.classes.len()];
-        let sv = c.centres[pick % c.centres.len()].x;
+        let sv = c.centres()[pick % c.centres().len()].x;
         check_invariants(&m, sv)?;
         check_invariants(&m, c.attractor)?;
         let (a, b) = (m.classes[0].attractor, m.classes[1].attractor);

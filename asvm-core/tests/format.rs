@@ -146,13 +146,16 @@ fn capacity_errors_say_which_and_by_how_much() {
     let mut c2: Class<f32, 3, 2, 1> = Class::new(
         "x",
         c.attractor,
-        c.precision,
+        c.precision(),
         c.bias,
         c.gamma,
         BaseDs::linear(c.base.components[0].a, c.base.p).unwrap(),
     )
     .unwrap();
-    assert_eq!(c2.set_centres(&c.centres[..3]), Err(CapacityError { what: Capacity::Centres, needed: 3, capacity: 2 }));
+    assert_eq!(
+        c2.set_centres(&c.centres()[..3]),
+        Err(CapacityError { what: Capacity::Centres, needed: 3, capacity: 2 })
+    );
     small.push_class(c2.clone()).unwrap();
     assert_eq!(small.push_class(c2), Err(CapacityError { what: Capacity::Classes, needed: 2, capacity: 1 }));
     assert!(Class::<f32, 3, 2, 1>::new(

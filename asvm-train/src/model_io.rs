@@ -227,10 +227,10 @@ fn inspect_n<T: Scalar, const N: usize>(bytes: &[u8], path: &Path) -> Result<Val
             json!({
                 "label": c.label.as_str(),
                 "attractor": v(&c.attractor),
-                "kernel_precision": f(c.precision),
+                "kernel_precision": f(c.precision()),
                 "bias": f(c.bias),
-                "alpha": c.centres.iter().filter(|s| s.ay != T::ZERO).map(|s| json!({"x": v(&s.x), "ay": f(s.ay)})).collect::<Vec<_>>(),
-                "beta": c.centres.iter().filter(|s| s.beta != T::ZERO).map(|s| json!({"x": v(&s.x), "v": v(&s.v), "b": f(s.beta)})).collect::<Vec<_>>(),
+                "alpha": c.centres().iter().filter(|s| s.ay != T::ZERO).map(|s| json!({"x": v(&s.x), "ay": f(s.ay)})).collect::<Vec<_>>(),
+                "beta": c.centres().iter().filter(|s| s.beta != T::ZERO).map(|s| json!({"x": v(&s.x), "v": v(&s.v), "b": f(s.beta)})).collect::<Vec<_>>(),
                 "gamma": v(&c.gamma),
                 "base_ds": {
                     "kind": match c.base.kind { BaseDsKind::Linear => "linear", BaseDsKind::Lpv => "lpv" },

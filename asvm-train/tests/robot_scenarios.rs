@@ -4,18 +4,20 @@
 //! A run succeeds when the flange reaches a grasp point (< 5 mm) within `TIME_LIMIT_S`, no joint
 //! crosses a limit, no command exceeds a velocity limit, no command is non-finite; in `static`
 //! the winner never changes; in `moved` and `rotated` the grasp point reached is the one whose
-//! region the flange is in once the object has stopped moving.
+//! region (argmax_m h_m, the model's partition) the flange is in once the object has stopped
+//! moving.
 //!
-//! `ROBOT_SEEDS` sets the seeds per scenario (default 10); `ROBOT_MIN_SUCCESS` the required
-//! success fraction (default 0.7: a regression guard; the built-in model measures 84–90% per
-//! scenario over 50 seeds, short of the 98% acceptance. Of the 7 misses in `static`: 3 spurious
-//! local maxima of the trained h where the flow crawls at ε, 1 region change, 3 arm stalls with
-//! joint 8 at its soft limit while the model's velocity is not 0; see the README's quality
-//! section). Safety (limits, finiteness) is required
-//! in every run. The acceptance figure (50 seeds, ≥ 98%):
-//! `ROBOT_SEEDS=50 ROBOT_MIN_SUCCESS=0.98 cargo test -p asvm-train --test robot_scenarios -- --nocapture`.
+//! This is issue #6's acceptance: 50 seeded starts per scenario (`ROBOT_SEEDS`, first seed
+//! `ROBOT_SEED0`, default 0), at least 98% successful (`ROBOT_MIN_SUCCESS`). Safety (limits,
+//! finiteness) is required in every run. The built-in model measures 98–100% per scenario over
+//! seeds 0–49 and 96–100% over seeds 50–149. `ROBOT_DEMOS`, `ROBOT_SAMPLES`, `ROBOT_SIGMA`,
+//! `ROBOT_C`, `ROBOT_EPS`, `ROBOT_BASE` (`linear`, `lpv`, `lpv:K`), `ROBOT_STARTS` (`workspace`,
+//! `sphere`), `ROBOT_CORRECTIONS` and `ROBOT_MAX_ADDED` change the built-in model's generator and
+//! training settings (each setting is trained once and cached):
+//! `ROBOT_SEED0=50 cargo test --release -p asvm-train --test robot_scenarios -- --nocapture`.
 
-use asvm_train::robot::{load_model, pitcher_model, run_scenario, PitcherParams, RunConfig, Start};
+use asvm_train::robot::{load_model, pitcher_model, run_scenario, DemoStarts, PitcherParams, RunConfig, Start};
+use asvm_train::train::BaseDsChoice;
 use firmware_sim::plant::Scenario;
 
 const TIME_LIMIT_S: f64 = 10.0;
@@ -26,9 +28,30 @@ fn env<T: std::str::FromStr>(k: &str, d: T) -> T {
 
 #[test]
 fn scenarios_reach_a_grasp_point() {
-    let seeds: u64 = env("ROBOT_SEEDS", 10);
-    let min_success: f64 = env("ROBOT_MIN_SUCCESS", 0.7);
-    let (bytes, path) = pitcher_model(&PitcherParams::default()).expect("pitcher model");
+    let seeds: u64 = env("ROBOT_SEEDS", 50);
+    let seed0: u64 = env("ROBOT_SEED0", 0);
+    let min_success: f64 = env("ROBOT_MIN_SUCCESS", 0.98);
+    let d = PitcherParams::default();
+    let params = PitcherParams {
+        demos: env("ROBOT_DEMOS", d.demos),
+        samples: env("ROBOT_SAMPLES", d.samples),
+        corrections: env("ROBOT_CORRECTIONS", d.corrections),
+        max_added: env("ROBOT_MAX_ADDED", d.max_added),
+        sigma: env("ROBOT_SIGMA", d.sigma),
+        c: env("ROBOT_C", d.c),
+        epsilon: std::env::var("ROBOT_EPS").ok().and_then(|s| s.parse().ok()).or(d.epsilon),
+        base_ds: std::env::var("ROBOT_BASE")
+            .ok()
+            .map(|s| BaseDsChoice::parse(&s).expect("ROBOT_BASE"))
+            .unwrap_or(d.base_ds),
+        starts: match std::env::var("ROBOT_STARTS").as_deref() {
+            Ok("workspace") => DemoStarts::Workspace,
+            Ok("sphere") => DemoStarts::Sphere,
+            _ => d.starts,
+        },
+        ..d
+    };
+    let (bytes, path) = pitcher_model(&params).expect("pitcher model");
     let model = load_model(&bytes, &path).expect("loads");
     let mut cfg = RunConfig::default();
     cfg.controller.hysteresis = env("ROBOT_HYST", cfg.controller.hysteresis);
@@ -41,7 +64,7 @@ fn scenarios_reach_a_grasp_point() {
     for (name, sc) in Scenario::ALL {
         let (mut ok, mut times, mut wall, mut sim) = (0u64, Vec::new(), 0.0, 0.0);
         let mut fails = Vec::new();
-        for seed in 0..seeds {
+        for seed in seed0..seed0 + seeds {
             let run = run_scenario(&model, sc, seed, &Start::Random, &cfg, false).expect("runs");
             let o = run.outcome;
             wall += run.wall_s;
@@ -52,7 +75,7 @@ fn scenarios_reach_a_grasp_point() {
             }
             let region_ok = match sc {
                 Scenario::Static => o.winner_changes == 0,
-                Scenario::Moved | Scenario::Rotated => o.reached.is_some() && o.reached == o.winner_after_event,
+                Scenario::Moved | Scenario::Rotated => o.reached.is_some() && o.reached == o.region_after_event,
                 _ => true,
             };
             if o.reached.is_some() && o.time_s <= TIME_LIMIT_S && region_ok {
@@ -60,8 +83,8 @@ fn scenarios_reach_a_grasp_point() {
                 times.push(o.time_s);
             } else {
                 fails.push(format!(
-                    "seed {seed}: reached {:?} after-event {:?} first {:?} err {:.4} t {:.2} changes {}",
-                    o.reached, o.winner_after_event, o.first_winner, o.final_error_m, o.time_s, o.winner_changes
+                    "seed {seed}: reached {:?} region after event {:?} (winner {:?}) first {:?} err {:.4} t {:.2} changes {}",
+                    o.reached, o.region_after_event, o.winner_after_event, o.first_winner, o.final_error_m, o.time_s, o.winner_changes
                 ));
             }
         }

@@ -334,3 +334,54 @@ proptest! {
         }
     }
 }
+
+/// A task that drives one arm joint into its position limit: the step holds that joint and does
+/// the task with the other nine, instead of scaling every joint down to the blocked joint's
+/// braking speed (0 at the limit). Without holding the common factor is below 0.05; with it it
+/// is above 0.1 and the flange moves in exactly the requested direction at that fraction of the
+/// requested speed.
+#[test]
+fn a_joint_at_its_limit_is_held_and_the_others_do_the_task() {
+    let p = params();
+    let ik = IkConfig::<f64>::default();
+    let mut rng = Rng(21);
+    let (mut tried, mut exact) = (0, 0);
+    for _ in 0..200 {
+        let mut q = rng.configuration(&p);
+        let i = 3 + (rng.next_u64() % 7) as usize;
+        q[i] = p.limits.upper[i];
+        let j = jacobian(&p, &q);
+        // Mostly joint i's own motion, toward the limit, at a modest speed.
+        let col: Twist<f64> = j.column(i).into_owned();
+        let twist = col * (0.05 / col.norm());
+        let bounds = limits::velocity_box(&p.limits, &q, DT);
+        let mid = p.mid_range();
+        let z = JointVector::from_fn(|k, _| -ik.null_space_gain[k] * (q[k] - mid[k]) / ik.dls.weights[k]);
+        let plain = firmware_sim::robot::dls::solve_with_null_space(&j, &twist, &z, &ik.dls).unwrap();
+        let plain_scale = limits::common_scale(&plain.qdot, &bounds);
+        if plain_scale >= 0.05 || plain.sigma_min.is_some() {
+            continue; // the plain solution is not blocked by joint i here, or J is near singular
+        }
+        tried += 1;
+        // Repeated steps at the same pose, so the acceleration limits have caught up.
+        let mut prev = JointVector::zeros();
+        let mut out = ik_step(&p, &ik, &q, &twist, &prev, DT).unwrap();
+        for _ in 0..2000 {
+            out = ik_step(&p, &ik, &q, &twist, &prev, DT).unwrap();
+            prev = out.qdot;
+        }
+        assert!(out.held & (1 << i) != 0, "joint {i} not held: {out:?}");
+        assert!(out.scale > 0.1, "scale {} with joint {i} held (plain {plain_scale})", out.scale);
+        assert!(out.qdot[i] <= bounds.upper[i] + 1e-12, "joint {i} pushed into its limit");
+        // Exactly the requested twist, scaled, where the other nine joints span the task
+        // without damping (without a7 the wrist may be near singular: then DLS damps).
+        if out.lambda2 == 0.0 {
+            let (a, b) = (j * out.qdot, twist);
+            let cos = a.dot(&b) / (a.norm() * b.norm());
+            assert!(cos > 1.0 - 1e-9, "flange direction off: cos {cos}: {out:?}");
+            assert!((a.norm() - out.scale * b.norm()).abs() < 1e-9, "flange speed {} of {}", a.norm(), b.norm());
+            exact += 1;
+        }
+    }
+    assert!(tried >= 20 && exact >= 10, "only {tried} blocked cases, {exact} undamped");
+}

@@ -141,3 +141,62 @@ fn sigma_min_matches_svd_including_near_singular_poses() {
         assert!((ours - svd).abs() < 1e-9, "q = {q:?}: {ours} vs SVD {svd}");
     }
 }
+
+/// The solve's shortcut (a Cholesky factor of JJᵀ − ε²I) says "σ_min > ε" exactly where the SVD
+/// does, away from a band of relative width 1e-6 around ε where either answer is right.
+#[test]
+fn threshold_test_agrees_with_the_svd() {
+    let p = RobotParams::<f64>::default();
+    let mut rng = Rng(11);
+    let (mut above, mut below) = (0, 0);
+    for n in 0..3000 {
+        let mut q = rng.configuration(&p);
+        if n % 2 == 0 {
+            for i in [4, 6, 8] {
+                q[i] = rng.uniform(-0.1, 0.1);
+            }
+        }
+        let j = jacobian(&p, &q);
+        let svd = j.svd(false, false).singular_values.min();
+        let eps = rng.uniform(0.0, 2.0) * svd;
+        if (svd - eps).abs() < 1e-6 * eps {
+            continue;
+        }
+        let g = j * j.transpose();
+        assert_eq!(dls::exceeds_threshold(&g, eps), svd > eps, "q = {q:?}: σ_min {svd}, ε {eps}");
+        if svd > eps {
+            above += 1;
+        } else {
+            below += 1;
+        }
+    }
+    assert!(above > 1000 && below > 1000, "{above} above, {below} below");
+}
+
+/// In f32 too: where the shortcut reports σ_min > ε, the f64 SVD agrees (the controller's
+/// scalar).
+#[test]
+fn threshold_test_in_f32_never_skips_a_small_sigma() {
+    let p = RobotParams::<f64>::default();
+    let p32 = RobotParams::<f32>::default();
+    let mut rng = Rng(12);
+    let eps = 0.05f32;
+    let mut checked = 0;
+    for n in 0..3000 {
+        let mut q = rng.configuration(&p);
+        if n % 2 == 0 {
+            for i in [4, 6, 8] {
+                q[i] = rng.uniform(-0.02, 0.02);
+            }
+        }
+        let svd = jacobian(&p, &q).svd(false, false).singular_values.min();
+        let q32 = q.map(|v| v as f32);
+        let j32 = jacobian(&p32, &q32);
+        if dls::exceeds_threshold(&(j32 * j32.transpose()), eps) {
+            // f32 rounding of JJᵀ (entries ≲ 4, unit roundoff 6e-8) moves λ by ~1e-6 at most.
+            assert!(svd * svd > (eps as f64).powi(2) - 1e-5, "q = {q:?}: σ_min {svd}");
+            checked += 1;
+        }
+    }
+    assert!(checked > 100);
+}

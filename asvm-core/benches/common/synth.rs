@@ -117,7 +117,7 @@ pub fn model<T: Scalar, const N: usize, const M: usize, const S: usize, const K:
             let ay = rng.uniform(-2.0, 2.0);
             let beta = rng.uniform(0.01, 1.0);
             let v = rng.unit::<N>();
-            let _ = class.centres.push(Centre::new(
+            let _ = class.push_centre(Centre::new(
                 x.map(T::from_f64),
                 T::from_f64(ay),
                 T::from_f64(beta),

@@ -117,12 +117,12 @@ pub fn reference_h_grad<const N: usize, const S: usize, const K: usize>(
     c: &Class<f64, N, S, K>,
     x: &[f64; N],
 ) -> (f64, [f64; N], f64) {
-    let lam = c.precision;
+    let lam = c.precision();
     let kern = |a: &[f64], b: &[f64]| (-lam * a.iter().zip(b).map(|(p, q)| (p - q) * (p - q)).sum::<f64>()).exp();
     let mut h = c.bias;
     let mut g = [0.0; N];
     let mut scale = c.bias.abs();
-    for s in &c.centres {
+    for s in c.centres() {
         let k = kern(x, &s.x);
         let d: Vec<f64> = (0..N).map(|i| x[i] - s.x[i]).collect();
         // α term: α y k(x, x_i); ∇ = −2λ α y k (x − x_i)

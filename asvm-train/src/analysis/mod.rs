@@ -76,11 +76,11 @@ impl<T: Scalar + Sync + Send, const N: usize> Field for CoreField<T, N> {
         self.0.classes[m].attractor.iter().map(|v| v.to_f64()).collect()
     }
     fn sigma(&self, m: usize) -> f64 {
-        (1.0 / (2.0 * self.0.classes[m].precision.to_f64())).sqrt()
+        (1.0 / (2.0 * self.0.classes[m].precision().to_f64())).sqrt()
     }
     fn support_vectors(&self, m: usize) -> Vec<(Vec<f64>, bool, bool)> {
         self.0.classes[m]
-            .centres
+            .centres()
             .iter()
             .map(|c| (c.x.iter().map(|v| v.to_f64()).collect(), c.ay != T::ZERO, c.beta != T::ZERO))
             .collect()

@@ -4,9 +4,11 @@
 //!
 //! - [`pitcher_dataset`]: the built-in 3-D scene: three grasp points on a pitcher-sized object
 //!   (handle, rim, side, about 0.1 m from its origin), demonstrations in the object frame that
-//!   approach each grasp point from its own side along a closed-form, stable, curved DS.
-//! - [`pitcher_model`]: that set trained by [`crate::train::train`], cached under
-//!   `target/asvm-cache/` keyed by a hash of the generator and training parameters.
+//!   start where the robot's flange can be and approach each grasp point from its own side along
+//!   a closed-form, stable, curved DS.
+//! - [`pitcher_model`]: that set trained by [`crate::train::train`], with rounds of corrective
+//!   demonstrations where the learned flow misses, cached under `target/asvm-cache/` keyed by a
+//!   hash of the generator and training parameters.
 //! - [`run_scenario`]: one run; [`write_outputs`]: `summary.json`, `trajectory.csv`, `path.png`.
 
 pub mod plot;
@@ -18,7 +20,7 @@ use asvm_core::profile::Standard;
 use asvm_core::ScalarKind;
 use firmware_sim::controller::ControllerConfig;
 use firmware_sim::plant::{self, Outcome, Sample, Scenario, SceneConfig, ServoConfig, SplitMix};
-use firmware_sim::robot::{IkConfig, JointVector, RobotParams, DOF};
+use firmware_sim::robot::{forward_kinematics, IkConfig, JointVector, RobotParams, DOF};
 use nalgebra::Vector3;
 use serde_json::{json, Value};
 
@@ -41,11 +43,46 @@ pub struct PitcherParams {
     pub sigma: f64,
     /// C.
     pub c: f64,
+    /// ε, the least climb rate of h along the flow (m/s); `None`: the trainer's default.
+    pub epsilon: Option<f64>,
+    /// The base DS family.
+    pub base_ds: BaseDsChoice,
+    /// Where the demonstrations start.
+    pub starts: DemoStarts,
+    /// Rounds of corrective demonstrations (see [`pitcher_model`]).
+    pub corrections: usize,
+    /// Start points probed per round.
+    pub probes: usize,
+    /// Corrective demonstrations added per round, at most.
+    pub max_added: usize,
+}
+
+/// Where the built-in demonstrations start.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum DemoStarts {
+    /// Random directions around the object (not below −0.2 in z), 0.3–0.9 m from its origin.
+    Sphere,
+    /// Where the robot's flange can be: flange positions of random arm configurations 0.3–0.9 m
+    /// from the object at its home pose (as a kinesthetic demonstration on this robot would
+    /// start), a quarter of them seen from the object turned by the `rotated` scenario's angle.
+    Workspace,
 }
 
 impl Default for PitcherParams {
     fn default() -> Self {
-        Self { demos: 6, samples: 40, seed: 7, sigma: 0.25, c: 10.0 }
+        Self {
+            demos: 10,
+            samples: 40,
+            seed: 7,
+            sigma: 0.25,
+            c: 10.0,
+            epsilon: None,
+            base_ds: BaseDsChoice::Lpv(Some(2)),
+            starts: DemoStarts::Workspace,
+            corrections: 3,
+            probes: 400,
+            max_added: 6,
+        }
     }
 }
 
@@ -65,65 +102,92 @@ pub fn pitcher_grasps() -> [(&'static str, [f64; 3], [f64; 3]); 3] {
     ]
 }
 
-/// The built-in demonstrations (object frame): per grasp point `demos` starts 0.3–0.9 m from
-/// the object origin in random directions (not below −0.2 in z) nearer its outward direction
-/// than the other grasp points', integrated along that point’s curved stable DS for 4 s; the last
-/// sample rests on the point.
+/// The built-in demonstrations (object frame): per grasp point `demos` starts (see
+/// [`DemoStarts`]) nearer its outward direction than the other grasp points', integrated along
+/// that point's curved stable DS for 4 s; the last sample rests on the point. A start that the
+/// workspace cannot give ends the class's demonstrations early (it never does for the defaults).
 pub fn pitcher_dataset(p: &PitcherParams) -> Dataset {
     let grasps = pitcher_grasps();
     let mut rng = SplitMix(p.seed);
-    let classes = grasps
-        .iter()
-        .enumerate()
-        .map(|(ci, (label, at, out))| {
-            let a = Attractor {
-                label,
-                at: at.to_vec(),
-                outward: out.to_vec(),
-                curl: (0.45, 1.0, 0.9 * ci as f64),
-                axis: vec![0.0, 0.0, 1.0],
-            };
-            let mut demos = Vec::new();
-            // Uniform random start directions, not below −0.2 in z, kept when nearer this
-            // class's outward direction than the others'.
-            while demos.len() < p.demos {
-                let z = 2.0 * rng.uniform() - 1.0;
-                let phi = 2.0 * std::f64::consts::PI * rng.uniform();
-                let r = (1.0 - z * z).sqrt();
-                let d = [r * phi.cos(), r * phi.sin(), z];
-                if z < -0.2 {
-                    continue;
-                }
-                let dot = |o: &[f64; 3]| o[0] * d[0] + o[1] * d[1] + o[2] * d[2];
-                let best = (0..3).max_by(|&i, &j| dot(&grasps[i].2).total_cmp(&dot(&grasps[j].2))).unwrap_or(0);
-                if best != ci {
-                    continue;
-                }
-                let dist = 0.3 + 0.6 * rng.uniform();
-                let mut x: Vec<f64> = (0..3).map(|i| d[i] * dist).collect();
-                let t_end = 4.0;
-                let dt = t_end / (p.samples - 1) as f64;
-                let (mut pos, mut vel) = (Vec::new(), Vec::new());
-                for _ in 0..p.samples - 1 {
-                    pos.push(x.clone());
-                    vel.push(velocity(&a, &x));
-                    for _ in 0..8 {
-                        x = rk4(&a, &x, dt / 8.0);
-                    }
-                }
-                pos.push(at.to_vec());
-                vel.push(vec![0.0; 3]);
-                demos.push(Demo {
-                    name: format!("{label}{}", demos.len()),
-                    positions: pos,
-                    velocities: vel,
-                    lines: vec![],
-                });
+    let mut ds = Dataset {
+        dim: 3,
+        classes: grasps.iter().map(|(label, _, _)| ClassData { label: label.to_string(), demos: Vec::new() }).collect(),
+    };
+    for ci in 0..grasps.len() {
+        while ds.classes[ci].demos.len() < p.demos {
+            let Some(x) = demo_start(p.starts, &mut rng) else { break };
+            if grasp_of(&x) == ci {
+                add_demo(&mut ds, &x, p.samples);
             }
-            ClassData { label: label.to_string(), demos }
-        })
-        .collect();
-    Dataset { dim: 3, classes }
+        }
+    }
+    ds
+}
+
+/// The grasp point whose outward direction is nearest the direction of `x` (object frame): the
+/// class a demonstration from `x` belongs to.
+pub fn grasp_of(x: &[f64]) -> usize {
+    let grasps = pitcher_grasps();
+    let dot = |o: &[f64; 3]| o[0] * x[0] + o[1] * x[1] + o[2] * x[2];
+    (0..3).max_by(|&i, &j| dot(&grasps[i].2).total_cmp(&dot(&grasps[j].2))).unwrap_or(0)
+}
+
+fn grasp_attractor(ci: usize) -> Attractor {
+    let (label, at, out) = pitcher_grasps()[ci];
+    Attractor {
+        label,
+        at: at.to_vec(),
+        outward: out.to_vec(),
+        curl: (0.45, 1.0, 0.9 * ci as f64),
+        axis: vec![0.0, 0.0, 1.0],
+    }
+}
+
+/// Adds the demonstration from `x0` (object frame) to its class: `samples` samples along the
+/// grasp point's curved stable DS over 4 s, the last one resting on the point.
+fn add_demo(ds: &mut Dataset, x0: &[f64], samples: usize) {
+    let ci = grasp_of(x0);
+    let a = grasp_attractor(ci);
+    let t_end = 4.0;
+    let dt = t_end / (samples - 1) as f64;
+    let mut x = x0.to_vec();
+    let (mut pos, mut vel) = (Vec::new(), Vec::new());
+    for _ in 0..samples - 1 {
+        pos.push(x.clone());
+        vel.push(velocity(&a, &x));
+        for _ in 0..8 {
+            x = rk4(&a, &x, dt / 8.0);
+        }
+    }
+    pos.push(a.at.clone());
+    vel.push(vec![0.0; 3]);
+    let demos = &mut ds.classes[ci].demos;
+    demos.push(Demo { name: format!("{}{}", a.label, demos.len()), positions: pos, velocities: vel, lines: vec![] });
+}
+
+/// One demonstration start (object frame), `None` if the robot's workspace gave none.
+fn demo_start(starts: DemoStarts, rng: &mut SplitMix) -> Option<Vec<f64>> {
+    match starts {
+        DemoStarts::Sphere => loop {
+            let z = 2.0 * rng.uniform() - 1.0;
+            let phi = 2.0 * std::f64::consts::PI * rng.uniform();
+            let r = (1.0 - z * z).sqrt();
+            if z < -0.2 {
+                continue;
+            }
+            let dist = 0.3 + 0.6 * rng.uniform();
+            return Some(vec![r * phi.cos() * dist, r * phi.sin() * dist, z * dist]);
+        },
+        DemoStarts::Workspace => {
+            let scene = SceneConfig::default();
+            let params = RobotParams::<f64>::lwr4_omnirob();
+            let q = plant::random_start(&params, rng, &scene.object_home, scene.table_z, (0.3, 0.9), 0.7)?;
+            let d = forward_kinematics(&params, &q).position - scene.object_home;
+            let yaw = scene.object_yaw + if rng.uniform() < 0.25 { scene.turn_angle } else { 0.0 };
+            let (s, c) = yaw.sin_cos();
+            Some(vec![c * d.x + s * d.y, -s * d.x + c * d.y, d.z])
+        }
+    }
 }
 
 fn rk4(a: &Attractor, x: &[f64], dt: f64) -> Vec<f64> {
@@ -152,9 +216,17 @@ pub fn cache_dir() -> PathBuf {
 static TRAIN_LOCK: Mutex<()> = Mutex::new(());
 
 /// The built-in pitcher model's file bytes (f32), trained on first use and cached.
+///
+/// Training runs `corrections` rounds of corrective demonstrations: after each training the
+/// learned object-frame flow is run from `probes` fresh start points (the same distribution as
+/// the demonstrations', another random stream), and from up to `max_added` of those where it
+/// does not reach a grasp point one more demonstration is given; then the model is trained
+/// again. This is how demonstrations are refined on a real robot, and it removes most of the
+/// spurious maxima of h that sparse demonstrations leave (for the defaults the flow misses from
+/// 41, 18 and then 8 of 400 probe starts).
 pub fn pitcher_model(p: &PitcherParams) -> Result<(Vec<u8>, PathBuf)> {
     let _guard = TRAIN_LOCK.lock().unwrap_or_else(|e| e.into_inner());
-    let key = fnv(&format!("pitcher-v3 {p:?} {:?}", pitcher_grasps()));
+    let key = fnv(&format!("pitcher-v4 {p:?} {:?}", pitcher_grasps()));
     let dir = cache_dir();
     let path = dir.join(format!("pitcher-{key:016x}.asvm"));
     if let Ok((bytes, _)) = read_model(&path) {
@@ -162,16 +234,66 @@ pub fn pitcher_model(p: &PitcherParams) -> Result<(Vec<u8>, PathBuf)> {
             return Ok((bytes, path));
         }
     }
-    let ds = pitcher_dataset(p);
-    let opts = TrainOptions { sigma: p.sigma, c: p.c, base_ds: BaseDsChoice::Linear, ..TrainOptions::default() };
-    let (model, warnings) = train(&ds, Path::new("<pitcher>"), &opts, &|_, _| {})?;
-    for w in &warnings {
-        eprintln!("asvm: warning: pitcher class '{}': {}", w.class, w.msg);
-    }
-    let bytes = model.to_bytes(ScalarKind::F32)?;
+    let mut ds = pitcher_dataset(p);
+    let opts =
+        TrainOptions { sigma: p.sigma, c: p.c, epsilon: p.epsilon, base_ds: p.base_ds, ..TrainOptions::default() };
+    let mut probe_rng = SplitMix(p.seed ^ 0xc0ee_c7ed);
+    let mut round = 0;
+    let bytes = loop {
+        let (model, warnings) = train(&ds, Path::new("<pitcher>"), &opts, &|_, _| {})?;
+        let bytes = model.to_bytes(ScalarKind::F32)?;
+        if round == p.corrections {
+            for w in &warnings {
+                eprintln!("asvm: warning: pitcher class '{}': {}", w.class, w.msg);
+            }
+            break bytes;
+        }
+        round += 1;
+        // Corrective demonstrations, as one would give them on the real robot: run the learned
+        // flow from fresh start points and demonstrate again from those where it does not reach
+        // a grasp point.
+        let m = load_model(&bytes, Path::new("<pitcher>"))?;
+        let mut stuck = Vec::new();
+        for _ in 0..p.probes {
+            let Some(x) = demo_start(p.starts, &mut probe_rng) else { break };
+            if !flow_reaches(&m, &x) {
+                stuck.push(x);
+            }
+        }
+        eprintln!(
+            "asvm: pitcher model, correction round {round}: the flow misses from {} of {} probe starts; {} demonstrations added",
+            stuck.len(),
+            p.probes,
+            stuck.len().min(p.max_added)
+        );
+        if stuck.is_empty() {
+            break bytes;
+        }
+        for x in stuck.iter().take(p.max_added) {
+            add_demo(&mut ds, x, p.samples);
+        }
+    };
     std::fs::create_dir_all(&dir).map_err(|e| TrainError::io(&dir, e))?;
     write_atomic(&path, &bytes)?;
     Ok((bytes, path))
+}
+
+/// Whether the model's own object-frame flow from `x` (Euler, 5 ms steps, 12 s) reaches the
+/// winner's attractor within 5 mm.
+fn flow_reaches(m: &Standard<f32, 3>, x0: &[f64]) -> bool {
+    let mut x = [x0[0] as f32, x0[1] as f32, x0[2] as f32];
+    for _ in 0..2400 {
+        let Ok(e) = m.evaluate(&x) else { return false };
+        let a = m.classes[e.winner].attractor;
+        let d2: f32 = (0..3).map(|i| (x[i] - a[i]) * (x[i] - a[i])).sum();
+        if d2 < 0.005 * 0.005 {
+            return true;
+        }
+        for (xi, vi) in x.iter_mut().zip(e.velocity) {
+            *xi += 0.005 * vi;
+        }
+    }
+    false
 }
 
 /// Loads a 3-D model file (f32 or f64) as the firmware's f32 model.
@@ -336,6 +458,7 @@ pub fn summary_json(run: &Run) -> Value {
         "nonfinite_commands": o.nonfinite_commands,
         "first_winner": label(o.first_winner),
         "winner_after_event": label(o.winner_after_event),
+        "region_after_event": label(o.region_after_event),
         "final_state": format!("{:?}", o.final_state),
         "cycles": o.cycles,
         "start_q": run.q0.iter().copied().collect::<Vec<f64>>(),

@@ -157,9 +157,13 @@ fn bench_step(b: &mut Bench) {
         let r = b.measure(|| ik_call(black_box(&params), black_box(&ik), black_box(&lp.q), black_box(&j), black_box(&twist), black_box(&prev)));
         b.check(r.is_ok(), "ik");
     }
-    // libm's sincosf, which the FK calls per joint (it computes in f64: soft-float here).
+    // The FK's single-precision sin/cos per joint, and libm's sincosf it replaced (which computes
+    // in f64: soft-float here).
     for i in 0..4 {
-        hprintln!("m,{},part,sincosf,{}", b.k, i);
+        hprintln!("m,{},part,sin-cos,{}", b.k, i);
+        let r = b.measure(|| firmware_sim::robot::trig::sin_cos_f32(black_box(0.3 + 0.2 * i as f32)));
+        black_box(r);
+        hprintln!("m,{},part,libm-sincosf,{}", b.k, i);
         let r = b.measure(|| libm::sincosf(black_box(0.3 + 0.2 * i as f32)));
         black_box(r);
     }

@@ -368,8 +368,15 @@ pub struct Outcome {
     pub max_velocity_ratio: f64,
     /// Commands with a non-finite entry.
     pub nonfinite_commands: u32,
-    /// The winner at the first cycle after the object settled (for moved/rotated/falling).
+    /// The controller's winner at the first cycle after the object settled (for
+    /// moved/rotated/falling); it keeps its last winner within the hysteresis band.
     pub winner_after_event: Option<usize>,
+    /// The region the flange is in after the event: argmax_m h_m of its object-frame position
+    /// (the model's partition, without hysteresis) at the first cycle after the object settled
+    /// at which the flange moves relative to the object no faster than the DS speed cap
+    /// ([`ControllerConfig::max_speed`]), i.e. once the motion the object's move forced on it
+    /// is over.
+    pub region_after_event: Option<usize>,
     /// The winner at the first cycle.
     pub first_winner: Option<usize>,
     /// The controller's final state.
@@ -443,6 +450,7 @@ pub fn simulate<const M: usize, const S: usize, const K: usize>(
         max_velocity_ratio: 0.0,
         nonfinite_commands: 0,
         winner_after_event: None,
+        region_after_event: None,
         first_winner: None,
         final_state: State::Idle,
         cycles: 0,
@@ -450,6 +458,7 @@ pub fn simulate<const M: usize, const S: usize, const K: usize>(
     ctl.start();
     let mut last_winner: Option<usize> = None;
     let mut was_moving = false;
+    let mut last_rel: Option<Vector3<f64>> = None;
     let mut pushed = false;
     let steps = libm::ceil(scene.max_time / scene.dt) as u64;
     for k in 0..=steps {
@@ -510,6 +519,20 @@ pub fn simulate<const M: usize, const S: usize, const K: usize>(
         let settled = object.settled(t);
         if settled && out.winner_after_event.is_none() && scenario != Scenario::Static {
             out.winner_after_event = step.winner;
+        }
+        // The region after the event: where the flange is once the object has settled and the
+        // flange, carried along by the object's motion, moves relative to it no faster than the
+        // DS's speed cap again.
+        let rel = object.rotation.inverse() * (ee - object.position);
+        let rel_speed = last_rel.map_or(f64::INFINITY, |p: Vector3<f64>| (rel - p).norm() / scene.dt);
+        last_rel = Some(rel);
+        if settled
+            && out.region_after_event.is_none()
+            && scenario != Scenario::Static
+            && rel_speed <= config.max_speed as f64
+        {
+            out.region_after_event =
+                model.evaluate(&[rel.x as Real, rel.y as Real, rel.z as Real]).ok().map(|e| e.winner);
         }
         on_sample(&Sample {
             t,

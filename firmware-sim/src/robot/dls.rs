@@ -6,6 +6,11 @@
 //! `λ² = (1 − (σ_min/ε)²)·λ_max²` when `σ_min < ε`, else 0. `σ_min` is the smallest singular
 //! value of the **unweighted** `J` (this is what the reference vectors report: for their first
 //! case σ_min(J) = 0.41781 while σ_min(JW^-1/2) = 0.39100).
+//!
+//! The solve needs σ_min only where it is below ε. It first tries a Cholesky factorisation of
+//! `JJᵀ − ε²I` (about 500 instructions on a Cortex-M4F): when that matrix is positive definite,
+//! σ_min > ε and λ = 0 without computing σ_min. Only otherwise does it run the Jacobi
+//! eigenvalue sweep of [`sigma_min`] (about 19,000 instructions).
 
 use nalgebra::linalg::Cholesky;
 use nalgebra::{Matrix6, RealField, SMatrix};
@@ -41,17 +46,17 @@ impl<T: RealField + Copy> DlsParams<T> {
 pub struct DlsSolution<T> {
     /// Joint velocities.
     pub qdot: JointVector<T>,
-    /// Smallest singular value of `J`.
-    pub sigma_min: T,
+    /// σ_min(J) where the solve had to compute it: `Some` whenever `JJᵀ − ε²I` is not
+    /// numerically positive definite (σ_min below ε or within rounding of it); `None` when
+    /// σ_min > ε is certain, and then `lambda2` is 0.
+    pub sigma_min: Option<T>,
     /// The damping `λ²` used.
     pub lambda2: T,
 }
 
-/// Smallest singular value of `J`, as `√λ_min(JJᵀ)`.
-///
-/// Returns [`IkError::NonFiniteInput`] for a non-finite `J` and [`IkError::NonFiniteResult`] if
-/// `JJᵀ` overflows.
-pub fn sigma_min<T: RealField + Copy>(j: &Jacobian<T>) -> Result<T, IkError> {
+/// `JJᵀ`, or an error for a non-finite `J` ([`IkError::NonFiniteInput`]) or an overflow
+/// ([`IkError::NonFiniteResult`]).
+fn gram<T: RealField + Copy>(j: &Jacobian<T>) -> Result<Matrix6<T>, IkError> {
     if !j.iter().all(|v| v.is_finite()) {
         return Err(IkError::NonFiniteInput);
     }
@@ -59,9 +64,44 @@ pub fn sigma_min<T: RealField + Copy>(j: &Jacobian<T>) -> Result<T, IkError> {
     if !g.iter().all(|v| v.is_finite()) {
         return Err(IkError::NonFiniteResult);
     }
-    let eigenvalues = symmetric_eigenvalues(&g);
+    Ok(g)
+}
+
+fn sigma_min_of_gram<T: RealField + Copy>(g: &Matrix6<T>) -> T {
+    let eigenvalues = symmetric_eigenvalues(g);
     let min = eigenvalues.iter().fold(eigenvalues[0], |m, v| if *v < m { *v } else { m });
-    Ok(if min > T::zero() { min.sqrt() } else { T::zero() })
+    if min > T::zero() {
+        min.sqrt()
+    } else {
+        T::zero()
+    }
+}
+
+/// Smallest singular value of `J`, as `√λ_min(JJᵀ)`.
+///
+/// Returns [`IkError::NonFiniteInput`] for a non-finite `J` and [`IkError::NonFiniteResult`] if
+/// `JJᵀ` overflows.
+pub fn sigma_min<T: RealField + Copy>(j: &Jacobian<T>) -> Result<T, IkError> {
+    Ok(sigma_min_of_gram(&gram(j)?))
+}
+
+/// Whether σ_min > `eps` is certain: `G − eps²I` (G = JJᵀ) has a Cholesky factor.
+pub fn exceeds_threshold<T: RealField + Copy>(g: &Matrix6<T>, eps: T) -> bool {
+    let mut a = *g;
+    for i in 0..6 {
+        a[(i, i)] -= eps * eps;
+    }
+    Cholesky::new(a).is_some()
+}
+
+/// σ_min(J) where it may be below `eps` (`None` where σ_min > `eps` is certain), from
+/// `G = JJᵀ`.
+fn sigma_min_below<T: RealField + Copy>(g: &Matrix6<T>, eps: T) -> Option<T> {
+    if exceeds_threshold(g, eps) {
+        None
+    } else {
+        Some(sigma_min_of_gram(g))
+    }
 }
 
 /// `λ² = (1 − (σ_min/ε)²)·λ_max²` for `σ_min < ε`, else 0.
@@ -91,18 +131,39 @@ pub fn solve_with_null_space<T: RealField + Copy>(
     z: &JointVector<T>,
     params: &DlsParams<T>,
 ) -> Result<DlsSolution<T>, IkError> {
+    solve_holding(j, xdot, z, params, 0)
+}
+
+/// [`solve_with_null_space`] with the joints of the bit mask `held` (bit i = joint i) kept at
+/// their `z_i`: their columns are removed from the task, whose remaining joints make up for the
+/// held joints' motion, `q̇ = z + W⁻¹J̃ᵀ(J̃W⁻¹J̃ᵀ + λ²I)⁻¹(ẋ − J z)` with J̃ the Jacobian
+/// without those columns (and σ_min, λ taken from J̃). `J q̇ = ẋ` still holds exactly when
+/// `λ = 0`, as long as the free joints span the task.
+pub fn solve_holding<T: RealField + Copy>(
+    j: &Jacobian<T>,
+    xdot: &Twist<T>,
+    z: &JointVector<T>,
+    params: &DlsParams<T>,
+    held: u16,
+) -> Result<DlsSolution<T>, IkError> {
     params.validate()?;
     if !(xdot.iter().all(|v| v.is_finite()) && z.iter().all(|v| v.is_finite())) {
         return Err(IkError::NonFiniteInput);
     }
-    let sigma_min = sigma_min(j)?;
-    let lambda2 = damping(sigma_min, params.eps, params.lambda_max);
+    let mut jt: SMatrix<T, 6, DOF> = *j; // J̃
+    for (k, mut col) in jt.column_iter_mut().enumerate() {
+        if held & (1 << k) != 0 {
+            col.fill(T::zero());
+        }
+    }
+    let sigma_min = sigma_min_below(&gram(&jt)?, params.eps);
+    let lambda2 = sigma_min.map_or(T::zero(), |s| damping(s, params.eps, params.lambda_max));
 
-    let mut jw: SMatrix<T, 6, DOF> = *j; // J W⁻¹
+    let mut jw: SMatrix<T, 6, DOF> = jt; // J̃ W⁻¹
     for (k, mut col) in jw.column_iter_mut().enumerate() {
         col /= params.weights[k];
     }
-    let mut a: Matrix6<T> = jw * j.transpose();
+    let mut a: Matrix6<T> = jw * jt.transpose();
     for i in 0..6 {
         a[(i, i)] += lambda2;
     }

@@ -7,6 +7,9 @@
 //!    `q̇_d = z + W⁻¹Jᵀ(JW⁻¹Jᵀ + λ²I)⁻¹(ẋ − J z)` ([`crate::robot::dls`]);
 //! 3. one common factor `s ∈ [0, 1]` so that `s·q̇_d` meets the velocity limits, the base's
 //!    planar speed and the braking bounds near position limits (the flange keeps its direction);
+//!    where the joint that limits `s` is one the task drives into a position limit, that joint is
+//!    held (at its mid-range pull) and the task re-solved without it, up to [`MAX_HELD`] joints,
+//!    while that raises `s` (the saturation-in-the-null-space idea of Flacco et al., 2012);
 //! 4. acceleration limits relative to the previous command ([`crate::robot::limits`]).
 //!
 //! Time comes in as `dt`; nothing here reads a clock.
@@ -14,8 +17,8 @@
 use nalgebra::RealField;
 
 use super::dls::{self, DlsParams};
-use super::limits::{self, AccelShaping};
-use super::{pose_and_jacobian, real, Jacobian, JointVector, RobotParams, Twist};
+use super::limits::{self, AccelShaping, VelocityBox};
+use super::{pose_and_jacobian, real, Jacobian, JointVector, RobotParams, Twist, DOF};
 
 use super::IkError;
 
@@ -67,8 +70,9 @@ impl<T: RealField + Copy> Default for IkConfig<T> {
 pub struct IkOutput<T> {
     /// The command (finite, within the velocity limits).
     pub qdot: JointVector<T>,
-    /// Smallest singular value of `J`.
-    pub sigma_min: T,
+    /// σ_min(J) where it may be below ε (see [`crate::robot::DlsSolution::sigma_min`]); `None` where
+    /// σ_min > ε is certain.
+    pub sigma_min: Option<T>,
     /// The DLS damping `λ²` used.
     pub lambda2: T,
     /// The common factor from the velocity and braking bounds (1 = none active); the
@@ -76,6 +80,9 @@ pub struct IkOutput<T> {
     pub scale: T,
     /// What the acceleration limits did.
     pub accel: AccelShaping,
+    /// Joints held near a position limit (bit i = joint i): the task would have driven them into
+    /// it, so it was solved without them and they move at their mid-range pull only.
+    pub held: u16,
 }
 
 impl<T> IkOutput<T> {
@@ -144,17 +151,77 @@ pub fn ik_step_with_jacobian<T: RealField + Copy>(
     }
 
     let mid = params.mid_range();
-    let z = JointVector::from_fn(|i, _| -config.null_space_gain[i] * (q[i] - mid[i]) / config.dls.weights[i]);
-    let sol = dls::solve_with_null_space(j, twist, &z, &config.dls)?;
-
+    let mut z = JointVector::from_fn(|i, _| -config.null_space_gain[i] * (q[i] - mid[i]) / config.dls.weights[i]);
     let bounds = limits::velocity_box(&params.limits, q, dt);
-    let scale = limits::common_scale(&sol.qdot, &bounds);
+    let mut sol = dls::solve_with_null_space(j, twist, &z, &config.dls)?;
+    let mut scale = limits::common_scale(&sol.qdot, &bounds);
+
+    // A joint that the task drives into a position limit would scale every joint down to its
+    // braking speed, and to 0 at the limit: the arm stalls while the other nine joints could
+    // still do the task. Such a joint is held instead (at its mid-range pull, within its box) and
+    // the task re-solved without it, for as long as that raises the common factor.
+    let mut held = 0u16;
+    for _ in 0..MAX_HELD {
+        if scale >= T::one() {
+            break;
+        }
+        let Some(i) = blocking_joint(&sol.qdot, &bounds, &params.limits.velocity, held) else { break };
+        let mut z_try = z;
+        z_try[i] = z[i].max(bounds.lower[i]).min(bounds.upper[i]);
+        let try_held = held | (1 << i);
+        let Ok(s_try) = dls::solve_holding(j, twist, &z_try, &config.dls, try_held) else { break };
+        let scale_try = limits::common_scale(&s_try.qdot, &bounds);
+        if scale_try <= scale {
+            break;
+        }
+        (sol, scale, held, z) = (s_try, scale_try, try_held, z_try);
+    }
     let (qdot, accel) = limits::shape_acceleration(&sol.qdot, scale, previous_qdot, &bounds, &params.limits, dt);
 
     if !all_finite(qdot.iter()) {
         return Err(IkError::NonFiniteResult);
     }
-    Ok(IkOutput { qdot, sigma_min: sol.sigma_min, lambda2: sol.lambda2, scale, accel })
+    Ok(IkOutput { qdot, sigma_min: sol.sigma_min, lambda2: sol.lambda2, scale, accel, held })
+}
+
+/// At most this many joints are held at a position limit in one step: 10 joints less the 6 of
+/// the task.
+pub const MAX_HELD: usize = DOF - 6;
+
+/// The not-yet-held joint that limits the common factor of `v` in `b` the most, if that joint's
+/// bound in its direction is a braking bound (below its velocity limit: it is near a position
+/// limit). `None` when the limiting joint is only at its velocity limit or the base's planar
+/// speed limits the factor: holding a joint would not help there.
+fn blocking_joint<T: RealField + Copy>(
+    v: &JointVector<T>,
+    b: &VelocityBox<T>,
+    vmax: &JointVector<T>,
+    held: u16,
+) -> Option<usize> {
+    let mut best: Option<(usize, T)> = None;
+    for i in 0..DOF {
+        if held & (1 << i) != 0 {
+            continue;
+        }
+        let bound = if v[i] > b.upper[i] {
+            b.upper[i]
+        } else if v[i] < b.lower[i] {
+            b.lower[i]
+        } else {
+            continue;
+        };
+        let ratio = bound / v[i];
+        if best.is_none_or(|(_, r)| ratio < r) {
+            best = Some((i, ratio));
+        }
+    }
+    let (i, ratio) = best?;
+    let planar = (v[0] * v[0] + v[1] * v[1]).sqrt();
+    if planar > b.planar_speed && b.planar_speed / planar < ratio {
+        return None;
+    }
+    let bound = if v[i] > T::zero() { b.upper[i] } else { -b.lower[i] };
+    (bound < vmax[i]).then_some(i)
 }
 
 /// A path-keeping stop step: the previous command scaled toward zero by one common factor, as

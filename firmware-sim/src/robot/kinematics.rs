@@ -8,6 +8,7 @@
 
 use nalgebra::{Matrix3, Matrix4, RealField, Rotation3, Vector3};
 
+use super::trig::sin_cos;
 use super::Jacobian;
 use super::{JointVector, RobotParams, ARM_DOF};
 
@@ -40,7 +41,7 @@ struct Frames<T: RealField + Copy> {
 }
 
 fn rot_z<T: RealField + Copy>(angle: T) -> Matrix3<T> {
-    let (s, c) = angle.sin_cos();
+    let (s, c) = sin_cos(angle);
     let (o, l) = (T::zero(), T::one());
     Matrix3::new(c, -s, o, s, c, o, o, o, l)
 }
@@ -55,8 +56,8 @@ fn frames<T: RealField + Copy>(params: &RobotParams<T>, q: &JointVector<T>) -> F
 
     for (i, link) in params.dh.iter().enumerate() {
         arm_axes[i] = (r.column(2).into_owned(), p);
-        let (st, ct) = (q[3 + i] + link.theta_offset).sin_cos();
-        let (sa, ca) = link.alpha.sin_cos();
+        let (st, ct) = sin_cos(q[3 + i] + link.theta_offset);
+        let (sa, ca) = sin_cos(link.alpha);
         // Rz(θ)·Tz(d)·Tx(a)·Rx(α): translation (a cθ, a sθ, d), rotation Rz(θ)Rx(α).
         p += r * Vector3::new(link.a * ct, link.a * st, link.d);
         let step = Matrix3::new(ct, -st * ca, st * sa, st, ct * ca, -ct * sa, T::zero(), sa, ca);

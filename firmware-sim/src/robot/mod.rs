@@ -7,6 +7,7 @@
 //! - [`limits`]: velocity, braking-distance and acceleration bounds on a joint-velocity command.
 //! - [`ik`]: the controller's velocity-IK step that puts these together.
 //! - [`orientation`]: rotation error and the orientation-hold part of the task twist.
+//! - [`trig`]: sin and cos of joint angles in single precision (no f64 on the target).
 //!
 //! Everything is generic over the scalar (`f32` on the target, `f64` in tests), uses fixed-size
 //! nalgebra types only and takes time as an argument.
@@ -19,6 +20,7 @@ pub mod kinematics;
 pub mod limits;
 pub mod orientation;
 pub mod params;
+pub mod trig;
 
 use nalgebra::{RealField, SMatrix, SVector};
 

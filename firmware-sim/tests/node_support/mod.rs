@@ -30,7 +30,7 @@ pub fn test_image(shift: f32) -> Vec<u8> {
     let mut m = ctl_common::model();
     for c in m.classes.iter_mut() {
         c.attractor[1] += shift;
-        let mut cs: Vec<_> = c.centres.iter().copied().collect();
+        let mut cs: Vec<_> = c.centres().iter().copied().collect();
         for x in cs.iter_mut() {
             x.x[1] += shift;
         }
