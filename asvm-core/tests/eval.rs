@@ -37,55 +37,22 @@ fn gradient_matches_central_differences() {
     println!("worst relative FD error of the gradient: {worst:.2e}");
 }
 
-/// The crate's f64 h and ∇h equal the term-by-term reference to rounding (1e-12 of the sum of
-/// absolute terms), and its f32 build agrees with the f64 reference within the stated bound.
-#[test]
-fn value_and_gradient_match_reference_and_f32_bound() {
+type C3<T> = asvm_core::Class<T, 3, 64, 4>;
+/// One class evaluation: h, with ∇h written to the array.
+type Eval<T> = fn(&C3<T>, &[T; 3], &mut [T; 3]) -> T;
+
+/// Worst errors of one evaluation path against the term-by-term reference over 60 random
+/// models × 50 points: f64 (relative to 1 + the sum of |terms|), and f32 h and ∇h against the
+/// reference on the f32 model's own (rounded) parameters at the f32-rounded point, so the bound
+/// measures the evaluator, not the rounding of its input. Asserts 1e-12 (f64) and 4e-6 (f32);
+/// `also` sees every f32 result (h, ∇h, the class, the point, and the scales of h's and ∇h's
+/// terms).
+fn sweep_against_reference(
+    eval64: Eval<f64>,
+    eval32: Eval<f32>,
+    mut also: impl FnMut(f32, &[f32; 3], &C3<f32>, &[f32; 3], (f64, f64)),
+) -> (f64, f64, f64) {
     let (mut worst64, mut worst32_h, mut worst32_g) = (0.0f64, 0.0f64, 0.0f64);
-    for seed in 100..160u64 {
-        let m: M3<f64> = random_model(seed, 3, 0);
-        let m32: M3<f32> = m.convert();
-        let mut rng = Rng(seed);
-        for _ in 0..50 {
-            let x: [f64; 3] = rng.point(-2.0, 2.0);
-            let x32 = x.map(|v| v as f32);
-            // Compare f32 against the reference at the f32-rounded point, so the bound measures
-            // the evaluator, not the rounding of the input.
-            let x_r = x32.map(|v| v as f64);
-            for (c, c32) in m.classes.iter().zip(&m32.classes) {
-                let (hr, gr, scale) = reference_h_grad(c, &x);
-                let mut g = [0.0; 3];
-                let h = c.value_and_gradient(&x, &mut g);
-                let gscale = 1.0 + gr.iter().map(|v| v.abs()).fold(0.0, f64::max);
-                let e64 = ((h - hr).abs() / (1.0 + scale))
-                    .max(g.iter().zip(&gr).map(|(a, b)| (a - b).abs() / gscale).fold(0.0, f64::max));
-                worst64 = worst64.max(e64);
-                assert!(e64 < 1e-12, "f64 mismatch seed {seed}: {h} vs {hr}");
-
-                // The reference on the f32 model's own (rounded) parameters.
-                let c_r = m32.convert::<f64>();
-                let idx = m.classes.iter().position(|k| core::ptr::eq(k, c)).unwrap();
-                let (hr32, gr32, scale32) = reference_h_grad(&c_r.classes[idx], &x_r);
-                let mut g32 = [0f32; 3];
-                let h32 = c32.value_and_gradient(&x32, &mut g32);
-                let eh = (h32 as f64 - hr32).abs() / (1.0 + scale32);
-                let gs = 1.0 + gr32.iter().map(|v| v.abs()).fold(0.0, f64::max);
-                let eg = g32.iter().zip(&gr32).map(|(a, b)| (*a as f64 - b).abs() / gs).fold(0.0, f64::max);
-                worst32_h = worst32_h.max(eh);
-                worst32_g = worst32_g.max(eg);
-                assert!(eh < 4e-6, "f32 h error {eh:.2e} seed {seed}");
-                assert!(eg < 4e-6, "f32 grad error {eg:.2e} seed {seed}");
-            }
-        }
-    }
-    println!("f64 vs reference: {worst64:.2e}; f32 vs f64: h {worst32_h:.2e}, grad {worst32_g:.2e} (relative to 1 + sum of |terms|)");
-}
-
-/// The one-after-another sweep (what targets without SIMD run, see `EVAL_LANES`) meets the same
-/// bounds as `value_and_gradient` on the host, and agrees with it to rounding.
-#[test]
-fn sequential_sweep_matches_reference_and_f32_bound() {
-    let (mut worst64, mut worst32, mut worst_lanes) = (0.0f64, 0.0f64, 0.0f64);
     for seed in 100..160u64 {
         let m: M3<f64> = random_model(seed, 3, 0);
         let m32: M3<f32> = m.convert();
@@ -98,7 +65,7 @@ fn sequential_sweep_matches_reference_and_f32_bound() {
             for ((c, c32), c_r) in m.classes.iter().zip(&m32.classes).zip(&m_r.classes) {
                 let (hr, gr, scale) = reference_h_grad(c, &x);
                 let mut g = [0.0; 3];
-                let h = c.value_and_gradient_sequential(&x, &mut g);
+                let h = eval64(c, &x, &mut g);
                 let gscale = 1.0 + gr.iter().map(|v| v.abs()).fold(0.0, f64::max);
                 let e64 = ((h - hr).abs() / (1.0 + scale))
                     .max(g.iter().zip(&gr).map(|(a, b)| (a - b).abs() / gscale).fold(0.0, f64::max));
@@ -107,24 +74,47 @@ fn sequential_sweep_matches_reference_and_f32_bound() {
 
                 let (hr32, gr32, scale32) = reference_h_grad(c_r, &x_r);
                 let mut g32 = [0f32; 3];
-                let h32 = c32.value_and_gradient_sequential(&x32, &mut g32);
+                let h32 = eval32(c32, &x32, &mut g32);
                 let gs = 1.0 + gr32.iter().map(|v| v.abs()).fold(0.0, f64::max);
                 let eh = (h32 as f64 - hr32).abs() / (1.0 + scale32);
                 let eg = g32.iter().zip(&gr32).map(|(a, b)| (*a as f64 - b).abs() / gs).fold(0.0, f64::max);
-                worst32 = worst32.max(eh).max(eg);
+                worst32_h = worst32_h.max(eh);
+                worst32_g = worst32_g.max(eg);
                 assert!(eh < 4e-6, "f32 h error {eh:.2e} seed {seed}");
                 assert!(eg < 4e-6, "f32 grad error {eg:.2e} seed {seed}");
-
-                let mut gl = [0f32; 3];
-                let hl = c32.value_and_gradient(&x32, &mut gl);
-                let el = ((hl - h32).abs() as f64 / (1.0 + scale32))
-                    .max(gl.iter().zip(&g32).map(|(a, b)| (a - b).abs() as f64 / gs).fold(0.0, f64::max));
-                worst_lanes = worst_lanes.max(el);
-                assert!(el < 4e-6, "lanes vs sequential {el:.2e} seed {seed}");
+                also(h32, &g32, c32, &x32, (1.0 + scale32, gs));
             }
         }
     }
-    println!("sequential: f64 vs reference {worst64:.2e}; f32 vs f64 {worst32:.2e}; lanes vs sequential (f32) {worst_lanes:.2e}");
+    (worst64, worst32_h, worst32_g)
+}
+
+/// The crate's f64 h and ∇h equal the term-by-term reference to rounding (1e-12 of the sum of
+/// absolute terms), and its f32 build agrees with the f64 reference within the stated bound.
+#[test]
+fn value_and_gradient_match_reference_and_f32_bound() {
+    let (w64, wh, wg) = sweep_against_reference(C3::value_and_gradient, C3::value_and_gradient, |_, _, _, _, _| {});
+    println!("f64 vs reference: {w64:.2e}; f32 vs f64: h {wh:.2e}, grad {wg:.2e} (relative to 1 + sum of |terms|)");
+}
+
+/// The one-after-another sweep (what targets without SIMD run, see `EVAL_LANES`) meets the same
+/// bounds as `value_and_gradient` on the host, and agrees with it to rounding.
+#[test]
+fn sequential_sweep_matches_reference_and_f32_bound() {
+    let mut worst_lanes = 0.0f64;
+    let (w64, wh, wg) = sweep_against_reference(
+        C3::value_and_gradient_sequential,
+        C3::value_and_gradient_sequential,
+        |h, g, c, x, (hs, gs)| {
+            let mut gl = [0f32; 3];
+            let hl = c.value_and_gradient(x, &mut gl);
+            let el = ((hl - h).abs() as f64 / hs)
+                .max(gl.iter().zip(g).map(|(a, b)| (a - b).abs() as f64 / gs).fold(0.0, f64::max));
+            worst_lanes = worst_lanes.max(el);
+            assert!(el < 4e-6, "lanes vs sequential {el:.2e}");
+        },
+    );
+    println!("sequential: f64 vs reference {w64:.2e}; f32 vs f64 h {wh:.2e}, grad {wg:.2e}; lanes vs sequential (f32) {worst_lanes:.2e}");
 }
 
 /// The posterior weights against an independent evaluation of the Gaussian densities.
