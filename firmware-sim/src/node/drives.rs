@@ -247,7 +247,37 @@ impl Drive {
         if self.state == S::QuickStopActive && self.ramp.is_none() {
             self.ramp = Some(qdot);
         }
+        // Leaving a quick stop ends its ramp: otherwise the drive, enabled again, would keep
+        // following the finished ramp's 0 instead of its commands.
+        if self.state == S::SwitchOnDisabled {
+            self.ramp = None;
+        }
         self.target = if self.state == S::OperationEnabled { velocity } else { 0.0 };
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A quick stop that is not a fault (the controller's, after a transport fault), then the
+    /// enable sequence again: the drive follows its commands, not the ended ramp.
+    #[test]
+    fn a_drive_enabled_again_after_a_quick_stop_follows_its_commands() {
+        let mut d = Drive::new(Joint::ALL[3]);
+        for cmd in [DriveCommand::Shutdown, DriveCommand::SwitchOn, DriveCommand::EnableOperation] {
+            d.control(cmd.controlword(), 0.0, 0.0);
+        }
+        assert_eq!(d.state, DriveState::OperationEnabled);
+        d.control(DriveCommand::QuickStop.controlword(), 0.0, 0.4);
+        assert_eq!((d.state, d.ramp), (DriveState::QuickStopActive, Some(0.4)));
+        d.ramp = Some(0.0); // the ramp has run down
+        for cmd in [DriveCommand::DisableVoltage, DriveCommand::Shutdown, DriveCommand::SwitchOn] {
+            d.control(cmd.controlword(), 0.3, 0.0);
+        }
+        d.control(DriveCommand::EnableOperation.controlword(), 0.3, 0.0);
+        assert_eq!(d.state, DriveState::OperationEnabled);
+        assert_eq!((d.ramp, d.target), (None, 0.3));
     }
 }
 
