@@ -128,13 +128,8 @@ fn sigma_min_matches_svd_including_near_singular_poses() {
     let p = RobotParams::<f64>::default();
     let mut rng = Rng(3);
     for n in 0..300 {
-        let mut q = rng.configuration(&p);
-        if n % 3 == 0 {
-            // Near the stretched-arm singularity (a2, a4, a6 ≈ 0).
-            for i in [4, 6, 8] {
-                q[i] = rng.uniform(-0.05, 0.05);
-            }
-        }
+        // Every third pose near the stretched-arm singularity (a2, a4, a6 ≈ 0).
+        let q = if n % 3 == 0 { rng.near_stretched(&p, 0.05) } else { rng.configuration(&p) };
         let j = jacobian(&p, &q);
         let svd = j.svd(false, false).singular_values.min();
         let ours = dls::sigma_min(&j).unwrap();
@@ -150,12 +145,8 @@ fn threshold_test_agrees_with_the_svd() {
     let mut rng = Rng(11);
     let (mut above, mut below) = (0, 0);
     for n in 0..3000 {
-        let mut q = rng.configuration(&p);
-        if n % 2 == 0 {
-            for i in [4, 6, 8] {
-                q[i] = rng.uniform(-0.1, 0.1);
-            }
-        }
+        // Every second pose near the stretched-arm singularity (a2, a4, a6 ≈ 0).
+        let q = if n % 2 == 0 { rng.near_stretched(&p, 0.1) } else { rng.configuration(&p) };
         let j = jacobian(&p, &q);
         let svd = j.svd(false, false).singular_values.min();
         let eps = rng.uniform(0.0, 2.0) * svd;
@@ -183,12 +174,8 @@ fn threshold_test_in_f32_never_skips_a_small_sigma() {
     let eps = 0.05f32;
     let mut checked = 0;
     for n in 0..3000 {
-        let mut q = rng.configuration(&p);
-        if n % 2 == 0 {
-            for i in [4, 6, 8] {
-                q[i] = rng.uniform(-0.02, 0.02);
-            }
-        }
+        // Every second pose near the stretched-arm singularity (a2, a4, a6 ≈ 0).
+        let q = if n % 2 == 0 { rng.near_stretched(&p, 0.02) } else { rng.configuration(&p) };
         let svd = jacobian(&p, &q).svd(false, false).singular_values.min();
         let q32 = q.map(|v| v as f32);
         let j32 = jacobian(&p32, &q32);

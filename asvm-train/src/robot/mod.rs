@@ -24,6 +24,7 @@ use firmware_sim::robot::{forward_kinematics, IkConfig, JointVector, RobotParams
 use nalgebra::Vector3;
 use serde_json::{json, Value};
 
+use crate::analysis::{field_from_trained, model_scale, simulate, SimOptions};
 use crate::data::{ClassData, Dataset, Demo};
 use crate::error::{Result, TrainError};
 use crate::examples::{velocity, Attractor};
@@ -223,10 +224,10 @@ static TRAIN_LOCK: Mutex<()> = Mutex::new(());
 /// does not reach a grasp point one more demonstration is given; then the model is trained
 /// again. This is how demonstrations are refined on a real robot, and it removes most of the
 /// spurious maxima of h that sparse demonstrations leave (for the defaults the flow misses from
-/// 41, 18 and then 8 of 400 probe starts).
+/// 37, 16 and then 6 of 400 probe starts).
 pub fn pitcher_model(p: &PitcherParams) -> Result<(Vec<u8>, PathBuf)> {
     let _guard = TRAIN_LOCK.lock().unwrap_or_else(|e| e.into_inner());
-    let key = fnv(&format!("pitcher-v4 {p:?} {:?}", pitcher_grasps()));
+    let key = fnv(&format!("pitcher-v5 {p:?} {:?}", pitcher_grasps()));
     let dir = cache_dir();
     let path = dir.join(format!("pitcher-{key:016x}.asvm"));
     if let Ok((bytes, _)) = read_model(&path) {
@@ -252,11 +253,14 @@ pub fn pitcher_model(p: &PitcherParams) -> Result<(Vec<u8>, PathBuf)> {
         // Corrective demonstrations, as one would give them on the real robot: run the learned
         // flow from fresh start points and demonstrate again from those where it does not reach
         // a grasp point.
-        let m = load_model(&bytes, Path::new("<pitcher>"))?;
+        // The flow in f32 as the firmware evaluates it, for 12 s; reached within 5 mm.
+        let field = field_from_trained(&model, ScalarKind::F32)?;
+        let sim =
+            SimOptions { dt: 0.01, steps: 1200, tol_rel: 0.005 / model_scale(&*field), stop_rel: 1.0, record_every: 0 };
         let mut stuck = Vec::new();
         for _ in 0..p.probes {
             let Some(x) = demo_start(p.starts, &mut probe_rng) else { break };
-            if !flow_reaches(&m, &x) {
+            if !simulate(&*field, &x, &sim).converged {
                 stuck.push(x);
             }
         }
@@ -276,24 +280,6 @@ pub fn pitcher_model(p: &PitcherParams) -> Result<(Vec<u8>, PathBuf)> {
     std::fs::create_dir_all(&dir).map_err(|e| TrainError::io(&dir, e))?;
     write_atomic(&path, &bytes)?;
     Ok((bytes, path))
-}
-
-/// Whether the model's own object-frame flow from `x` (Euler, 5 ms steps, 12 s) reaches the
-/// winner's attractor within 5 mm.
-fn flow_reaches(m: &Standard<f32, 3>, x0: &[f64]) -> bool {
-    let mut x = [x0[0] as f32, x0[1] as f32, x0[2] as f32];
-    for _ in 0..2400 {
-        let Ok(e) = m.evaluate(&x) else { return false };
-        let a = m.classes[e.winner].attractor;
-        let d2: f32 = (0..3).map(|i| (x[i] - a[i]) * (x[i] - a[i])).sum();
-        if d2 < 0.005 * 0.005 {
-            return true;
-        }
-        for (xi, vi) in x.iter_mut().zip(e.velocity) {
-            *xi += 0.005 * vi;
-        }
-    }
-    false
 }
 
 /// Loads a 3-D model file (f32 or f64) as the firmware's f32 model.

@@ -17,7 +17,7 @@
 use nalgebra::RealField;
 
 use super::dls::{self, DlsParams};
-use super::limits::{self, AccelShaping, VelocityBox};
+use super::limits::{self, AccelShaping, Limiter};
 use super::{pose_and_jacobian, real, Jacobian, JointVector, RobotParams, Twist, DOF};
 
 use super::IkError;
@@ -154,27 +154,29 @@ pub fn ik_step_with_jacobian<T: RealField + Copy>(
     let mut z = JointVector::from_fn(|i, _| -config.null_space_gain[i] * (q[i] - mid[i]) / config.dls.weights[i]);
     let bounds = limits::velocity_box(&params.limits, q, dt);
     let mut sol = dls::solve_with_null_space(j, twist, &z, &config.dls)?;
-    let mut scale = limits::common_scale(&sol.qdot, &bounds);
+    let (mut scale, mut by) = limits::limiting(&sol.qdot, &bounds);
 
     // A joint that the task drives into a position limit would scale every joint down to its
     // braking speed, and to 0 at the limit: the arm stalls while the other nine joints could
-    // still do the task. Such a joint is held instead (at its mid-range pull, within its box) and
-    // the task re-solved without it, for as long as that raises the common factor.
+    // still do the task. Such a joint (the one that sets the factor, with a braking bound below
+    // its velocity limit) is held instead, at its mid-range pull within its box, and the task
+    // re-solved without it, for as long as that raises the common factor.
     let mut held = 0u16;
     for _ in 0..MAX_HELD {
-        if scale >= T::one() {
+        let Some(Limiter::Joint(i)) = by else { break };
+        let toward_limit = if sol.qdot[i] > T::zero() { bounds.upper[i] } else { -bounds.lower[i] };
+        if held & (1 << i) != 0 || toward_limit >= params.limits.velocity[i] {
             break;
         }
-        let Some(i) = blocking_joint(&sol.qdot, &bounds, &params.limits.velocity, held) else { break };
         let mut z_try = z;
         z_try[i] = z[i].max(bounds.lower[i]).min(bounds.upper[i]);
         let try_held = held | (1 << i);
         let Ok(s_try) = dls::solve_holding(j, twist, &z_try, &config.dls, try_held) else { break };
-        let scale_try = limits::common_scale(&s_try.qdot, &bounds);
+        let (scale_try, by_try) = limits::limiting(&s_try.qdot, &bounds);
         if scale_try <= scale {
             break;
         }
-        (sol, scale, held, z) = (s_try, scale_try, try_held, z_try);
+        (sol, scale, by, held, z) = (s_try, scale_try, by_try, try_held, z_try);
     }
     let (qdot, accel) = limits::shape_acceleration(&sol.qdot, scale, previous_qdot, &bounds, &params.limits, dt);
 
@@ -187,42 +189,6 @@ pub fn ik_step_with_jacobian<T: RealField + Copy>(
 /// At most this many joints are held at a position limit in one step: 10 joints less the 6 of
 /// the task.
 pub const MAX_HELD: usize = DOF - 6;
-
-/// The not-yet-held joint that limits the common factor of `v` in `b` the most, if that joint's
-/// bound in its direction is a braking bound (below its velocity limit: it is near a position
-/// limit). `None` when the limiting joint is only at its velocity limit or the base's planar
-/// speed limits the factor: holding a joint would not help there.
-fn blocking_joint<T: RealField + Copy>(
-    v: &JointVector<T>,
-    b: &VelocityBox<T>,
-    vmax: &JointVector<T>,
-    held: u16,
-) -> Option<usize> {
-    let mut best: Option<(usize, T)> = None;
-    for i in 0..DOF {
-        if held & (1 << i) != 0 {
-            continue;
-        }
-        let bound = if v[i] > b.upper[i] {
-            b.upper[i]
-        } else if v[i] < b.lower[i] {
-            b.lower[i]
-        } else {
-            continue;
-        };
-        let ratio = bound / v[i];
-        if best.is_none_or(|(_, r)| ratio < r) {
-            best = Some((i, ratio));
-        }
-    }
-    let (i, ratio) = best?;
-    let planar = (v[0] * v[0] + v[1] * v[1]).sqrt();
-    if planar > b.planar_speed && b.planar_speed / planar < ratio {
-        return None;
-    }
-    let bound = if v[i] > T::zero() { b.upper[i] } else { -b.lower[i] };
-    (bound < vmax[i]).then_some(i)
-}
 
 /// A path-keeping stop step: the previous command scaled toward zero by one common factor, as
 /// fast as the acceleration limits allow, so every joint reaches zero in the same cycle.

@@ -93,21 +93,42 @@ fn planar_norm<T: RealField + Copy>(v: &JointVector<T>) -> T {
     (v[0] * v[0] + v[1] * v[1]).sqrt()
 }
 
-/// The largest common factor `s ∈ [0, 1]` with `s·v` inside the box.
-pub fn common_scale<T: RealField + Copy>(v: &JointVector<T>, b: &VelocityBox<T>) -> T {
+/// What limits the common factor of a command (see [`limiting`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Limiter {
+    /// This joint's bound (the first such joint on a tie).
+    Joint(usize),
+    /// The base's planar speed.
+    Planar,
+}
+
+/// The largest common factor `s ∈ [0, 1]` with `s·v` inside the box, and what sets it (`None`
+/// when `s = 1`).
+pub fn limiting<T: RealField + Copy>(v: &JointVector<T>, b: &VelocityBox<T>) -> (T, Option<Limiter>) {
     let mut s = T::one();
+    let mut by = None;
     for i in 0..DOF {
-        if v[i] > b.upper[i] {
-            s = min(s, b.upper[i] / v[i]);
+        let r = if v[i] > b.upper[i] {
+            b.upper[i] / v[i]
         } else if v[i] < b.lower[i] {
-            s = min(s, b.lower[i] / v[i]);
+            b.lower[i] / v[i]
+        } else {
+            continue;
+        };
+        if r < s {
+            (s, by) = (r, Some(Limiter::Joint(i)));
         }
     }
     let n = planar_norm(v);
-    if n > b.planar_speed {
-        s = min(s, b.planar_speed / n);
+    if n > b.planar_speed && b.planar_speed / n < s {
+        (s, by) = (b.planar_speed / n, Some(Limiter::Planar));
     }
-    max(s, T::zero())
+    (max(s, T::zero()), by)
+}
+
+/// The largest common factor `s ∈ [0, 1]` with `s·v` inside the box.
+pub fn common_scale<T: RealField + Copy>(v: &JointVector<T>, b: &VelocityBox<T>) -> T {
+    limiting(v, b).0
 }
 
 /// Applies the acceleration limits `|c − previous| ≤ a·dt` to the target `scale · desired`

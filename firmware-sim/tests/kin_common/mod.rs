@@ -72,6 +72,14 @@ impl Rng {
             _ => self.uniform(p.limits.lower[i], p.limits.upper[i]),
         })
     }
+    /// A configuration near the stretched-arm singularity: a2, a4, a6 within ±`half_width`.
+    pub fn near_stretched(&mut self, p: &RobotParams<f64>, half_width: f64) -> JointVector<f64> {
+        let mut q = self.configuration(p);
+        for i in [4, 6, 8] {
+            q[i] = self.uniform(-half_width, half_width);
+        }
+        q
+    }
 }
 
 pub fn max_abs_diff<const R: usize, const C: usize>(a: &SMatrix<f64, R, C>, b: &SMatrix<f64, R, C>) -> f64 {
