@@ -53,13 +53,15 @@ fi
 python3 - "$out/m4-out.txt" "$log" "$out" <<'PY'
 import csv, re, statistics, sys
 out_txt, log, outdir = sys.argv[1:4]
-labels, results = {}, []
+labels, results, kernel_check = {}, [], None
 for line in open(out_txt):
     f = line.strip().split(",")
     if f[0] == "m":
         labels[int(f[1])] = f[2:]
     elif f[0] == "r":
         results.append(f[1:])
+    elif f[0] == "k":
+        kernel_check = (int(f[1]), int(f[2]))
     elif f[0] == "done":
         total = int(f[1])
 marks = {}
@@ -122,4 +124,6 @@ for t in ("f32", "f64"):
             print(f"marginal cost {t} N={n}: {(ev[(t, n, 500)] - ev[(t, n, 100)]) / (400 * M):.1f} insns per SV per class")
 for r in results:
     print(f"{r[0]} {r[1]}: {r[2]} bytes")
+if kernel_check:
+    print(f"M4 kernel vs portable loop: {kernel_check[0]} evaluations compared, {kernel_check[1]} differ")
 PY

@@ -17,10 +17,16 @@ mkdir -p benchmarks
 import csv, glob, json, os, re, statistics, sys
 import matplotlib
 matplotlib.use("Agg")
+import matplotlib.ticker
 import matplotlib.pyplot as plt
 
 crit, m4csv, traincsv = sys.argv[1:4]
 M = 3
+
+def s_ticks(ax):
+    """The benchmarked S values as the only, plain, ticks of a log x axis."""
+    ax.set_xticks([20, 100, 500], ["20", "100", "500"])
+    ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
 
 def fmt(v, unit=""):
     if v >= 100: return f"{v:.0f}{unit}"
@@ -73,6 +79,7 @@ if evalrows:
                         yerr=[p[1]["mad"] / (M * p[0]) for p in pts], marker="o", capsize=3, label=f"{t}, N = {n}")
     ax.axhline(5, color="grey", ls="--", lw=1, label="target (f32): 5 ns")
     ax.set_xscale("log"); ax.set_xlabel("support vectors per class S (M = 3 classes)")
+    s_ticks(ax)
     ax.set_ylabel("ns per support vector per class"); ax.set_ylim(bottom=0)
     ax.set_title("Host: full evaluation, median ± MAD (2-core shared VM)")
     ax.legend(); ax.grid(alpha=0.3); fig.tight_layout(); fig.savefig("benchmarks/eval-host.png", dpi=110)
@@ -130,6 +137,7 @@ if os.path.exists(m4csv):
             ax.plot([p[0] for p in pts], [p[1] for p in pts], marker="o", label=f"f32, N = {n}")
         ax.axhline(40, color="grey", ls="--", lw=1, label="target: 40 insns")
         ax.set_xscale("log"); ax.set_ylim(bottom=0); ax.set_xlabel("support vectors per class S (M = 3 classes)")
+        s_ticks(ax)
         ax.set_ylabel("instructions per support vector per class")
         ax.set_title("Cortex-M4F (QEMU mps2-an386): full evaluation, f32")
         ax.legend(); ax.grid(alpha=0.3); fig.tight_layout(); fig.savefig("benchmarks/eval-m4.png", dpi=110)

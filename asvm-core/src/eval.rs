@@ -6,6 +6,9 @@
 //! it keeps every intermediate value finite in f32 (squared distances stay below 10³⁷).
 
 use crate::model::{BaseDs, BaseDsKind, Centre, Class, Model};
+
+#[cfg(all(target_arch = "arm", target_abi = "eabihf", target_os = "none"))]
+mod m4;
 use crate::scalar::{Scalar, ScalarKind};
 
 /// Inputs are clamped to ±1e18 per coordinate before evaluation.
@@ -92,22 +95,21 @@ fn exp2_neg_f32(u: f32) -> Option<f32> {
 /// low mantissa bits (the bits of 1.5·2²³ itself shift out below).
 const F32_ROUND: f32 = 12_582_912.0 + 10.0;
 
+/// E0…E4 of [`exp2_neg_f32_tail`]'s polynomial.
+const F32_POLY: [f32; 5] = [753.880_1, 522.549_74, 181.098_83, 41.845_844, 7.291_159_6];
+
 /// The rest of [`exp2_neg_f32`] given m = u + [`F32_ROUND`] (meaningful where n ≤ 125).
 #[inline(always)]
 fn exp2_neg_f32_tail(u: f32, m: f32) -> f32 {
     // c·(E0 + E1·w + … + E4·w⁴ + w⁵) ≈ 2^w on |w| ≤ ½ within 1.98e−7 relative, evaluated in f32
     // (a near-minimax quintic made monic, its coefficients then tuned by a few ulps in f32), with
     // c = 1.3264708482e−3.
-    const E0: f32 = 753.880_1;
-    const E1: f32 = 522.549_74;
-    const E2: f32 = 181.098_83;
-    const E3: f32 = 41.845_844;
-    const E4: f32 = 7.291_159_6;
+    let [e0, e1, e2, e3, e4] = F32_POLY;
     let n = m - F32_ROUND; // round(u), exactly
     let w = n - u; // exactly, |w| ≤ ½
     let w2 = w * w;
     // 2^w / c
-    let p = (E0 + E1 * w) + w2 * ((E2 + E3 * w) + w2 * (E4 + w));
+    let p = (e0 + e1 * w) + w2 * ((e2 + e3 * w) + w2 * (e4 + w));
     // The low bits of m hold n + 10; shifted by 23 only (n + 10)·2²³ survives.
     f32::from_bits(p.to_bits().wrapping_sub(m.to_bits() << 23))
 }
@@ -194,7 +196,8 @@ type Sums<T, const N: usize> = (T, [T; N], [T; N]);
 /// SIMD (x86-64, AArch64), where the lanes' arithmetic becomes vector instructions (four SSE
 /// vectors per operation on x86-64's baseline; 16 measured about twice as fast as one after
 /// another, and faster than 4, 8 or 32); 1 on everything else (the Cortex-M4F), where one
-/// support vector after another with an early exit for a negligible kernel is cheapest. Both
+/// support vector after another with an early exit for a negligible kernel is cheapest (for
+/// f32, N = 3 in hand-written Thumb-2 on hard-float bare-metal Arm: module `m4`). Both
 /// compute the same terms and drop the same negligible kernels; the lanes change only the order
 /// of the sums, so h and ∇h may differ between host and target in the last bits.
 pub const EVAL_LANES: usize = if cfg!(any(target_arch = "x86_64", target_arch = "aarch64")) { 16 } else { 1 };
@@ -234,7 +237,9 @@ impl<T: Scalar, const N: usize, const S: usize, const K: usize> Class<T, N, S, K
     /// kernel is computed by a polynomial (within 2e−7 relative of exp, plus the rounding of
     /// λr² that any exp of it has) and kernel values below 2^−125 (round(λ·log₂e·‖d‖²) > 125) are
     /// dropped; in f64 it is libm's exp, and only values that underflow to 0 are dropped. The
-    /// support vectors are taken [`EVAL_LANES`] at a time.
+    /// support vectors are taken [`EVAL_LANES`] at a time; one after another on the Cortex-M4F,
+    /// where f32 classes of dimension 3 run a hand-written kernel with the same operations
+    /// (module `m4`, bit-identical to the Rust loop).
     #[inline]
     pub fn value_and_gradient(&self, x: &[T; N], grad: &mut [T; N]) -> T {
         let scale = kernel_scale(self.precision);
@@ -251,9 +256,39 @@ impl<T: Scalar, const N: usize, const S: usize, const K: usize> Class<T, N, S, K
         self.finish(x, scale, sums, grad)
     }
 
-    /// The kernel sums, one support vector after another.
+    /// [`Class::value_and_gradient_sequential`] without the Cortex-M4F kernel ([`m4`]) even
+    /// where it exists: the reference the M4 benchmark checks that kernel against, bit for bit.
+    #[doc(hidden)]
+    pub fn value_and_gradient_portable(&self, x: &[T; N], grad: &mut [T; N]) -> T {
+        let scale = kernel_scale(self.precision);
+        let sums = self.sweep_portable(x, scale);
+        self.finish(x, scale, sums, grad)
+    }
+
+    /// The kernel sums, one support vector after another: the hand-written kernel where there is
+    /// one (f32, N = 3 on hard-float Arm), [`Class::sweep_portable`] otherwise.
     #[inline(always)]
     fn sweep(&self, x: &[T; N], scale: T) -> Sums<T, N> {
+        #[cfg(all(target_arch = "arm", target_abi = "eabihf", target_os = "none"))]
+        {
+            use core::any::Any;
+            let mut acc = (T::ZERO, [T::ZERO; N], [T::ZERO; N]);
+            if let (Some(c), Some(x), Some(&scale), Some(out)) = (
+                (self as &dyn Any).downcast_ref::<Class<f32, 3, S, K>>(),
+                (x as &dyn Any).downcast_ref::<[f32; 3]>(),
+                (&scale as &dyn Any).downcast_ref::<f32>(),
+                (&mut acc as &mut dyn Any).downcast_mut::<Sums<f32, 3>>(),
+            ) {
+                m4::sweep(&c.centres, x, scale, out);
+                return acc;
+            }
+        }
+        self.sweep_portable(x, scale)
+    }
+
+    /// The kernel sums, one support vector after another, in Rust.
+    #[inline(always)]
+    fn sweep_portable(&self, x: &[T; N], scale: T) -> Sums<T, N> {
         let mut acc = (T::ZERO, [T::ZERO; N], [T::ZERO; N]);
         // Four centres per iteration: the loop's own instructions (pointer step, count, branch)
         // are shared, and each centre keeps its own early exit for a negligible kernel.

@@ -139,7 +139,7 @@ pub struct Component<T, const N: usize> {
     /// diagonal, positive diagonal).
     #[serde_as(as = "[[_; N]; N]")]
     pub chol: [[T; N]; N],
-    /// ln π_k − Σ_i ln L_k[i][i] − (N/2) ln 2π, precomputed.
+    /// ln π_k − Σ_i ln L_k\[i\]\[i\] − (N/2) ln 2π, precomputed.
     pub log_norm: T,
     /// System matrix A_k (row-major): A_kᵀP + P A_k must be negative definite.
     #[serde_as(as = "[[_; N]; N]")]

@@ -185,6 +185,40 @@ fn bench_eval_stack(b: &mut Bench) {
     hprintln!("r,stack,eval-f32-N3-S100,{}", used);
 }
 
+/// The Cortex-M4F kernel of f32, N = 3 classes against the portable Rust loop: h and ∇h must be
+/// the same bits, at random points, at the centres themselves, far from every centre (kernels
+/// dropped) and on a narrower kernel; prints `k,<comparisons>,<mismatches>`.
+#[inline(never)]
+fn check_kernel<const S: usize>(b: &mut Bench, seed: u64, scene: &synth::Scene<3>, compared: &mut u32, bad: &mut u32) {
+    let model: Model<f32, 3, M, S, 1> = synth::model(seed, &[S; M], scene);
+    let pts: [[f32; 3]; 32] = synth::points(seed, scene);
+    let far = [[40.0, -3.0, 2.5], [1e6, 1e6, -1e6], [scene.centre[0] as f32 + 3.0 * scene.sigma as f32, 0.0, 0.0]];
+    for class in &model.classes {
+        let at_centres = class.centres().iter().take(8).map(|c| c.x);
+        for x in pts.iter().copied().chain(far).chain(at_centres).chain([class.attractor]) {
+            let (mut g1, mut g2) = ([0.0f32; 3], [0.0f32; 3]);
+            let h1 = class.value_and_gradient(black_box(&x), &mut g1);
+            let h2 = class.value_and_gradient_portable(black_box(&x), &mut g2);
+            *compared += 1;
+            if h1.to_bits() != h2.to_bits() || g1.map(f32::to_bits) != g2.map(f32::to_bits) {
+                *bad += 1;
+            }
+        }
+    }
+    b.check(*bad == 0, "the M4 kernel differs from the portable loop");
+}
+
+#[inline(never)]
+fn check_kernels(b: &mut Bench) {
+    let (mut compared, mut bad) = (0, 0);
+    let narrow = synth::Scene { centre: [0.4, -0.2, 0.3], half: 2.0, sigma: 0.08 };
+    check_kernel::<20>(b, 11, &synth::Scene::unit(), &mut compared, &mut bad);
+    check_kernel::<101>(b, 12, &synth::Scene::unit(), &mut compared, &mut bad);
+    check_kernel::<100>(b, 13, &narrow, &mut compared, &mut bad);
+    check_kernel::<3>(b, 14, &narrow, &mut compared, &mut bad);
+    hprintln!("k,{},{}", compared, bad);
+}
+
 type Sized256 = Model<f32, 3, 3, 256, 1>;
 type Sized256Lpv = Model<f32, 3, 3, 256, 4>;
 type ParseModel = Model<f32, 3, 3, 100, 1>;
@@ -246,6 +280,7 @@ fn main() -> ! {
     bench_eval::<f64, 3, 100>(&mut b, "f64");
     bench_eval::<f64, 3, 500>(&mut b, "f64");
     bench_step(&mut b);
+    check_kernels(&mut b);
     bench_eval_stack(&mut b);
     bench_sizes_and_parse(&mut b);
     hprintln!("done,{},{}", b.k, b.failures);
