@@ -6,10 +6,10 @@
 //! it keeps every intermediate value finite in f32 (squared distances stay below 10³⁷).
 
 use crate::model::{BaseDs, BaseDsKind, Centre, Class, Model};
+use crate::scalar::{Scalar, ScalarKind};
 
 #[cfg(all(target_arch = "arm", target_abi = "eabihf", target_os = "none"))]
 mod m4;
-use crate::scalar::{Scalar, ScalarKind};
 
 /// Inputs are clamped to ±1e18 per coordinate before evaluation.
 pub const COORD_LIMIT: f64 = 1e18;
@@ -256,7 +256,7 @@ impl<T: Scalar, const N: usize, const S: usize, const K: usize> Class<T, N, S, K
         self.finish(x, scale, sums, grad)
     }
 
-    /// [`Class::value_and_gradient_sequential`] without the Cortex-M4F kernel ([`m4`]) even
+    /// [`Class::value_and_gradient_sequential`] without the Cortex-M4F kernel (module `m4`) even
     /// where it exists: the reference the M4 benchmark checks that kernel against, bit for bit.
     #[doc(hidden)]
     pub fn value_and_gradient_portable(&self, x: &[T; N], grad: &mut [T; N]) -> T {

@@ -191,6 +191,7 @@ fn bench_eval_stack(b: &mut Bench) {
 #[inline(never)]
 fn check_kernel<const S: usize>(b: &mut Bench, seed: u64, scene: &synth::Scene<3>, compared: &mut u32, bad: &mut u32) {
     let model: Model<f32, 3, M, S, 1> = synth::model(seed, &[S; M], scene);
+    let bad_before = *bad;
     let pts: [[f32; 3]; 32] = synth::points(seed, scene);
     let far = [[40.0, -3.0, 2.5], [1e6, 1e6, -1e6], [scene.centre[0] as f32 + 3.0 * scene.sigma as f32, 0.0, 0.0]];
     for class in &model.classes {
@@ -205,7 +206,7 @@ fn check_kernel<const S: usize>(b: &mut Bench, seed: u64, scene: &synth::Scene<3
             }
         }
     }
-    b.check(*bad == 0, "the M4 kernel differs from the portable loop");
+    b.check(*bad == bad_before, "the M4 kernel differs from the portable loop");
 }
 
 #[inline(never)]
