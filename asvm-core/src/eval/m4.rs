@@ -30,6 +30,16 @@ struct Params {
     limit_bits: u32,
 }
 
+// The offsets `sweep_f32x3_m4.s` reads at.
+const _: () = {
+    use core::mem::{offset_of, size_of};
+    assert!(size_of::<Centre<f32, 3>>() == 44);
+    assert!(offset_of!(Centre<f32, 3>, x) == 0 && offset_of!(Centre<f32, 3>, ay) == 12);
+    assert!(offset_of!(Centre<f32, 3>, q) == 16);
+    assert!(offset_of!(Params, scale) == 12 && offset_of!(Params, poly) == 24);
+    assert!(offset_of!(Params, limit_bits) == 44);
+};
+
 core::arch::global_asm!(include_str!("sweep_f32x3_m4.s"), options(raw));
 
 extern "C" {
