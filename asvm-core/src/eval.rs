@@ -84,8 +84,7 @@ const F32_KERNEL_UNIT: f64 = 1.326_470_848_2e-3 * 1024.0;
 #[inline(always)]
 fn exp2_neg_f32(u: f32) -> Option<f32> {
     let m = u + F32_ROUND;
-    // n ≤ 125 is kept; larger u (and u ≥ 2²², and +∞) give larger bits.
-    if m.to_bits() > F32_ROUND.to_bits() + F32_KERNEL_LIMIT {
+    if m.to_bits() > F32_KEPT_BITS {
         return None;
     }
     Some(exp2_neg_f32_tail(u, m))
@@ -94,6 +93,10 @@ fn exp2_neg_f32(u: f32) -> Option<f32> {
 /// 1.5·2²³ + 10: adding it to u rounds u to an integer n and adds 10, both of which land in the
 /// low mantissa bits (the bits of 1.5·2²³ itself shift out below).
 const F32_ROUND: f32 = 12_582_912.0 + 10.0;
+
+/// The largest bits of m = u + [`F32_ROUND`] whose kernel is kept: n ≤ [`F32_KERNEL_LIMIT`]
+/// (larger u, also u ≥ 2²² and +∞, give larger bits).
+const F32_KEPT_BITS: u32 = F32_ROUND.to_bits() + F32_KERNEL_LIMIT;
 
 /// E0…E4 of [`exp2_neg_f32_tail`]'s polynomial.
 const F32_POLY: [f32; 5] = [753.880_1, 522.549_74, 181.098_83, 41.845_844, 7.291_159_6];
@@ -220,8 +223,7 @@ fn kernel_lane<T: Scalar>(scale: T, r2: T) -> (T, bool) {
 #[inline(always)]
 fn exp2_neg_f32_select(u: f32) -> (f32, bool) {
     let m = u + F32_ROUND;
-    let mb = m.to_bits();
-    let keep = mb <= F32_ROUND.to_bits() + F32_KERNEL_LIMIT;
+    let keep = m.to_bits() <= F32_KEPT_BITS;
     let k = exp2_neg_f32_tail(u, m);
     (if keep { k } else { 0.0 }, keep)
 }
@@ -243,7 +245,7 @@ impl<T: Scalar, const N: usize, const S: usize, const K: usize> Class<T, N, S, K
     #[inline]
     pub fn value_and_gradient(&self, x: &[T; N], grad: &mut [T; N]) -> T {
         let scale = kernel_scale(self.precision);
-        let sums = if EVAL_LANES == 16 { self.sweep_lanes::<16>(x, scale) } else { self.sweep(x, scale) };
+        let sums = if EVAL_LANES > 1 { self.sweep_lanes::<EVAL_LANES>(x, scale) } else { self.sweep(x, scale) };
         self.finish(x, scale, sums, grad)
     }
 

@@ -55,7 +55,7 @@ pub(super) fn sweep(centres: &[Centre<f32, 3>], x: &[f32; 3], scale: f32, acc: &
         round: super::F32_ROUND,
         neg_round: -super::F32_ROUND,
         poly: super::F32_POLY,
-        limit_bits: super::F32_ROUND.to_bits() + super::F32_KERNEL_LIMIT,
+        limit_bits: super::F32_KEPT_BITS,
     };
     let mut sums = [acc.0, acc.1[0], acc.1[1], acc.1[2], acc.2[0], acc.2[1], acc.2[2]];
     // A class holds at most u32::MAX centres on this 32-bit target.

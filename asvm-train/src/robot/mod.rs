@@ -240,14 +240,11 @@ pub fn pitcher_model(p: &PitcherParams) -> Result<(Vec<u8>, PathBuf)> {
         TrainOptions { sigma: p.sigma, c: p.c, epsilon: p.epsilon, base_ds: p.base_ds, ..TrainOptions::default() };
     let mut probe_rng = SplitMix(p.seed ^ 0xc0ee_c7ed);
     let mut round = 0;
-    let bytes = loop {
+    let (bytes, warnings) = loop {
         let (model, warnings) = train(&ds, Path::new("<pitcher>"), &opts, &|_, _| {})?;
         let bytes = model.to_bytes(ScalarKind::F32)?;
         if round == p.corrections {
-            for w in &warnings {
-                eprintln!("asvm: warning: pitcher class '{}': {}", w.class, w.msg);
-            }
-            break bytes;
+            break (bytes, warnings);
         }
         round += 1;
         // Corrective demonstrations, as one would give them on the real robot: run the learned
@@ -271,12 +268,15 @@ pub fn pitcher_model(p: &PitcherParams) -> Result<(Vec<u8>, PathBuf)> {
             stuck.len().min(p.max_added)
         );
         if stuck.is_empty() {
-            break bytes;
+            break (bytes, warnings);
         }
         for x in stuck.iter().take(p.max_added) {
             add_demo(&mut ds, x, p.samples);
         }
     };
+    for w in &warnings {
+        eprintln!("asvm: warning: pitcher class '{}': {}", w.class, w.msg);
+    }
     std::fs::create_dir_all(&dir).map_err(|e| TrainError::io(&dir, e))?;
     write_atomic(&path, &bytes)?;
     Ok((bytes, path))
