@@ -55,6 +55,29 @@ impl ClassData {
     }
 }
 
+/// Appends a sample to its demonstration of its class, both made on first appearance.
+fn push_sample(classes: &mut Vec<ClassData>, class: &str, demo: &str, x: &[f64], v: &[f64], line: usize) {
+    let ci = match classes.iter().position(|c| c.label == class) {
+        Some(ci) => ci,
+        None => {
+            classes.push(ClassData { label: class.to_string(), demos: Vec::new() });
+            classes.len() - 1
+        }
+    };
+    let demos = &mut classes[ci].demos;
+    let di = match demos.iter().position(|d| d.name == demo) {
+        Some(di) => di,
+        None => {
+            demos.push(Demo { name: demo.to_string(), positions: vec![], velocities: vec![], lines: vec![] });
+            demos.len() - 1
+        }
+    };
+    let d = &mut demos[di];
+    d.positions.push(x.to_vec());
+    d.velocities.push(v.to_vec());
+    d.lines.push(line);
+}
+
 /// A whole data set.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Dataset {
@@ -133,31 +156,86 @@ impl Dataset {
                     return Err(data_err(ln, format!("field 't': '{t}' is not finite")));
                 }
             }
-            let ci = match classes.iter().position(|c| c.label == class) {
-                Some(ci) => ci,
-                None => {
-                    classes.push(ClassData { label: class.to_string(), demos: Vec::new() });
-                    classes.len() - 1
-                }
-            };
-            let demos = &mut classes[ci].demos;
-            let di = match demos.iter().position(|d| d.name == demo) {
-                Some(di) => di,
-                None => {
-                    demos.push(Demo { name: demo.to_string(), positions: vec![], velocities: vec![], lines: vec![] });
-                    demos.len() - 1
-                }
-            };
-            let d = &mut demos[di];
-            d.positions.push(vals[..dim].to_vec());
-            d.velocities.push(vals[dim..].to_vec());
-            d.lines.push(ln);
+            push_sample(&mut classes, class, demo, &vals[..dim], &vals[dim..], ln);
             rows += 1;
         }
         if rows == 0 {
             return Err(set_err("no data rows after the header".into()));
         }
         Ok(Dataset { dim, classes })
+    }
+
+    /// A data set from arrays in memory (the Python package): `x` and `v` are row-major n×dim,
+    /// `labels[i]` the class of row i, `demos[i]` its demonstration (`None`: one demonstration per
+    /// class, its rows in order). Classes and demonstrations are taken in order of first
+    /// appearance and rows keep their order, as [`Dataset::parse`] does for a file, so the same
+    /// rows give the same data set (and the same model) either way. Errors name the array and the
+    /// 0-based row.
+    pub fn from_arrays(
+        dim: usize,
+        x: &[f64],
+        v: &[f64],
+        labels: &[String],
+        demos: Option<&[String]>,
+    ) -> Result<Dataset> {
+        let arr_err = |array: &str, row: usize, msg: String| TrainError::Array { array: array.into(), row, msg };
+        let n = labels.len();
+        if dim == 0 {
+            return Err(TrainError::Parameter("X has 0 columns: each row needs at least one coordinate".into()));
+        }
+        if x.len() != n * dim || v.len() != n * dim {
+            return Err(TrainError::Parameter(format!(
+                "X has {} values and V {} values; with {n} labels and dimension {dim} both need {}",
+                x.len(),
+                v.len(),
+                n * dim
+            )));
+        }
+        if let Some(d) = demos {
+            if d.len() != n {
+                return Err(TrainError::Parameter(format!("demo has {} entries, labels {n}: one per row", d.len())));
+            }
+        }
+        if n == 0 {
+            return Err(TrainError::Parameter("no rows: X, V and labels are empty".into()));
+        }
+        let mut classes: Vec<ClassData> = Vec::new();
+        for i in 0..n {
+            let (xi, vi) = (&x[i * dim..(i + 1) * dim], &v[i * dim..(i + 1) * dim]);
+            for (name, row) in [("X", xi), ("V", vi)] {
+                if let Some(c) = row.iter().position(|a| !a.is_finite()) {
+                    return Err(arr_err(name, i, format!("column {c}: {} is not finite", row[c])));
+                }
+            }
+            let class = labels[i].as_str();
+            if class.is_empty() {
+                return Err(arr_err("labels", i, "empty class label".into()));
+            }
+            let demo = demos.map_or("0", |d| d[i].as_str());
+            if demo.is_empty() {
+                return Err(arr_err("demo", i, "empty demonstration label".into()));
+            }
+            push_sample(&mut classes, class, demo, xi, vi, 0);
+        }
+        Ok(Dataset { dim, classes })
+    }
+
+    /// The rows as arrays, the inverse of [`Dataset::from_arrays`]: row-major positions and
+    /// velocities, and each row's class and demonstration label (class by class, demonstration by
+    /// demonstration, rows in order).
+    pub fn to_arrays(&self) -> (Vec<f64>, Vec<f64>, Vec<String>, Vec<String>) {
+        let (mut x, mut v, mut labels, mut demos) = (vec![], vec![], vec![], vec![]);
+        for c in &self.classes {
+            for d in &c.demos {
+                for (p, q) in d.positions.iter().zip(&d.velocities) {
+                    x.extend_from_slice(p);
+                    v.extend_from_slice(q);
+                    labels.push(c.label.clone());
+                    demos.push(d.name.clone());
+                }
+            }
+        }
+        (x, v, labels, demos)
     }
 
     /// Checks what training needs beyond a well-formed file.

@@ -59,6 +59,19 @@ pub enum TrainError {
     /// The model does not fit the evaluator, or fails its checks.
     #[error("model: {0}")]
     Model(String),
+    /// Arrays given in memory (the Python package) are malformed at a row.
+    #[error("{array} row {row}: {msg}")]
+    Array {
+        /// Which array (`X`, `V`, `labels`, `demo`).
+        array: String,
+        /// 0-based row.
+        row: usize,
+        /// What is wrong.
+        msg: String,
+    },
+    /// Training was cancelled by the caller ([`crate::fit::ClassFitOptions::cancel`]).
+    #[error("training cancelled")]
+    Cancelled,
     /// A fit check failed and `--strict` was given.
     #[error("class '{class}': {msg}")]
     Check {

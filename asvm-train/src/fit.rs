@@ -8,6 +8,8 @@
 //! no variable violates its conditions, the subset optimum satisfies the KKT conditions of the
 //! full convex problem, so it is the full problem's optimum.
 
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
 use std::time::Instant;
 
 use rayon::prelude::*;
@@ -26,6 +28,18 @@ pub enum SolverKind {
     WorkingSet,
     /// Full up to [`FULL_LIMIT`] variables, working set beyond (the dense full solve costs O(n³) per interior-point iteration; the working set stays near the support-vector count).
     Auto,
+}
+
+impl SolverKind {
+    /// Parses `full`, `working-set` or `auto` (the `--solver` values).
+    pub fn parse(s: &str) -> Result<Self> {
+        match s {
+            "full" => Ok(SolverKind::Full),
+            "working-set" => Ok(SolverKind::WorkingSet),
+            "auto" => Ok(SolverKind::Auto),
+            _ => Err(TrainError::Parameter(format!("--solver '{s}': expected full, working-set or auto"))),
+        }
+    }
 }
 
 /// Above this many variables [`SolverKind::Auto`] uses the working set.
@@ -50,6 +64,19 @@ pub struct ClassFitOptions {
     /// α and β below this fraction of their largest value are dropped as non-support vectors
     /// (default 1e-8: an interior-point solver leaves inactive multipliers near, not at, 0).
     pub sv_threshold: f64,
+    /// Set to true (from another thread) to stop training with [`TrainError::Cancelled`] at the
+    /// next check: before each QP solve and between the steps of a class (default: none).
+    pub cancel: Option<Arc<AtomicBool>>,
+}
+
+impl ClassFitOptions {
+    /// [`TrainError::Cancelled`] once [`ClassFitOptions::cancel`] is set.
+    pub fn check_cancel(&self) -> Result<()> {
+        match &self.cancel {
+            Some(c) if c.load(Ordering::Relaxed) => Err(TrainError::Cancelled),
+            _ => Ok(()),
+        }
+    }
 }
 
 impl Default for ClassFitOptions {
@@ -62,6 +89,7 @@ impl Default for ClassFitOptions {
             kkt_tol: 1e-8,
             max_rounds: 60,
             sv_threshold: 1e-8,
+            cancel: None,
         }
     }
 }
@@ -254,6 +282,7 @@ pub fn solve_class(
         let ia: Vec<usize> = (0..p.n_alpha()).collect();
         let ib: Vec<usize> = (0..p.n_beta()).collect();
         progress(format!("full QP, {total} variables"));
+        o.check_cancel()?;
         let s = solve_subset(p, &ia, &ib, label, &o.qp)?;
         let t = s.solve_time;
         let it = s.iterations;
@@ -273,6 +302,7 @@ pub fn solve_class(
     for round in 1..=o.max_rounds {
         let ia: Vec<usize> = (0..p.n_alpha()).filter(|&i| in_a[i]).collect();
         let ib: Vec<usize> = (0..p.n_beta()).filter(|&j| in_b[j]).collect();
+        o.check_cancel()?;
         let sol = solve_subset(p, &ia, &ib, label, &o.qp)?;
         iters += sol.iterations;
         secs += sol.solve_time;
@@ -462,6 +492,7 @@ pub fn fit_class(
 ) -> Result<ClassFit> {
     let t0 = Instant::now();
     let (sol, rounds, iterations, solver_seconds) = solve_class(p, label, o, progress)?;
+    o.check_cancel()?;
     let (mut sol, polished) = polish(p, &sol, o);
     if polished {
         sol.objective = objective(p, &sol);

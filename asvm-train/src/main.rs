@@ -7,12 +7,11 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::sync::Mutex;
 
-use asvm_core::ScalarKind;
 use asvm_train::data::Dataset;
 use asvm_train::error::{Result, TrainError};
 use asvm_train::examples::{generate, ExampleKind, ExampleOptions};
 use asvm_train::fit::SolverKind;
-use asvm_train::model_io::{eval_points, inspect, read_model, write_atomic};
+use asvm_train::model_io::{eval_points, inspect, parse_scalar, read_model, write_atomic};
 use asvm_train::train::{train, BaseDsChoice, TrainOptions};
 use clap::{Parser, Subcommand};
 use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
@@ -283,11 +282,7 @@ fn fit_cmd(cmd: Cmd) -> Result<()> {
     else {
         unreachable!()
     };
-    let scalar = match scalar.as_str() {
-        "f32" => ScalarKind::F32,
-        "f64" => ScalarKind::F64,
-        s => return Err(TrainError::Parameter(format!("--scalar '{s}': expected f32 or f64"))),
-    };
+    let scalar = parse_scalar(&scalar)?;
     let mut o = TrainOptions {
         sigma,
         c,
@@ -298,12 +293,7 @@ fn fit_cmd(cmd: Cmd) -> Result<()> {
         strict,
         ..TrainOptions::default()
     };
-    o.fit.solver = match solver.as_str() {
-        "full" => SolverKind::Full,
-        "working-set" => SolverKind::WorkingSet,
-        "auto" => SolverKind::Auto,
-        s => return Err(TrainError::Parameter(format!("--solver '{s}': expected full, working-set or auto"))),
-    };
+    o.fit.solver = SolverKind::parse(&solver)?;
     o.validate()?;
     let ds = Dataset::load(&data)?;
     let mp = MultiProgress::new();

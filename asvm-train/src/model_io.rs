@@ -169,6 +169,15 @@ impl TrainedModel {
     }
 }
 
+/// Parses `f32` or `f64` (the `--scalar` values).
+pub fn parse_scalar(s: &str) -> Result<ScalarKind> {
+    match s {
+        "f32" => Ok(ScalarKind::F32),
+        "f64" => Ok(ScalarKind::F64),
+        _ => Err(TrainError::Parameter(format!("--scalar '{s}': expected f32 or f64"))),
+    }
+}
+
 /// Writes `bytes` to `path` through a temporary file in the same folder and a rename, so a
 /// failure never leaves a partial file behind.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {

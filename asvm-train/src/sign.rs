@@ -127,6 +127,20 @@ pub fn verify_signed(image: &[u8], pk: &PublicKey) -> std::result::Result<usize,
     Ok(n)
 }
 
+/// The model file inside `image`: the bytes before a signature trailer when `image` is a signed
+/// image (the model's header, then exactly [`SIG_TRAILER_LEN`] bytes starting with
+/// [`SIG_MAGIC`]), with `true`; otherwise `image` itself, with `false`. Nothing is verified:
+/// [`verify_signed`] checks the signature.
+pub fn model_of_image(image: &[u8]) -> (&[u8], bool) {
+    if let Ok(h) = Header::parse(image) {
+        let n = h.file_len();
+        if image.len() == n + SIG_TRAILER_LEN && image[n..n + 4] == SIG_MAGIC {
+            return (&image[..n], true);
+        }
+    }
+    (image, false)
+}
+
 /// `asvm sign MODEL --key KEY -o SIGNED`: signs and writes atomically.
 pub fn sign_file(model: &Path, key: &Path, output: &Path) -> Result<usize> {
     let kp = read_secret(key)?;

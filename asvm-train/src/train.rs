@@ -120,6 +120,7 @@ pub fn train(
     progress: &(dyn Fn(&str, String) + Sync),
 ) -> Result<(TrainedModel, Vec<Warning>)> {
     o.validate()?;
+    o.fit.check_cancel()?;
     data.validate_for_training(path)?;
     let set = TrainingSet::build(data, &o.attractors, path)?;
     let dim = data.dim;
@@ -145,6 +146,7 @@ pub fn train(
             let p = set.class_problem(ci, o.sigma, o.c);
             let report = |m: String| progress(label, m);
             let fit = fit_class(&p, label, &o.fit, &report)?;
+            o.fit.check_cancel()?;
             let (x, v) = TrainingSet::class_points(data, ci);
             report("base DS".into());
             let bopts = BaseDsOptions {

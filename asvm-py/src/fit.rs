@@ -1,0 +1,150 @@
+//! `fit` (the trainer of `asvm fit`, on arrays), the built-in example sets and the CSV reader.
+
+use std::path::{Path, PathBuf};
+
+use asvm_train::data::Dataset;
+use asvm_train::error::TrainError;
+use asvm_train::examples::{generate, ExampleKind, ExampleOptions};
+use asvm_train::fit::SolverKind;
+use asvm_train::model_io::parse_scalar;
+use asvm_train::train::{train, BaseDsChoice, TrainOptions};
+use numpy::ndarray::Array2;
+use numpy::{IntoPyArray, PyReadonlyArray2};
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+
+use crate::errors::{value_error, IntoPy};
+use crate::model::{fitted, Model};
+use crate::work;
+
+/// What errors about arrays name as their source.
+const ARRAYS: &str = "<arrays>";
+
+/// Rows × columns and the values in row-major order, whatever the array's memory order.
+fn flat(a: &PyReadonlyArray2<'_, f64>) -> (usize, usize, Vec<f64>) {
+    let v = a.as_array();
+    let (n, d) = v.dim();
+    (n, d, v.iter().copied().collect())
+}
+
+/// Trains a model as `asvm fit` does (the same defaults, checks and model bytes); see the Python
+/// docstring of `asvm.fit`.
+#[pyfunction]
+#[pyo3(signature = (
+    x, v, labels, demo=None, *, sigma=None, c=None, epsilon=None, fade_radius=None,
+    attractors=None, base_ds="lpv", solver="auto", scalar="f32", strict=false, progress=None
+))]
+#[allow(clippy::too_many_arguments)]
+pub fn fit(
+    py: Python<'_>,
+    x: PyReadonlyArray2<'_, f64>,
+    v: PyReadonlyArray2<'_, f64>,
+    labels: Vec<String>,
+    demo: Option<Vec<String>>,
+    sigma: Option<f64>,
+    c: Option<f64>,
+    epsilon: Option<f64>,
+    fade_radius: Option<f64>,
+    attractors: Option<Vec<(String, Vec<f64>)>>,
+    base_ds: &str,
+    solver: &str,
+    scalar: &str,
+    strict: bool,
+    progress: Option<Bound<'_, PyAny>>,
+) -> PyResult<Model> {
+    let (n, dim, xs) = flat(&x);
+    let (nv, dv, vs) = flat(&v);
+    if (nv, dv) != (n, dim) {
+        return Err(value_error(format!("X is {n}×{dim} but V is {nv}×{dv}: one velocity per position")));
+    }
+    if labels.len() != n {
+        return Err(value_error(format!("labels has {} entries, X {n} rows: one label per row", labels.len())));
+    }
+    let defaults = TrainOptions::default();
+    let mut o = TrainOptions {
+        sigma: sigma.unwrap_or(defaults.sigma),
+        c: c.unwrap_or(defaults.c),
+        epsilon,
+        fade_radius,
+        attractors: attractors.unwrap_or_default(),
+        base_ds: BaseDsChoice::parse(base_ds).py_err()?,
+        strict,
+        ..defaults
+    };
+    o.fit.solver = SolverKind::parse(solver).py_err()?;
+    let scalar = parse_scalar(scalar).py_err()?;
+    o.validate().py_err()?;
+    let ds = Dataset::from_arrays(dim, &xs, &vs, &labels, demo.as_deref()).py_err()?;
+    let result = work::run(py, progress.as_ref(), move |rep| {
+        o.fit.cancel = Some(rep.cancel.clone());
+        let report = |label: &str, msg: String| rep.report(label, msg);
+        let (model, warnings) = train(&ds, Path::new(ARRAYS), &o, &report)?;
+        let bytes = model.to_bytes(scalar)?;
+        let warnings: Vec<(String, String)> = warnings.into_iter().map(|w| (w.class, w.msg)).collect();
+        Ok::<_, TrainError>((bytes, model.report_json(), warnings))
+    })?;
+    let (bytes, report, warnings) = result.py_err()?;
+    fitted(py, bytes, report, warnings)
+}
+
+/// The trainer's defaults of the options `fit` leaves at None: sigma, C.
+#[pyfunction]
+pub fn fit_defaults(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
+    let d = TrainOptions::default();
+    let out = PyDict::new(py);
+    out.set_item("sigma", d.sigma)?;
+    out.set_item("C", d.c)?;
+    Ok(out)
+}
+
+type Arrays<'py> = (Bound<'py, PyAny>, Bound<'py, PyAny>, Vec<String>, Vec<String>);
+
+fn arrays<'py>(py: Python<'py>, ds: &Dataset) -> Arrays<'py> {
+    let (x, v, labels, demos) = ds.to_arrays();
+    let n = labels.len();
+    let a = |flat: Vec<f64>| Array2::from_shape_vec((n, ds.dim), flat).expect("n×N").into_pyarray(py).into_any();
+    (a(x), a(v), labels, demos)
+}
+
+/// The names of the built-in example sets.
+#[pyfunction]
+pub fn example_names() -> Vec<&'static str> {
+    ExampleKind::ALL.iter().map(|(n, _)| *n).collect()
+}
+
+/// Most points an example set may have.
+const MAX_EXAMPLE_POINTS: usize = 10_000_000;
+
+/// A built-in demonstration set (what `asvm example NAME` writes), as (X, V, labels, demo).
+#[pyfunction]
+#[pyo3(signature = (name, demos=5, samples=100, noise=0.0, seed=1))]
+pub fn example<'py>(
+    py: Python<'py>,
+    name: &str,
+    demos: usize,
+    samples: usize,
+    noise: f64,
+    seed: u64,
+) -> PyResult<Arrays<'py>> {
+    let kind = ExampleKind::parse(name).ok_or_else(|| {
+        value_error(format!("unknown example '{name}': expected one of {}", example_names().join(", ")))
+    })?;
+    if demos == 0 || samples < 2 || !(noise.is_finite() && noise >= 0.0) {
+        return Err(value_error("demos ≥ 1, samples ≥ 2 and noise ≥ 0 are required"));
+    }
+    let classes = asvm_train::examples::attractors(kind).len();
+    if demos.saturating_mul(samples).saturating_mul(classes) > MAX_EXAMPLE_POINTS {
+        return Err(value_error(format!(
+            "{demos} demos × {samples} samples × {classes} classes is more than {MAX_EXAMPLE_POINTS} points"
+        )));
+    }
+    let ds = generate(kind, &ExampleOptions { demos, samples, noise, seed });
+    Ok(arrays(py, &ds))
+}
+
+/// Reads a demonstrations CSV file (the format `asvm fit` reads) as (X, V, labels, demo).
+#[pyfunction]
+pub fn read_csv(py: Python<'_>, path: PathBuf) -> PyResult<Arrays<'_>> {
+    let ds = Dataset::load(&path).py_err()?;
+    Ok(arrays(py, &ds))
+}

@@ -1,0 +1,11 @@
+#!/usr/bin/env bash
+# The Python package's tests: builds and installs the wheel (scripts/setup-python.sh), builds the
+# `asvm` CLI they compare against, runs pytest on asvm-py/tests.   scripts/test-python.sh [pytest args]
+set -euo pipefail
+ROOT=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
+"$ROOT/scripts/setup-python.sh"
+cargo build --release -q -p asvm-train --bin asvm
+export ASVM_CLI=${ASVM_CLI:-$ROOT/target/release/asvm}
+# Run from the tests' folder so that `import asvm` is the installed package, not the source tree.
+cd "$ROOT/asvm-py/tests"
+exec "$ROOT/asvm-py/.venv/bin/python" -m pytest -q -p no:cacheprovider "$@" .
