@@ -5,7 +5,7 @@ set -euo pipefail
 ROOT=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 "$ROOT/scripts/setup-python.sh"
 cargo build --release -q -p asvm-train --bin asvm
-export ASVM_CLI=${ASVM_CLI:-$ROOT/target/release/asvm}
+export ASVM_CLI=${ASVM_CLI:-${CARGO_TARGET_DIR:-$ROOT/target}/release/asvm}
 # Run from the tests' folder so that `import asvm` is the installed package, not the source tree.
 cd "$ROOT/asvm-py/tests"
 exec "$ROOT/asvm-py/.venv/bin/python" -m pytest -q -p no:cacheprovider "$@" .
