@@ -14,11 +14,13 @@ from __future__ import annotations
 import json
 import os
 import platform
+import shutil
 import time
+from pathlib import Path
 
 import pytest
 
-from asvm_hil import BusRecorder, link_info, open_bus
+from asvm_hil import BusRecorder, describe_timing, link_info, open_bus, timing
 from asvm_hil import config as env_config
 from asvm_hil.buses import af_can_available
 
@@ -27,7 +29,8 @@ def pytest_report_header(config):  # noqa: D103 - pytest hook
     c = env_config()
     return [
         f"asvm-hil: backend={c.backend} kernel={platform.release()} "
-        f"arm_bus={c.arm_bus} base_bus={c.base_bus} results={c.results_dir}"
+        f"arm_bus={c.arm_bus} base_bus={c.base_bus} results={c.results_dir}",
+        f"asvm-hil: {describe_timing()}",
     ]
 
 
@@ -60,10 +63,21 @@ def can_interfaces(hil_config):
     return infos
 
 
+def copy_back(work: Path, final: Path) -> None:
+    """Moves what a test left in its work folder (guest tmpfs in the VM) to the results folder."""
+    if work == final or not work.exists():
+        return
+    shutil.copytree(work, final, dirs_exist_ok=True)
+    shutil.rmtree(work, ignore_errors=True)
+
+
 @pytest.fixture
 def result_dir(request, hil_config):
-    """A per-test artifact folder under ``<results>/tests/``."""
-    return hil_config.test_dir(request.node.nodeid)
+    """A per-test artifact folder: ``<results>/tests/<test>/`` (in the VM the test works in a
+    tmpfs twin of it, ``HIL_WORK_DIR``, copied there when the test ends)."""
+    work = hil_config.work_test_dir(request.node.nodeid)
+    yield work
+    copy_back(work, hil_config.test_dir(request.node.nodeid))
 
 
 def pytest_configure(config):  # noqa: D103 - pytest hook
@@ -99,7 +113,7 @@ def can_log(request, can_interfaces, hil_config, result_dir):
     rec.stop()
     (result_dir / "candump-summary.json").write_text(
         json.dumps(
-            {"log": str(rec.path), "frames_per_channel": rec.counts,
+            {"log": str(rec.path), "frames_per_channel": rec.counts, "receive_errors": rec.errors,
              "duration_s": round(time.monotonic() - t0, 3)},
             indent=2,
         )
@@ -133,6 +147,13 @@ def base_bus(bus_factory, hil_config):
     return bus_factory(hil_config.base_bus)
 
 
+def _clocksource() -> str:
+    try:
+        return Path("/sys/devices/system/clocksource/clocksource0/current_clocksource").read_text().strip()
+    except OSError:
+        return "?"
+
+
 @pytest.fixture(scope="session", autouse=True)
 def _run_info(hil_config):
     """Writes ``<results>/run-info.json`` (backend, kernel, interfaces) once per run."""
@@ -144,6 +165,8 @@ def _run_info(hil_config):
         "af_can": af_can_available(),
         "python": platform.python_version(),
         "cpus": os.cpu_count(),
+        "timing": timing(),
+        "clocksource": _clocksource(),
     }
     (hil_config.results_dir / "run-info.json").write_text(json.dumps(info, indent=2))
     yield
@@ -164,10 +187,39 @@ def hil_metric(request):
     return record
 
 
+def host_load(results_dir: Path) -> str:
+    """The host's load average while the run went on, from the samples ``hil/run`` takes on the
+    host (``<results>/host-load.txt``: time and /proc/loadavg every few seconds; in the VM it is
+    read through the results share)."""
+    try:
+        rows = [ln.split() for ln in (results_dir / "host-load.txt").read_text().splitlines()]
+        one = [float(r[1]) for r in rows if len(r) >= 2]
+    except (OSError, ValueError):
+        return "host load average: not sampled (run through hil/run)"
+    if not one:
+        return "host load average: no sample yet"
+    return (f"host load average (1 min) during the run: mean {sum(one) / len(one):.2f}, "
+            f"max {max(one):.2f} ({len(one)} samples of /proc/loadavg)")
+
+
 def pytest_terminal_summary(terminalreporter):  # noqa: D103 - pytest hook
     if not _METRICS:
         return
+    c = env_config()
+    t = timing()
     terminalreporter.section("asvm-hil metrics")
+    if t["clock"] == "icount":
+        terminalreporter.write_line(
+            "clock=icount: times are the guest's, counted in executed instructions (QEMU -icount): "
+            "the emulated machine's schedule, not real-time performance; reported, not asserted")
+    elif t["clock"] == "realtime":
+        terminalreporter.write_line(
+            "clock=realtime: the guest's wall clock under TCG emulation, stalls included; reported, not asserted")
+    else:
+        terminalreporter.write_line("clock=host: the host kernel's monotonic clock")
+    terminalreporter.write_line(f"{describe_timing()}")
+    load = host_load(c.results_dir)
+    terminalreporter.write_line(load)
     for m in _METRICS:
         v = m["value"]
         if isinstance(v, float):
@@ -175,9 +227,13 @@ def pytest_terminal_summary(terminalreporter):  # noqa: D103 - pytest hook
         else:
             v = str(v)
         terminalreporter.write_line(f"{m['name']:<40} {v:>14} {m['unit']:<8} ({m['test']})")
-    c = env_config()
     try:
         c.results_dir.mkdir(parents=True, exist_ok=True)
+        for m in _METRICS:
+            m["clock"] = t["clock"]
+            m["timing"] = t["mode"]
         (c.results_dir / "metrics.json").write_text(json.dumps(_METRICS, indent=2))
+        (c.results_dir / "metrics-context.json").write_text(json.dumps(
+            {"backend": c.backend, "timing": t, "host_load": load}, indent=2))
     except OSError as e:
         terminalreporter.write_line(f"could not write metrics.json: {e}")

@@ -5,8 +5,9 @@ as the independent decoder.
 One flash directory with the built-in pitcher model (signed, flashed over the bus by
 ``asvm flash``) is made once per session; each test copies it, starts the two programs, acts on
 the buses and checks both what the programs report (status JSON, exit statistics) and what the
-bus carried (the candump log). Timing figures are reported, and only a generous bound is asserted
-(the VM emulates its CPU).
+bus carried (the candump log). The fault reactions are asserted with the protocol's timing (3
+cycles, 5 ms, the next cycle) on a real kernel and in the VM on its instruction-counting clock
+(``asvm_hil.timing()``); real-time figures are reported, and asserted only on a real kernel.
 """
 
 from __future__ import annotations
@@ -27,7 +28,7 @@ import pytest
 
 from asvm_hil import Robot, asvm, read_log, repo_root, start, timing
 
-from conftest import NO_FEEDBACK
+from conftest import NO_FEEDBACK, copy_back
 
 T = timing()
 pytestmark = pytest.mark.can_filters(NO_FEEDBACK)
@@ -47,7 +48,7 @@ def db():
 def model_kit(hil_config, can_interfaces):
     """The pitcher model, a key pair, and a flash directory holding the signed model (flashed
     over the bus with ``asvm flash`` into a firmware that started empty)."""
-    d = hil_config.results_dir / "kit"
+    d = (hil_config.work_dir or hil_config.results_dir) / "kit"
     shutil.rmtree(d, ignore_errors=True)
     d.mkdir(parents=True)
     model = d / "pitcher.asvm"
@@ -75,11 +76,12 @@ def model_kit(hil_config, can_interfaces):
     finally:
         result = fw.stop()
     assert result and result["status"]["active_slot"] in ("A", "B"), result
-    return {"model": model, "key": d / "key", "pub": d / "key.pub", "flash": flash, "grasps": grasps,
-            "flash_s": flash_s, "model_bytes": model.stat().st_size}
+    yield {"model": model, "key": d / "key", "pub": d / "key.pub", "flash": flash, "grasps": grasps,
+           "flash_s": flash_s, "model_bytes": model.stat().st_size}
+    copy_back(d, hil_config.results_dir / "kit")
 
 
-def robot(kit, hil_config, out: Path, servo_args=(), fw_args=(), trace=False) -> Robot:
+def robot(kit, hil_config, out: Path, servo_args=(), fw_args=(), trace=False, watchdog_ms=None) -> Robot:
     flash = out / "flash"
     shutil.rmtree(flash, ignore_errors=True)
     shutil.copytree(kit["flash"], flash)
@@ -90,7 +92,7 @@ def robot(kit, hil_config, out: Path, servo_args=(), fw_args=(), trace=False) ->
                                  "--heartbeat-consumer-ms", T["heartbeat_consumer_ms"],
                                  *fw_args], out, "firmware", trace)
     sv = start("asvm-servos", ["--arm-bus", hil_config.arm_bus, "--base-bus", hil_config.base_bus,
-                               "--watchdog-ms", T["watchdog_ms"],
+                               "--watchdog-ms", watchdog_ms or T["watchdog_ms"],
                                "--heartbeat-consumer-ms", T["heartbeat_consumer_ms"], *servo_args], out, "servos", trace)
     return Robot(fw, sv, kit["grasps"])
 
@@ -109,7 +111,7 @@ def test_flash_over_the_bus_then_the_closed_loop_reaches_a_grasp_point(
         assert st, f"never running: {r.firmware.status_now()}"
         reached, secs = r.wait_reach(timeout=150)
         assert reached is not None, f"no grasp point reached: distances {r.distances()}"
-        hil_metric("reach time (wall clock, emulated)", secs, "s")
+        hil_metric(f"reach time ({T['clock']} clock)", secs, "s")
     finally:
         fw, sv = r.stop()
     can_log.stop()
@@ -134,10 +136,11 @@ def test_flash_over_the_bus_then_the_closed_loop_reaches_a_grasp_point(
     hil_metric("ArmCommand periods > 2 ms", over2, f"of {len(periods)}")
     mean_rate = (len(t_cmd) - 1) / (t_cmd[-1] - t_cmd[0])
     hil_metric("ArmCommand mean rate (bus)", mean_rate, "Hz")
-    # Generous under emulation (one emulated cycle takes about a millisecond of work there); a
-    # real kernel must keep the 1 kHz schedule.
-    assert 0.8 <= p50 <= (3.0 if T["mode"] == "emulated" else 1.1), p50
-    assert mean_rate > (200 if T["mode"] == "emulated" else 900), mean_rate
+    # A real kernel must keep the 1 kHz schedule. Under emulation these are the emulated
+    # machine's figures (its clock: T["clock"]), reported with the host's load, not asserted.
+    if T["clock"] == "host":
+        assert 0.8 <= p50 <= 1.1, p50
+        assert mean_rate > 900, mean_rate
 
 
 @pytest.mark.can_filters(None)
@@ -264,7 +267,7 @@ def test_killed_firmware_trips_every_drive_watchdog(model_kit, hil_config, resul
     hil_metric(f"drive watchdog trip after the last command (worst of 10, watchdog {T['watchdog_ms']} ms)",
                worst * 1e3, "ms")
     assert worst * 1e3 >= T["watchdog_ms"] * 0.9, worst  # not before the watchdog time
-    assert worst * 1e3 < T["watchdog_ms"] + T["slack_ms"], worst  # generous for the emulated CPU
+    assert worst * 1e3 < T["watchdog_ms"] + T["slack_ms"], worst  # the drives' 1 ms tick, EMCYs in turn
 
 
 def test_estop_frame_stops_the_next_cycle(model_kit, hil_config, result_dir, can_log, db, bus_factory, hil_metric):
@@ -388,7 +391,12 @@ def test_bad_flash_is_refused_and_the_old_model_keeps_running(
 
 
 def test_flash_while_running_switches_at_a_cycle_boundary(model_kit, hil_config, result_dir, can_log, db, hil_metric):
-    r = robot(model_kit, hil_config, result_dir, ["--seed", "1"])
+    # The cycle that checks the flashed model (signature, base-DS stability) and the one that
+    # decodes it at the switch are the firmware's longest: under the icount clock the emulated CPU
+    # executes one instruction per ns, and they take 5-7 ms there, longer than the drives' 5 ms
+    # watchdog (natively well under it). What this test checks is the switch itself, so there the
+    # drives get T["switch_watchdog_ms"]; the longest period is reported.
+    r = robot(model_kit, hil_config, result_dir, ["--seed", "1"], watchdog_ms=T["switch_watchdog_ms"])
     try:
         _running(r)
         before = r.firmware.status_now()

@@ -53,6 +53,11 @@ PYTEST_ARGS=()
 export HOME=$TMPDIR/home XDG_CACHE_HOME=$TMPDIR/home/.cache
 mkdir -p "$HOME"
 export PYTHONDONTWRITEBYTECODE=1 HIL_BACKEND=vm
+# The tests and the programs write to guest RAM while they run (copied to the results share after
+# each test): a 9p write waits for the host, and a program blocked on it would miss its cycles.
+export HIL_WORK_DIR=$TMPDIR/hil-work
+mkdir -p "$HIL_WORK_DIR"
+log "clock: ${HIL_VM_CLOCK:-?}, clocksource $(cat /sys/devices/system/clocksource/clocksource0/current_clocksource 2>/dev/null)"
 
 # Real CAN: modules from the host root's /lib/modules for this (Debian) kernel.
 for m in can can_raw can_dev vcan; do

@@ -9,7 +9,7 @@ from .env import HilConfig, config
 from .buses import open_bus, link_info
 from .recorder import BusRecorder, read_log
 from .binaries import find_binary, repo_root
-from .programs import Program, Robot, asvm, read_json, start, timing
+from .programs import Program, Robot, asvm, clock_mode, describe_timing, read_json, start, timing
 
 __all__ = [
     "HilConfig",
@@ -26,4 +26,6 @@ __all__ = [
     "read_json",
     "start",
     "timing",
+    "clock_mode",
+    "describe_timing",
 ]

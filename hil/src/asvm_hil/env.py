@@ -18,12 +18,18 @@ class HilConfig:
     ``HIL_RESULTS_DIR``: artifact root (default ``hil/results``); per-test folders go under
     ``<results>/tests/``.
     ``HIL_BACKEND``: informational, ``host`` or ``vm`` as chosen by ``hil/run``.
+    ``HIL_WORK_DIR``: where the programs and the recorder write while a test runs (default: the
+    results folder itself). In the VM it is a tmpfs inside the guest (set by ``guest.sh``): the
+    results folder is a 9p share served by the host, whose latency follows the host's load, and
+    a program blocked on it would miss its cycles; each test's folder is copied to the results
+    folder when the test ends.
     """
 
     arm_bus: str
     base_bus: str
     results_dir: Path
     backend: str
+    work_dir: Path | None = None
 
     @property
     def buses(self) -> tuple[str, str]:
@@ -36,6 +42,15 @@ class HilConfig:
         d.mkdir(parents=True, exist_ok=True)
         return d
 
+    def work_test_dir(self, nodeid: str) -> Path:
+        """The folder a test works in: ``test_dir(nodeid)``, or its twin under ``HIL_WORK_DIR``."""
+        final = self.test_dir(nodeid)
+        if self.work_dir is None:
+            return final
+        d = self.work_dir / "tests" / final.name
+        d.mkdir(parents=True, exist_ok=True)
+        return d
+
 
 def config() -> HilConfig:
     """The configuration in force now (read from the environment on each call)."""
@@ -45,4 +60,5 @@ def config() -> HilConfig:
         base_bus=os.environ.get("HIL_BASE_BUS", "vcan1"),
         results_dir=Path(results),
         backend=os.environ.get("HIL_BACKEND", "host"),
+        work_dir=Path(os.environ["HIL_WORK_DIR"]) if os.environ.get("HIL_WORK_DIR") else None,
     )

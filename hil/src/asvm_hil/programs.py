@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import shutil
 import signal
 import subprocess
 import time
@@ -16,26 +17,62 @@ from pathlib import Path
 from .binaries import find_binary
 
 
-def timing() -> dict:
-    """The programs' timing thresholds for this backend.
+def clock_mode() -> str:
+    """The clock the programs run on: ``host`` (a real kernel: ``HIL_BACKEND=host``), or in the
+    VM (``HIL_BACKEND=vm``) ``HIL_VM_CLOCK``: ``icount`` (the default: QEMU ``-icount
+    shift=0,sleep=off``, guest time advances with executed instructions, so host stalls are
+    invisible to the guest) or ``realtime`` (plain TCG, the guest clock follows the host's wall
+    clock and runs on while the emulated CPU stalls)."""
+    if os.environ.get("HIL_BACKEND", "host") != "vm":
+        return "host"
+    return os.environ.get("HIL_VM_CLOCK") or "icount"
 
-    On a real kernel (``HIL_BACKEND=host``) the protocol's values: stale feedback after 3 cycles,
-    drive watchdog 5 ms, object pose stale after 50 ms, flash acknowledgement 50 ms. Under the
-    QEMU VM the CPU is emulated (TCG) and the guest stalls for 20 ms at the 99th percentile and up
-    to ~200 ms at worst (measured: see the HIL metrics), so these real-time thresholds would trip
-    on emulation stalls, not on the faults under test; there the suite widens them (stale 250
-    cycles, feedback echoing any of the last 100 commands counts as fresh, watchdog 500 ms,
-    pose 1 s, ack 500 ms, heartbeat consumers 5 s) and the fault tests assert the reaction
-    against the configured value. ``HIL_TIMING=real|emulated`` overrides the choice. The exact
-    3-cycle and 5 ms reactions are asserted in simulated time by the lock-step tests
+
+def timing() -> dict:
+    """The programs' timing thresholds for this backend and clock.
+
+    ``real`` (the protocol's values): stale feedback after 3 cycles, feedback must echo the last
+    command, drive watchdog 5 ms, object pose stale after 50 ms, flash acknowledgement 50 ms,
+    heartbeat consumers 250 ms. Used on a real kernel (clock ``host``) and in the VM with the
+    ``icount`` clock: there guest time is counted in executed instructions, a host stall stops
+    the guest's CPU and its clock together, so every program in the guest sees the same
+    consistent time and the protocol's reactions are exact, whatever else runs on the host.
+
+    ``emulated`` (widened): only for the VM's ``realtime`` clock, where the guest's wall clock
+    runs on while a vCPU thread has lost its host core (stalls of ~20 ms at the 99th percentile,
+    up to ~200 ms): stale 250 cycles, feedback echoing any of the last 100 commands is fresh,
+    watchdog 500 ms, pose 1 s, ack 500 ms, heartbeat consumers 5 s; the fault tests then assert
+    the reaction against the configured value. ``HIL_TIMING=real|emulated`` overrides the choice.
+    The exact reactions are also asserted in simulated time by the lock-step tests
     (firmware-sim/tests/node_lockstep.rs).
     """
-    mode = os.environ.get("HIL_TIMING") or ("emulated" if os.environ.get("HIL_BACKEND") == "vm" else "real")
+    clock = clock_mode()
+    mode = os.environ.get("HIL_TIMING") or ("emulated" if clock == "realtime" else "real")
     if mode == "real":
-        return {"mode": "real", "stale_cycles": 3, "feedback_lag": 0, "watchdog_ms": 5, "pose_timeout_ms": 50,
-                "ack_timeout_ms": 50, "heartbeat_consumer_ms": 250, "slack_ms": 20}
-    return {"mode": "emulated", "stale_cycles": 250, "feedback_lag": 100, "watchdog_ms": 500,
-            "pose_timeout_ms": 1000, "ack_timeout_ms": 500, "heartbeat_consumer_ms": 5000, "slack_ms": 1000}
+        t = {"mode": "real", "stale_cycles": 3, "feedback_lag": 0, "watchdog_ms": 5, "pose_timeout_ms": 50,
+             "ack_timeout_ms": 50, "heartbeat_consumer_ms": 250, "slack_ms": 20}
+    elif mode == "emulated":
+        t = {"mode": "emulated", "stale_cycles": 250, "feedback_lag": 100, "watchdog_ms": 500,
+             "pose_timeout_ms": 1000, "ack_timeout_ms": 500, "heartbeat_consumer_ms": 5000, "slack_ms": 1000}
+    else:
+        raise ValueError(f"HIL_TIMING must be real or emulated, not {mode!r}")
+    t["clock"] = clock
+    # The drives' watchdog in the model-switch test: the checking and the switching cycles of a
+    # flash take 5-7 ms on the emulated CPU of the icount clock (one instruction per ns).
+    t["switch_watchdog_ms"] = max(t["watchdog_ms"], 20) if clock == "icount" else t["watchdog_ms"]
+    return t
+
+
+def describe_timing() -> str:
+    """One line: the clock and the thresholds in force (``hil/run`` prints it at the start)."""
+    t = timing()
+    return (f"clock={t['clock']} timing={t['mode']}: stale feedback after {t['stale_cycles']} cycles, "
+            f"feedback lag {t['feedback_lag']}, drive watchdog {t['watchdog_ms']} ms, "
+            f"object pose {t['pose_timeout_ms']} ms, flash ack {t['ack_timeout_ms']} ms, "
+            f"heartbeat consumers {t['heartbeat_consumer_ms']} ms, "
+            f"{'SCHED_FIFO ' + str(rt_priority()) if rt_priority() else 'normal scheduling'}"
+            + (f" (model-switch test: drive watchdog {t['switch_watchdog_ms']} ms)"
+               if t["switch_watchdog_ms"] != t["watchdog_ms"] else ""))
 
 
 def asvm(*args, cwd=None, check=True, timeout=600):
@@ -89,13 +126,40 @@ class Program:
         return self.result
 
 
+def rt_priority() -> int:
+    """The SCHED_FIFO priority the 1 kHz programs run at (0 = normal scheduling).
+
+    ``HIL_RT_PRIO``, by default 50 in the VM and 0 elsewhere. The guest is the controller
+    machine: one vCPU shared by the firmware, the drives and the Python harness, and a Python
+    step of a few ms (opening a bus, starting a subprocess) would otherwise delay the drives'
+    answers past the protocol's 3-cycle limit; a robot controller runs its control loop at
+    real-time priority for the same reason. On a host, ``HIL_RT_PRIO=50`` (as root) does the same.
+    """
+    default = "50" if os.environ.get("HIL_BACKEND") == "vm" else "0"
+    value = os.environ.get("HIL_RT_PRIO") or default
+    try:
+        prio = int(value)
+    except ValueError:
+        raise ValueError(f"HIL_RT_PRIO must be 0..99, not {value!r}") from None
+    if not 0 <= prio <= 99:
+        raise ValueError(f"HIL_RT_PRIO must be 0..99, not {prio}")
+    return prio
+
+
 def start(name: str, args: list, out_dir: Path, tag: str | None = None, trace: bool = False) -> Program:
     """Starts ``name`` with ``args`` plus a ``--status`` file (and with ``trace``, a ``--trace``
-    file: one JSON line per frame sent, which costs CPU time) in ``out_dir``."""
+    file: one JSON line per frame sent, which costs CPU time) in ``out_dir``, at the real-time
+    priority of :func:`rt_priority` (``chrt -f``) when it is not 0."""
     tag = tag or name
     status, trace_path = out_dir / f"{tag}-status.json", out_dir / f"{tag}-trace.jsonl"
     stdout, stderr = out_dir / f"{tag}.out", out_dir / f"{tag}.err"
     cmd = [str(find_binary(name)), *map(str, args), "--status", str(status)]
+    prio = rt_priority()
+    if prio:
+        chrt = shutil.which("chrt")
+        if chrt is None:
+            raise FileNotFoundError("chrt (util-linux) not found, needed for HIL_RT_PRIO")
+        cmd = [chrt, "-f", str(prio), *cmd]
     if trace:
         cmd += ["--trace", str(trace_path)]
     (out_dir / f"{tag}.cmd").write_text(" ".join(cmd) + "\n")

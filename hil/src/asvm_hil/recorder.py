@@ -25,6 +25,7 @@ class _Tap(can.Listener):
 
     def __init__(self) -> None:
         self.counts: Counter[str] = Counter()
+        self.errors: list[str] = []
         self.last = time.monotonic()
         self._lock = threading.Lock()
 
@@ -32,6 +33,13 @@ class _Tap(can.Listener):
         with self._lock:
             self.counts[str(msg.channel)] += 1
             self.last = time.monotonic()
+
+    def on_error(self, exc: Exception) -> None:
+        """A receive error (e.g. ENETDOWN once when a test takes its link down): counted, and the
+        recording goes on (python-can's Notifier would otherwise end that bus's thread)."""
+        with self._lock:
+            self.errors.append(str(exc))
+        time.sleep(0.01)  # a lasting error must not spin
 
 
 class BusRecorder:
@@ -69,6 +77,11 @@ class BusRecorder:
     @property
     def counts(self) -> dict[str, int]:
         return dict(self.tap.counts)
+
+    @property
+    def errors(self) -> list[str]:
+        """Receive errors the recording went on after (e.g. a link taken down by the test)."""
+        return list(self.tap.errors)
 
     def stop(self) -> None:
         if self._notifier is not None:
