@@ -112,9 +112,6 @@ pub fn example_names() -> Vec<&'static str> {
     ExampleKind::ALL.iter().map(|(n, _)| *n).collect()
 }
 
-/// Most points an example set may have.
-const MAX_EXAMPLE_POINTS: usize = 10_000_000;
-
 /// A built-in demonstration set (what `asvm example NAME` writes), as (X, V, labels, demo).
 #[pyfunction]
 #[pyo3(signature = (name, demos=5, samples=100, noise=0.0, seed=1))]
@@ -129,16 +126,9 @@ pub fn example<'py>(
     let kind = ExampleKind::parse(name).ok_or_else(|| {
         value_error(format!("unknown example '{name}': expected one of {}", example_names().join(", ")))
     })?;
-    if demos == 0 || samples < 2 || !(noise.is_finite() && noise >= 0.0) {
-        return Err(value_error("demos ≥ 1, samples ≥ 2 and noise ≥ 0 are required"));
-    }
-    let classes = asvm_train::examples::attractors(kind).len();
-    if demos.saturating_mul(samples).saturating_mul(classes) > MAX_EXAMPLE_POINTS {
-        return Err(value_error(format!(
-            "{demos} demos × {samples} samples × {classes} classes is more than {MAX_EXAMPLE_POINTS} points"
-        )));
-    }
-    let ds = generate(kind, &ExampleOptions { demos, samples, noise, seed });
+    let o = ExampleOptions { demos, samples, noise, seed };
+    o.validate(kind).py_err()?;
+    let ds = generate(kind, &o);
     Ok(arrays(py, &ds))
 }
 

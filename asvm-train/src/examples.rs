@@ -63,6 +63,29 @@ pub struct ExampleOptions {
     pub seed: u64,
 }
 
+/// Most points a generated set may have (classes × demos × samples): beyond it the generator
+/// would allocate without bound.
+pub const MAX_EXAMPLE_POINTS: usize = 10_000_000;
+
+impl ExampleOptions {
+    /// Checks the options for `kind` before anything is generated: at least one demonstration of
+    /// at least two samples, a finite non-negative noise, at most [`MAX_EXAMPLE_POINTS`] points.
+    pub fn validate(&self, kind: ExampleKind) -> crate::error::Result<()> {
+        use crate::error::TrainError;
+        if self.demos == 0 || self.samples < 2 || !(self.noise.is_finite() && self.noise >= 0.0) {
+            return Err(TrainError::Parameter("--demos ≥ 1, --samples ≥ 2 and --noise ≥ 0 are required".into()));
+        }
+        let classes = attractors(kind).len();
+        if self.demos.saturating_mul(self.samples).saturating_mul(classes) > MAX_EXAMPLE_POINTS {
+            return Err(TrainError::Parameter(format!(
+                "{} demos × {} samples × {classes} classes is more than {MAX_EXAMPLE_POINTS} points",
+                self.demos, self.samples
+            )));
+        }
+        Ok(())
+    }
+}
+
 impl Default for ExampleOptions {
     fn default() -> Self {
         ExampleOptions { demos: 5, samples: 100, noise: 0.0, seed: 1 }

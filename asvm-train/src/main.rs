@@ -478,10 +478,9 @@ fn run(cli: Cli) -> Result<()> {
                 let names: Vec<&str> = ExampleKind::ALL.iter().map(|(n, _)| *n).collect();
                 TrainError::Parameter(format!("unknown example '{name}': expected one of {}", names.join(", ")))
             })?;
-            if demos == 0 || samples < 2 || !(noise.is_finite() && noise >= 0.0) {
-                return Err(TrainError::Parameter("--demos ≥ 1, --samples ≥ 2 and --noise ≥ 0 are required".into()));
-            }
-            let ds = generate(kind, &ExampleOptions { demos, samples, noise, seed });
+            let o = ExampleOptions { demos, samples, noise, seed };
+            o.validate(kind)?;
+            let ds = generate(kind, &o);
             match output {
                 Some(p) => {
                     write_atomic(&p, ds.to_csv().as_bytes())?;
