@@ -1,11 +1,13 @@
 //! The controller's step (and the whole lock-step simulation) never allocates: a counting
-//! global allocator sees no allocation during the loop.
+//! global allocator sees no allocation during the loop. It counts only this thread's
+//! allocations: the test harness's own threads allocate whenever they like (seen in CI: 4
+//! allocations by libtest's main thread while the loop ran).
 #![allow(unsafe_code)]
 
 mod ctl_common;
 
 use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::cell::Cell;
 
 use firmware_sim::controller::{Controller, ControllerConfig, JointFeedback, ObjectPose, State};
 use firmware_sim::plant::{simulate, Scenario, SceneConfig, ServoConfig};
@@ -14,12 +16,23 @@ use nalgebra::{Rotation3, Vector3};
 
 struct Counting;
 
-static ALLOCS: AtomicUsize = AtomicUsize::new(0);
+thread_local! {
+    // `const` and without a destructor, so reading it never allocates or registers anything.
+    static ALLOCS: Cell<usize> = const { Cell::new(0) };
+}
+
+fn count() {
+    let _ = ALLOCS.try_with(|c| c.set(c.get() + 1));
+}
+
+fn allocations() -> usize {
+    ALLOCS.with(Cell::get)
+}
 
 // SAFETY: forwards to the system allocator unchanged; only counts calls.
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::SeqCst);
+        count();
         // SAFETY: same contract as the caller's.
         unsafe { System.alloc(layout) }
     }
@@ -28,7 +41,7 @@ unsafe impl GlobalAlloc for Counting {
         unsafe { System.dealloc(ptr, layout) }
     }
     unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::SeqCst);
+        count();
         // SAFETY: same contract as the caller's.
         unsafe { System.realloc(ptr, layout, new_size) }
     }
@@ -37,7 +50,21 @@ unsafe impl GlobalAlloc for Counting {
 #[global_allocator]
 static GLOBAL: Counting = Counting;
 
-// One test only: other test threads would allocate concurrently.
+#[test]
+fn the_counter_sees_this_threads_allocations_and_not_another_threads() {
+    let before = allocations();
+    let v = vec![1u8, 2, 3];
+    assert_eq!(allocations() - before, 1);
+    assert_eq!(v.len(), 3);
+
+    let before = allocations();
+    std::thread::spawn(|| (0..1000).map(|i| vec![0u8; 16 + i]).count()).join().unwrap();
+    // Spawning allocates a few times here (the handle, the packet); the other thread's 1000
+    // vectors are not counted.
+    let here = allocations() - before;
+    assert!((1..100).contains(&here), "{here}");
+}
+
 #[test]
 fn step_and_simulation_do_not_allocate() {
     let m = ctl_common::model();
@@ -46,7 +73,7 @@ fn step_and_simulation_do_not_allocate() {
     let mut q: JointVector<f32> = JointVector::from_column_slice(&[0.0, 0.0, 0.0, 0.3, 0.6, -0.2, -1.2, 0.1, 0.8, 0.0]);
     let mut outputs = [JointVector::<f32>::zeros(); 4];
 
-    let before = ALLOCS.load(Ordering::SeqCst);
+    let before = allocations();
     c.start();
     for k in 0..2000u32 {
         let t = k as f64 * 0.001;
@@ -64,13 +91,13 @@ fn step_and_simulation_do_not_allocate() {
     }
     c.estop(2.0);
     c.reset();
-    let during_controller = ALLOCS.load(Ordering::SeqCst) - before;
+    let during_controller = allocations() - before;
     assert_eq!(c.state(), State::Idle);
 
     let p64 = RobotParams::<f64>::lwr4_omnirob();
     let q0 = JointVector::from_column_slice(&[0.0, 0.0, 0.0, 0.3, 0.6, -0.2, -1.2, 0.1, 0.8, 0.0]);
     let scene = SceneConfig { max_time: 1.5, ..SceneConfig::default() };
-    let before = ALLOCS.load(Ordering::SeqCst);
+    let before = allocations();
     let mut cycles = 0u64;
     let out = simulate(
         &m,
@@ -83,7 +110,7 @@ fn step_and_simulation_do_not_allocate() {
         IkConfig::lwr4_omnirob(),
         |_| cycles += 1,
     );
-    let during_sim = ALLOCS.load(Ordering::SeqCst) - before;
+    let during_sim = allocations() - before;
 
     assert_eq!(during_controller, 0, "controller steps allocated");
     assert_eq!(during_sim, 0, "simulation allocated");
