@@ -49,8 +49,12 @@ def test_fit_releases_the_gil(small3d):
     assert during > 20
 
 
+# Python's own SIGINT handler, installed here: an interpreter started from a shell's background job
+# (`cmd &` without job control, as CI runners do) inherits SIGINT ignored and keeps ignoring it,
+# so Ctrl-C could not be tested there (seen: the fit ran to its end).
 SCRIPT = r"""
-import sys, asvm
+import signal, sys, asvm
+signal.signal(signal.SIGINT, signal.default_int_handler)
 X, V, labels, demo = asvm.datasets.example("curved-2d", demos=10, samples=200)
 print("fitting", flush=True)
 asvm.fit(X, V, labels, demo=demo, sigma=0.3, solver="working-set", progress=lambda l, m: print("progress", l, m, flush=True))
