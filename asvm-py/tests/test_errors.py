@@ -106,7 +106,7 @@ def test_files(tmp, model2d):
         model2d.save(tmp / "no-such-dir" / "m.asvm")
     assert not (tmp / "no-such-dir").exists()
     (tmp / "latin1.csv").write_bytes(b"class,demo,x0,v0\n\xe9,1,0,1\n")
-    with pytest.raises(ValueError, match="latin1.csv: stream did not contain valid UTF-8"):
+    with pytest.raises(ValueError, match="latin1.csv:2: not UTF-8 text"):
         asvm.datasets.read_csv(tmp / "latin1.csv")
     (tmp / "bad.csv").write_text("class,demo,x0,x1,v0,v1\na,1,0,0,1\n")
     with pytest.raises(ValueError, match=r"bad.csv:2: expected 6 fields, found 5"):

@@ -18,7 +18,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         return Err("usage: eval_timing MODEL POINTS.csv [REPEATS]".into());
     }
     let field = load_field(Path::new(&args[1]))?;
-    let points = read_points(Path::new(&args[2]))?;
+    let points = read_points(Path::new(&args[2]), None)?;
     let repeats: usize = args.get(3).map(|r| r.parse()).transpose()?.unwrap_or(20);
     let n = points.len() as f64;
     let mut best_velocity = f64::INFINITY;

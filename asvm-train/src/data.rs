@@ -1,13 +1,162 @@
-//! Demonstration data: the CSV format, its validating reader and writer.
+//! Demonstration data: the CSV format (`docs/data-format.md`), its validating reader and writer.
 //!
-//! A file has a header row `class,demo[,t],x0..x{N-1},v0..v{N-1}` (position columns, then as many
-//! velocity columns; N is inferred and the names after `class,demo[,t]` are free) and one row per
-//! sample, the rows of one demonstration in time order. `class` and `demo` are labels (any text
-//! without commas); a demo's rows need not be contiguous but keep their order.
+//! A file has a header row naming its columns: `class`, `demo`, optionally `t`, positions
+//! `x0..x{N-1}` and velocities `v0..v{N-1}`, in any order. Columns are taken by name; an unknown
+//! column is an error unless ignored by name ([`ReadOptions::ignore`]). With a `t` column the rows
+//! of a demonstration are put in time order (two rows at one time are an error); without one they
+//! keep the file's order. A demonstration's rows need not be contiguous. Fields follow RFC 4180
+//! (quotes, an optional UTF-8 byte-order mark) and are trimmed.
+//!
+//! The model format's limits are checked here, at the line that breaks them, before any
+//! training: N within 1..=6, at most 8 classes, labels of at most 16 bytes, every number within
+//! ±1e10, and each class's speeds not vanishingly small against its extent.
 
 use std::path::Path;
 
+use asvm_core::profile::{DIMS, MAX_CLASSES};
+use asvm_core::MAGNITUDE_LIMIT;
+
 use crate::error::{Result, TrainError};
+
+/// Options of the CSV reader.
+#[derive(Debug, Clone, Default)]
+pub struct ReadOptions {
+    /// Columns to skip (by header name); any other unknown column is an error.
+    pub ignore: Vec<String>,
+}
+
+/// The smallest ratio of a class's median speed to its extent (the largest distance between two
+/// of its positions) that training accepts: below it the base dynamics' fit and the Lyapunov
+/// constraint work with numbers near the floating-point floor.
+pub const MIN_SPEED_RATIO: f64 = 1e-9;
+
+/// Where each named column is.
+struct Columns {
+    class: usize,
+    demo: usize,
+    t: Option<usize>,
+    x: Vec<usize>,
+    v: Vec<usize>,
+    dim: usize,
+}
+
+impl Columns {
+    fn from_header(h: &csv::StringRecord, ignore: &[String]) -> std::result::Result<Columns, String> {
+        let expected = "expected class,demo[,t],x0..x{N-1},v0..v{N-1}";
+        let (mut class, mut demo, mut t) = (None, None, None);
+        let mut xs: Vec<(usize, usize)> = vec![];
+        let mut vs: Vec<(usize, usize)> = vec![];
+        let index = |name: &str, p: char| -> Option<usize> {
+            let d = name.strip_prefix(p)?;
+            let k: usize = d.parse().ok()?;
+            (k.to_string() == d).then_some(k)
+        };
+        for (i, name) in h.iter().enumerate() {
+            let slot = match name {
+                "class" => &mut class,
+                "demo" => &mut demo,
+                "t" => &mut t,
+                _ => {
+                    if let Some(k) = index(name, 'x') {
+                        xs.push((k, i));
+                    } else if let Some(k) = index(name, 'v') {
+                        vs.push((k, i));
+                    } else if !ignore.iter().any(|g| g == name) {
+                        return Err(format!("unknown column '{name}' ({expected}; --ignore-column '{name}' skips it)"));
+                    }
+                    continue;
+                }
+            };
+            if slot.replace(i).is_some() {
+                return Err(format!("column '{name}' appears twice"));
+            }
+        }
+        let class = class.ok_or_else(|| format!("no 'class' column ({expected})"))?;
+        let demo = demo.ok_or_else(|| format!("no 'demo' column ({expected})"))?;
+        let columns = |mut c: Vec<(usize, usize)>, p: char| -> std::result::Result<Vec<usize>, String> {
+            c.sort();
+            for (j, (k, _)) in c.iter().enumerate() {
+                if *k != j {
+                    return Err(if *k < j {
+                        format!("column '{p}{k}' appears twice")
+                    } else {
+                        format!("column '{p}{j}' is missing ({expected})")
+                    });
+                }
+            }
+            Ok(c.into_iter().map(|(_, i)| i).collect())
+        };
+        let x = columns(xs, 'x')?;
+        let v = columns(vs, 'v')?;
+        if x.is_empty() {
+            return Err(format!("no position columns ({expected})"));
+        }
+        if x.len() != v.len() {
+            return Err(format!("{} position columns but {} velocity columns ({expected})", x.len(), v.len()));
+        }
+        let dim = x.len();
+        if !DIMS.contains(&dim) {
+            return Err(format!("N = {dim} position columns: the tools support N = {}..={}", DIMS.start(), DIMS.end()));
+        }
+        Ok(Columns { class, demo, t, x, v, dim })
+    }
+}
+
+/// A label must fit the model's label field.
+fn check_label(label: &str) -> std::result::Result<(), String> {
+    let cap = asvm_core::model::LABEL_CAPACITY;
+    if label.len() > cap {
+        return Err(format!("the label is {} bytes; a model's labels hold at most {cap}", label.len()));
+    }
+    Ok(())
+}
+
+/// Sorts a demonstration's samples by their times `t` (stable); two samples at one time are an
+/// error naming the later line.
+fn order_by_time(d: &mut Demo, t: &[f64]) -> std::result::Result<(), (usize, String)> {
+    let mut idx: Vec<usize> = (0..t.len()).collect();
+    idx.sort_by(|a, b| t[*a].total_cmp(&t[*b]));
+    for w in idx.windows(2) {
+        if t[w[0]] == t[w[1]] {
+            let (a, b) = (d.lines[w[0]].min(d.lines[w[1]]), d.lines[w[0]].max(d.lines[w[1]]));
+            return Err((b, format!("two samples at t = {} (lines {a} and {b})", t[w[0]])));
+        }
+    }
+    d.positions = idx.iter().map(|i| d.positions[*i].clone()).collect();
+    d.velocities = idx.iter().map(|i| d.velocities[*i].clone()).collect();
+    d.lines = idx.iter().map(|i| d.lines[*i]).collect();
+    Ok(())
+}
+
+/// A class whose speeds are vanishingly small against its extent is refused (see
+/// [`MIN_SPEED_RATIO`]).
+fn check_speed_scale(c: &ClassData) -> std::result::Result<(), String> {
+    let pts: Vec<&Vec<f64>> = c.demos.iter().flat_map(|d| &d.positions).collect();
+    let norm = |v: &[f64]| v.iter().map(|a| a * a).sum::<f64>().sqrt();
+    let (mut lo, mut hi) = (pts[0].clone(), pts[0].clone());
+    for p in &pts {
+        for k in 0..p.len() {
+            lo[k] = lo[k].min(p[k]);
+            hi[k] = hi[k].max(p[k]);
+        }
+    }
+    let extent = norm(&lo.iter().zip(&hi).map(|(a, b)| b - a).collect::<Vec<_>>());
+    let mut speeds: Vec<f64> =
+        c.demos.iter().flat_map(|d| &d.velocities).map(|v| norm(v)).filter(|s| *s > 0.0).collect();
+    if speeds.is_empty() || extent == 0.0 {
+        return Ok(()); // every velocity zero, or one point: refused with its own message later
+    }
+    speeds.sort_by(f64::total_cmp);
+    let median = speeds[speeds.len() / 2];
+    if median < MIN_SPEED_RATIO * extent {
+        return Err(format!(
+            "the median speed {median:.3e} is {:.1e} times the extent of the positions {extent:.3e}; \
+             at least {MIN_SPEED_RATIO:e} is needed: rescale time (velocity units)",
+            median / extent
+        ));
+    }
+    Ok(())
+}
 
 /// One demonstrated trajectory.
 #[derive(Debug, Clone, PartialEq)]
@@ -98,71 +247,141 @@ impl Dataset {
         self.len() == 0
     }
 
-    /// Reads and validates a CSV file.
+    /// Reads and validates a CSV file (the format of `docs/data-format.md`).
     pub fn load(path: &Path) -> Result<Dataset> {
-        let text = std::fs::read_to_string(path).map_err(|e| TrainError::io(path, e))?;
-        Self::parse(&text, path)
+        Self::load_with(path, &ReadOptions::default())
+    }
+
+    /// [`Dataset::load`] with options.
+    pub fn load_with(path: &Path, o: &ReadOptions) -> Result<Dataset> {
+        let bytes = std::fs::read(path).map_err(|e| TrainError::io(path, e))?;
+        let text = std::str::from_utf8(&bytes).map_err(|e| {
+            let line = bytes[..e.valid_up_to()].iter().filter(|b| **b == b'\n').count() + 1;
+            TrainError::Data { path: path.into(), line, msg: "not UTF-8 text".into() }
+        })?;
+        Self::parse_with(text, path, o)
     }
 
     /// Parses CSV text; `path` only names the source in errors.
     pub fn parse(text: &str, path: &Path) -> Result<Dataset> {
+        Self::parse_with(text, path, &ReadOptions::default())
+    }
+
+    /// [`Dataset::parse`] with options.
+    pub fn parse_with(text: &str, path: &Path, o: &ReadOptions) -> Result<Dataset> {
         let data_err = |line: usize, msg: String| TrainError::Data { path: path.into(), line, msg };
         let set_err = |msg: String| TrainError::Dataset { path: path.into(), msg };
-        let mut lines = text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty());
-        let Some((hline, header)) = lines.next() else {
-            return Err(set_err("empty file".into()));
+        let text = text.strip_prefix('\u{feff}').unwrap_or(text);
+        let mut rd = csv::ReaderBuilder::new()
+            .has_headers(false)
+            .flexible(true)
+            .trim(csv::Trim::All)
+            .from_reader(text.as_bytes());
+        let mut records = rd.records().filter(|r| r.as_ref().map_or(true, |r| r.iter().any(|f| !f.is_empty())));
+        let line_of = |r: &csv::StringRecord| r.position().map_or(0, |p| p.line() as usize);
+        let csv_err = |e: csv::Error| {
+            let line = e.position().map_or(0, |p| p.line() as usize);
+            data_err(line, format!("malformed CSV: {e}"))
         };
-        let names: Vec<&str> = header.split(',').map(str::trim).collect();
-        if names.len() < 2 || names[0] != "class" || names[1] != "demo" {
-            return Err(data_err(
-                hline + 1,
-                format!("bad header '{}': expected class,demo[,t],x0..,v0..", header.trim()),
-            ));
-        }
-        let has_t = names.get(2) == Some(&"t");
-        let first = 2 + has_t as usize;
-        let numeric = names.len() - first;
-        if numeric == 0 || numeric % 2 != 0 {
-            return Err(data_err(
-                hline + 1,
-                format!("header has {numeric} position/velocity columns; expected 2N (N positions, then N velocities)"),
-            ));
-        }
-        let dim = numeric / 2;
+        let header = match records.next() {
+            None => return Err(set_err("empty file".into())),
+            Some(r) => r.map_err(csv_err)?,
+        };
+        let hline = line_of(&header);
+        let cols = Columns::from_header(&header, &o.ignore).map_err(|m| data_err(hline, m))?;
+        let dim = cols.dim;
         let mut classes: Vec<ClassData> = Vec::new();
+        let mut times: Vec<Vec<Vec<f64>>> = Vec::new();
+        let mut class_lines: Vec<usize> = Vec::new();
         let mut rows = 0usize;
-        for (i, line) in lines {
-            let ln = i + 1;
-            let fields: Vec<&str> = line.split(',').map(str::trim).collect();
-            if fields.len() != names.len() {
-                return Err(data_err(ln, format!("expected {} fields, found {}", names.len(), fields.len())));
+        let mut x = vec![0.0; dim];
+        let mut v = vec![0.0; dim];
+        for r in records {
+            let r = r.map_err(csv_err)?;
+            let ln = line_of(&r);
+            if r.len() != header.len() {
+                return Err(data_err(ln, format!("expected {} fields, found {}", header.len(), r.len())));
             }
-            let (class, demo) = (fields[0], fields[1]);
+            let (class, demo) = (&r[cols.class], &r[cols.demo]);
             if class.is_empty() || demo.is_empty() {
                 return Err(data_err(ln, "empty class or demo label".into()));
             }
-            let mut vals = Vec::with_capacity(2 * dim);
-            for (f, name) in fields[first..].iter().zip(&names[first..]) {
+            let number = |i: usize| -> Result<f64> {
+                let (f, name) = (&r[i], &header[i]);
                 let v: f64 = f.parse().map_err(|_| data_err(ln, format!("field '{name}': '{f}' is not a number")))?;
                 if !v.is_finite() {
                     return Err(data_err(ln, format!("field '{name}': '{f}' is not finite")));
                 }
-                vals.push(v);
-            }
-            if has_t {
-                let t = fields[2];
-                let tv: f64 = t.parse().map_err(|_| data_err(ln, format!("field 't': '{t}' is not a number")))?;
-                if !tv.is_finite() {
-                    return Err(data_err(ln, format!("field 't': '{t}' is not finite")));
+                if v.abs() > MAGNITUDE_LIMIT {
+                    return Err(data_err(
+                        ln,
+                        format!(
+                            "field '{name}': {f} exceeds {MAGNITUDE_LIMIT:e} in magnitude, the model format's limit: \
+                             rescale the data (other units)"
+                        ),
+                    ));
                 }
+                Ok(v)
+            };
+            for k in 0..dim {
+                x[k] = number(cols.x[k])?;
+                v[k] = number(cols.v[k])?;
             }
-            push_sample(&mut classes, class, demo, &vals[..dim], &vals[dim..], ln);
+            let t = cols.t.map(number).transpose()?;
+            let ci = match classes.iter().position(|c| c.label == class) {
+                Some(ci) => ci,
+                None => {
+                    check_label(class).map_err(|m| data_err(ln, format!("class '{class}': {m}")))?;
+                    if classes.len() == MAX_CLASSES {
+                        return Err(data_err(
+                            ln,
+                            format!(
+                                "class '{class}' is class {}: a model holds at most {MAX_CLASSES} (classes {})",
+                                MAX_CLASSES + 1,
+                                classes.iter().map(|c| format!("'{}'", c.label)).collect::<Vec<_>>().join(", ")
+                            ),
+                        ));
+                    }
+                    classes.push(ClassData { label: class.to_string(), demos: Vec::new() });
+                    times.push(Vec::new());
+                    class_lines.push(ln);
+                    classes.len() - 1
+                }
+            };
+            let demos = &mut classes[ci].demos;
+            let di = match demos.iter().position(|d| d.name == demo) {
+                Some(di) => di,
+                None => {
+                    demos.push(Demo { name: demo.to_string(), positions: vec![], velocities: vec![], lines: vec![] });
+                    times[ci].push(Vec::new());
+                    demos.len() - 1
+                }
+            };
+            let d = &mut demos[di];
+            d.positions.push(x.clone());
+            d.velocities.push(v.clone());
+            d.lines.push(ln);
+            if let Some(t) = t {
+                times[ci][di].push(t);
+            }
             rows += 1;
         }
         if rows == 0 {
             return Err(set_err("no data rows after the header".into()));
         }
-        Ok(Dataset { dim, classes })
+        if cols.t.is_some() {
+            for (c, ct) in classes.iter_mut().zip(&times) {
+                for (d, t) in c.demos.iter_mut().zip(ct) {
+                    order_by_time(d, t)
+                        .map_err(|(line, m)| data_err(line, format!("class '{}' demo '{}': {m}", c.label, d.name)))?;
+                }
+            }
+        }
+        let ds = Dataset { dim, classes };
+        for (c, ln) in ds.classes.iter().zip(&class_lines) {
+            check_speed_scale(c).map_err(|m| data_err(*ln, format!("class '{}': {m}", c.label)))?;
+        }
+        Ok(ds)
     }
 
     /// A data set from arrays in memory (the Python package): `x` and `v` are row-major n×dim,
@@ -180,8 +399,12 @@ impl Dataset {
     ) -> Result<Dataset> {
         let arr_err = |array: &str, row: usize, msg: String| TrainError::Array { array: array.into(), row, msg };
         let n = labels.len();
-        if dim == 0 {
-            return Err(TrainError::Parameter("X has 0 columns: each row needs at least one coordinate".into()));
+        if !DIMS.contains(&dim) {
+            return Err(TrainError::Parameter(format!(
+                "X has {dim} columns: the tools support N = {}..={} coordinates per row",
+                DIMS.start(),
+                DIMS.end()
+            )));
         }
         if x.len() != n * dim || v.len() != n * dim {
             return Err(TrainError::Parameter(format!(
@@ -206,16 +429,36 @@ impl Dataset {
                 if let Some(c) = row.iter().position(|a| !a.is_finite()) {
                     return Err(arr_err(name, i, format!("column {c}: {} is not finite", row[c])));
                 }
+                if let Some(c) = row.iter().position(|a| a.abs() > MAGNITUDE_LIMIT) {
+                    return Err(arr_err(
+                        name,
+                        i,
+                        format!("column {c}: {} exceeds {MAGNITUDE_LIMIT:e} in magnitude, the model format's limit: rescale the data", row[c]),
+                    ));
+                }
             }
             let class = labels[i].as_str();
             if class.is_empty() {
                 return Err(arr_err("labels", i, "empty class label".into()));
+            }
+            if !classes.iter().any(|c| c.label == class) {
+                check_label(class).map_err(|m| arr_err("labels", i, format!("class '{class}': {m}")))?;
+                if classes.len() == MAX_CLASSES {
+                    return Err(arr_err(
+                        "labels",
+                        i,
+                        format!("class '{class}' is class {}: a model holds at most {MAX_CLASSES}", MAX_CLASSES + 1),
+                    ));
+                }
             }
             let demo = demos.map_or("0", |d| d[i].as_str());
             if demo.is_empty() {
                 return Err(arr_err("demo", i, "empty demonstration label".into()));
             }
             push_sample(&mut classes, class, demo, xi, vi, 0);
+        }
+        for c in &classes {
+            check_speed_scale(c).map_err(|m| TrainError::Parameter(format!("class '{}': {m}", c.label)))?;
         }
         Ok(Dataset { dim, classes })
     }

@@ -18,10 +18,21 @@ use crate::sign::{read_secret, sign_model};
 /// then refuses it), else MODEL signed with `key`.
 pub fn image_for(model: &Path, key: Option<&Path>) -> Result<Vec<u8>> {
     let bytes = std::fs::read(model).map_err(|e| TrainError::io(model, e))?;
+    let most = usize::from(u16::MAX) * firmware_sim::can::msg::flash::SEGMENT_PAYLOAD;
+    if bytes.len() > most {
+        return Err(TrainError::Dataset {
+            path: model.into(),
+            msg: format!("{} bytes; a transfer carries at most {most}", bytes.len()),
+        });
+    }
     match key {
         None => Ok(bytes),
         Some(k) => {
             let kp = read_secret(k)?;
+            if !crate::sign::model_of_image(&bytes).1 {
+                let (_, h) = crate::model_io::read_model(model)?;
+                crate::model_io::check_model(&bytes, &h, model)?;
+            }
             sign_model(&bytes, &kp).map_err(|msg| TrainError::Dataset { path: model.into(), msg })
         }
     }
@@ -88,7 +99,7 @@ pub fn flash_cmd(
         let pct = u32::from(acked) * 100 / u32::from(total.max(1));
         if pct / 10 != last_pct / 10 {
             last_pct = pct;
-            eprintln!("asvm flash: {acked}/{total} segments");
+            crate::note!("asvm flash: {acked}/{total} segments");
         }
     })
     .map_err(|msg| TrainError::Dataset { path: model.into(), msg })?;

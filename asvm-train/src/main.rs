@@ -1,18 +1,26 @@
 //! `asvm`: train, inspect and evaluate A-SVM models from the command line.
 //!
 //! Errors are one line on stderr (`asvm: error: FILE:LINE: cause`) with exit code 2; nothing is
-//! written on failure.
+//! written on failure (`asvm_train::outputs`). Numeric options are range-checked while the
+//! command line is parsed. A closed standard output ends the program with status 141
+//! (`asvm_train::stdio`). The commands run on a thread with a large stack of its own, so a model
+//! of the largest capacity (N = 6, f64) decodes whatever the shell's stack limit.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::process::ExitCode;
 use std::sync::Mutex;
 
+use asvm_train::analysis::cli::read_points;
+use asvm_train::analysis::report::model_digest;
 use asvm_train::data::Dataset;
+use asvm_train::data::ReadOptions;
 use asvm_train::error::{Result, TrainError};
 use asvm_train::examples::{generate, ExampleKind, ExampleOptions};
 use asvm_train::fit::SolverKind;
-use asvm_train::model_io::{eval_points, inspect, parse_scalar, read_model, write_atomic};
+use asvm_train::model_io::{eval_points, inspect, parse_scalar, read_model};
+use asvm_train::outputs::Outputs;
 use asvm_train::train::{train, BaseDsChoice, TrainOptions};
+use asvm_train::{note, outln};
 use clap::{Parser, Subcommand};
 use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
 
@@ -62,12 +70,12 @@ enum Cmd {
         /// Verify and store only; do not activate.
         #[arg(long)]
         verify_only: bool,
-        /// Give up after this many seconds.
-        #[arg(long, default_value_t = 60.0)]
+        /// Give up after this many seconds (at most 86400).
+        #[arg(long, default_value_t = 60.0, value_parser = positive(86_400.0))]
         timeout: f64,
         /// Wait this many ms for each answer before resending (3 resends), default 50 (the
         /// protocol's value; more on an emulated or loaded machine).
-        #[arg(long, default_value_t = 50)]
+        #[arg(long, default_value_t = 50, value_parser = clap::value_parser!(u64).range(1..=60_000))]
         ack_timeout_ms: u64,
     },
     /// Train a model from demonstrations (CSV: class,demo[,t],x0..,v0..).
@@ -78,17 +86,17 @@ enum Cmd {
         #[arg(short, long)]
         output: PathBuf,
         /// RBF kernel width σ (data units).
-        #[arg(long, default_value_t = 0.3, allow_hyphen_values = true)]
+        #[arg(long, default_value_t = 0.3, allow_hyphen_values = true, value_parser = ranged(1e-5, 1e8, false))]
         sigma: f64,
         /// Upper bound C of the Lyapunov multipliers β.
-        #[arg(long = "C", default_value_t = 10.0, allow_hyphen_values = true)]
+        #[arg(long = "C", default_value_t = 10.0, allow_hyphen_values = true, value_parser = positive(1e10))]
         c: f64,
         /// Deflection floor ε [default: 5% of the median demonstrated speed].
-        #[arg(long, allow_hyphen_values = true)]
+        #[arg(long, allow_hyphen_values = true, value_parser = ranged(0.0, 1e10, false))]
         epsilon: Option<f64>,
         /// Radius around each attractor within which ε fades to 0 [default: 10% of the median
         /// distance of the samples to their attractor].
-        #[arg(long)]
+        #[arg(long, allow_hyphen_values = true, value_parser = positive(1e10))]
         fade_radius: Option<f64>,
         /// Attractor of a class, LABEL=x,y,... [default: mean of its demos' last points].
         #[arg(long = "attractor", value_name = "LABEL=x,y,...")]
@@ -108,6 +116,10 @@ enum Cmd {
         /// Where to write the fit report (JSON) [default: MODEL.report.json].
         #[arg(long)]
         report: Option<PathBuf>,
+        /// A column of the CSV to skip (repeatable); any other column that is not class, demo,
+        /// t, x0.. or v0.. is an error.
+        #[arg(long = "ignore-column", value_name = "NAME")]
+        ignore_columns: Vec<String>,
     },
     /// Print everything in a model file.
     Inspect {
@@ -137,8 +149,8 @@ enum Cmd {
         /// Samples per demonstration.
         #[arg(long, default_value_t = 100)]
         samples: usize,
-        /// Noise (relative standard deviation).
-        #[arg(long, default_value_t = 0.0)]
+        /// Noise (relative standard deviation, at most 10).
+        #[arg(long, default_value_t = 0.0, allow_hyphen_values = true, value_parser = ranged(0.0, 10.0, false))]
         noise: f64,
         /// Seed.
         #[arg(long, default_value_t = 1)]
@@ -173,11 +185,11 @@ enum Cmd {
         /// The starts.
         starts: PathBuf,
         /// Time step.
-        #[arg(long, default_value_t = 0.01)]
+        #[arg(long, default_value_t = 0.01, allow_hyphen_values = true, value_parser = positive(f64::MAX))]
         dt: f64,
-        /// Most steps.
-        #[arg(long, default_value_t = 2000)]
-        steps: usize,
+        /// Most steps (at most 10,000,000).
+        #[arg(long, default_value_t = 2000, value_parser = clap::value_parser!(u64).range(1..=10_000_000))]
+        steps: u64,
         /// Write every step of every trajectory here (CSV start,step,t,x0..).
         #[arg(long)]
         trajectories: Option<PathBuf>,
@@ -195,9 +207,9 @@ enum Cmd {
         /// Upper bounds C: LO:HI:N or a list.
         #[arg(long = "C", default_value = "10")]
         c: String,
-        /// Folds.
-        #[arg(long, default_value_t = 5)]
-        folds: usize,
+        /// Folds (2 to 100, at most the number of demonstrations of a class).
+        #[arg(long, default_value_t = 5, value_parser = clap::value_parser!(u64).range(2..=100))]
+        folds: u64,
         /// Output stem.
         #[arg(short, long, default_value = "gridsearch.csv")]
         output: PathBuf,
@@ -228,6 +240,23 @@ enum Cmd {
     },
 }
 
+/// A clap value parser for a finite f64 in `lo..=hi` (`lo` excluded when `open`).
+fn ranged(lo: f64, hi: f64, open: bool) -> impl Fn(&str) -> std::result::Result<f64, String> + Clone {
+    move |s: &str| {
+        let v: f64 = s.trim().parse().map_err(|_| format!("'{s}' is not a number"))?;
+        let ok = v.is_finite() && (if open { v > lo } else { v >= lo }) && v <= hi;
+        if ok {
+            Ok(v)
+        } else {
+            Err(format!("{s} is out of range: allowed {}{lo} .. {hi}", if open { "> " } else { "" }))
+        }
+    }
+}
+
+fn positive(hi: f64) -> impl Fn(&str) -> std::result::Result<f64, String> + Clone {
+    ranged(0.0, hi, true)
+}
+
 fn parse_attractor(s: &str) -> Result<(String, Vec<f64>)> {
     let bad = || TrainError::Parameter(format!("--attractor '{s}': expected LABEL=x,y,... with numbers"));
     let (label, coords) = s.split_once('=').ok_or_else(bad)?;
@@ -239,63 +268,53 @@ fn parse_attractor(s: &str) -> Result<(String, Vec<f64>)> {
     Ok((label.to_string(), v))
 }
 
-fn read_points(path: &Path) -> Result<Vec<Vec<f64>>> {
-    let text = std::fs::read_to_string(path).map_err(|e| TrainError::io(path, e))?;
-    let mut out = Vec::new();
-    let mut width = None;
-    for (i, line) in text.lines().enumerate() {
-        if line.trim().is_empty() {
-            continue;
-        }
-        let parsed: std::result::Result<Vec<f64>, _> = line.split(',').map(|f| f.trim().parse::<f64>()).collect();
-        let row = match parsed {
-            Ok(r) => r,
-            Err(_) if out.is_empty() && width.is_none() => {
-                width = Some(line.split(',').count());
-                continue; // the header
-            }
-            Err(_) => {
-                return Err(TrainError::Data { path: path.into(), line: i + 1, msg: "a field is not a number".into() })
-            }
-        };
-        if row.iter().any(|v| !v.is_finite()) {
-            return Err(TrainError::Data { path: path.into(), line: i + 1, msg: "a value is not finite".into() });
-        }
-        if let Some(w) = width {
-            if row.len() != w {
-                return Err(TrainError::Data {
-                    path: path.into(),
-                    line: i + 1,
-                    msg: format!("expected {w} fields, found {}", row.len()),
-                });
-            }
-        }
-        width = Some(row.len());
-        out.push(row);
-    }
-    Ok(out)
-}
-
 fn fit_cmd(cmd: Cmd) -> Result<()> {
-    let Cmd::Fit { data, output, sigma, c, epsilon, fade_radius, attractors, base_ds, solver, scalar, strict, report } =
-        cmd
+    let Cmd::Fit {
+        data,
+        output,
+        sigma,
+        c,
+        epsilon,
+        fade_radius,
+        attractors,
+        base_ds,
+        solver,
+        scalar,
+        strict,
+        report,
+        ignore_columns,
+    } = cmd
     else {
         unreachable!()
     };
     let scalar = parse_scalar(&scalar)?;
+    let attractors: Vec<(String, Vec<f64>)> = attractors.iter().map(|a| parse_attractor(a)).collect::<Result<_>>()?;
+    for (i, (label, _)) in attractors.iter().enumerate() {
+        if attractors[..i].iter().any(|(l, _)| l == label) {
+            return Err(TrainError::Parameter(format!("--attractor: class '{label}' is given twice")));
+        }
+    }
     let mut o = TrainOptions {
         sigma,
         c,
         epsilon,
         fade_radius,
-        attractors: attractors.iter().map(|a| parse_attractor(a)).collect::<Result<_>>()?,
+        attractors,
         base_ds: BaseDsChoice::parse(&base_ds)?,
         strict,
         ..TrainOptions::default()
     };
     o.fit.solver = SolverKind::parse(&solver)?;
     o.validate()?;
-    let ds = Dataset::load(&data)?;
+    let report_path = report.unwrap_or_else(|| {
+        let mut p = output.clone().into_os_string();
+        p.push(".report.json");
+        p.into()
+    });
+    let mut outs = Outputs::new();
+    outs.input(&data).output(&output, "--output").output(&report_path, "--report");
+    outs.check()?;
+    let ds = Dataset::load_with(&data, &ReadOptions { ignore: ignore_columns })?;
     let mp = MultiProgress::new();
     let style = ProgressStyle::with_template("{spinner} {prefix:>8} {elapsed:>4} {wide_msg}").expect("valid template");
     let bars: Mutex<Vec<(String, ProgressBar)>> = Mutex::new(Vec::new());
@@ -318,15 +337,18 @@ fn fit_cmd(cmd: Cmd) -> Result<()> {
     }
     let (model, warnings) = result?;
     let bytes = model.to_bytes(scalar)?;
-    let report_path = report.unwrap_or_else(|| {
-        let mut p = output.clone().into_os_string();
-        p.push(".report.json");
-        p.into()
+    let mut rj = model.report_json();
+    rj["model_file"] = serde_json::json!({
+        "name": output.file_name().map(|n| n.to_string_lossy().into_owned()),
+        "bytes": bytes.len(),
+        "sha512": model_digest(&bytes),
     });
-    let report_text = serde_json::to_string_pretty(&model.report_json()).expect("report serialises");
-    write_atomic(&output, &bytes)?;
-    write_atomic(&report_path, report_text.as_bytes())?;
-    println!(
+    rj["warnings"] = warnings.iter().map(|w| serde_json::json!({"class": w.class, "msg": w.msg})).collect();
+    let report_text = serde_json::to_string_pretty(&rj).expect("report serialises");
+    outs.put(&output, &bytes)?;
+    outs.put(&report_path, report_text.as_bytes())?;
+    outs.commit()?;
+    outln!(
         "model: {} classes, N = {}, σ = {}, C = {}, ε = {:.4}, fade radius = {:.4}",
         model.classes.len(),
         model.dim,
@@ -335,7 +357,7 @@ fn fit_cmd(cmd: Cmd) -> Result<()> {
         model.epsilon,
         model.fade_radius
     );
-    println!(
+    outln!(
         "{:>8} {:>6} {:>6} {:>6} {:>5} {:>8} {:>11} {:>10} {:>10} {:>10} {:>8}",
         "class",
         "points",
@@ -350,7 +372,7 @@ fn fit_cmd(cmd: Cmd) -> Result<()> {
         "base DS"
     );
     for c in &model.classes {
-        println!(
+        outln!(
             "{:>8} {:>6} {:>6} {:>6} {:>5} {:>8.2} {:>11.3e} {:>10} {:>10.2e} {:>10.3e} {:>8}",
             c.label,
             c.points,
@@ -366,9 +388,9 @@ fn fit_cmd(cmd: Cmd) -> Result<()> {
         );
     }
     for w in &warnings {
-        eprintln!("asvm: warning: class '{}': {}", w.class, w.msg);
+        note!("asvm: warning: class '{}': {}", w.class, w.msg);
     }
-    println!("wrote {} ({} bytes) and {}", output.display(), bytes.len(), report_path.display());
+    outln!("wrote {} ({} bytes) and {}", output.display(), bytes.len(), report_path.display());
     Ok(())
 }
 
@@ -377,45 +399,46 @@ fn run(cli: Cli) -> Result<()> {
         cmd @ Cmd::Fit { .. } => fit_cmd(cmd),
         Cmd::Keygen { output } => {
             let public = asvm_train::sign::keygen(&output)?;
-            println!("wrote {} (secret, mode 0600) and {}", output.display(), public.display());
+            outln!("wrote {} (secret, mode 0600) and {}", output.display(), public.display());
             Ok(())
         }
         Cmd::RobotModel { output } => {
+            let mut outs = Outputs::new();
+            outs.output(&output, "--output");
+            outs.check()?;
             let (bytes, cached) = asvm_train::robot::pitcher_model(&asvm_train::robot::PitcherParams::default())?;
-            write_atomic(&output, &bytes)?;
-            println!("wrote {} ({} bytes; cached as {})", output.display(), bytes.len(), cached.display());
+            outs.input(&cached);
+            outs.check()?;
+            outs.put(&output, &bytes)?;
+            outs.commit()?;
+            outln!("wrote {} ({} bytes; cached as {})", output.display(), bytes.len(), cached.display());
             Ok(())
         }
         Cmd::Flash { model, bus, key, verify_only, timeout, ack_timeout_ms } => {
-            if !(timeout > 0.0 && timeout.is_finite()) {
-                return Err(TrainError::Parameter(format!(
-                    "--timeout must be a positive number of seconds, got {timeout}"
-                )));
-            }
             let line = asvm_train::flash::flash_cmd(
                 &model,
                 &bus,
                 key.as_deref(),
                 verify_only,
                 std::time::Duration::from_secs_f64(timeout),
-                std::time::Duration::from_millis(ack_timeout_ms.max(1)),
+                std::time::Duration::from_millis(ack_timeout_ms),
             )?;
-            println!("{line}");
+            outln!("{line}");
             Ok(())
         }
         Cmd::Sign { model, key, output } => {
             let n = asvm_train::sign::sign_file(&model, &key, &output)?;
-            println!("wrote {} ({n} bytes, signed)", output.display());
+            outln!("wrote {} ({n} bytes, signed)", output.display());
             Ok(())
         }
         Cmd::Inspect { model, json } => {
             let (bytes, h) = read_model(&model)?;
             let v = inspect(&bytes, &h, &model)?;
             if json {
-                println!("{}", serde_json::to_string_pretty(&v).expect("serialises"));
+                outln!("{}", serde_json::to_string_pretty(&v).expect("serialises"));
             } else {
-                println!(
-                    "{}: format v{}, {}, N = {}, {} classes, ε = {}, fade radius = {}",
+                let mut s = format!(
+                    "{}: format v{}, {}, N = {}, {} classes, ε = {}, fade radius = {}\n",
                     model.display(),
                     v["format_version"],
                     v["scalar"].as_str().unwrap_or(""),
@@ -425,8 +448,8 @@ fn run(cli: Cli) -> Result<()> {
                     v["fade_radius"]
                 );
                 for c in v["classes"].as_array().into_iter().flatten() {
-                    println!(
-                        "class {}: attractor {}, λ = {}, b = {}, {} α-SVs, {} β-SVs, γ = {}, base DS {} with {} component(s)",
+                    s += &format!(
+                        "class {}: attractor {}, λ = {}, b = {}, {} α-SVs, {} β-SVs, γ = {}, base DS {} with {} component(s)\n",
                         c["label"],
                         c["attractor"],
                         c["kernel_precision"],
@@ -438,39 +461,37 @@ fn run(cli: Cli) -> Result<()> {
                         c["base_ds"]["components"].as_array().map_or(0, |a| a.len()),
                     );
                 }
+                asvm_train::stdio::out(&s);
             }
             Ok(())
         }
         Cmd::Eval { model, points } => {
             let (bytes, h) = read_model(&model)?;
-            let pts = read_points(&points)?;
-            if let Some((i, p)) = pts.iter().enumerate().find(|(_, p)| p.len() != h.dim as usize) {
-                return Err(TrainError::Data {
-                    path: points,
-                    line: i + 1,
-                    msg: format!("{} coordinates, the model has dimension {}", p.len(), h.dim),
-                });
-            }
-            print!("{}", eval_points(&bytes, &h, &model, &pts)?);
+            let pts = read_points(&points, Some(h.dim as usize))?;
+            asvm_train::stdio::out(&eval_points(&bytes, &h, &model, &pts)?);
             Ok(())
         }
         Cmd::Robot { model, scenario, seed, start, output } => {
             asvm_train::robot::robot_cmd(model.as_deref(), &scenario, seed, &start, &output)
         }
         Cmd::Simulate { model, starts, dt, steps, trajectories } => {
-            print!("{}", asvm_train::analysis::cli::simulate_cmd(&model, &starts, dt, steps, trajectories.as_deref())?);
+            let steps = usize::try_from(steps).map_err(|_| TrainError::Parameter("--steps: too large".into()))?;
+            let s = asvm_train::analysis::cli::simulate_cmd(&model, &starts, dt, steps, trajectories.as_deref())?;
+            asvm_train::stdio::out(&s);
             Ok(())
         }
         Cmd::Gridsearch { data, sigma, c, folds, output, no_flow } => {
-            print!("{}", asvm_train::analysis::cli::gridsearch_cmd(&data, &sigma, &c, folds, &output, !no_flow)?);
+            let folds = usize::try_from(folds).map_err(|_| TrainError::Parameter("--folds: too large".into()))?;
+            let s = asvm_train::analysis::cli::gridsearch_cmd(&data, &sigma, &c, folds, &output, !no_flow)?;
+            asvm_train::stdio::out(&s);
             Ok(())
         }
         Cmd::Report { model, data, test, output } => {
-            print!("{}", asvm_train::analysis::cli::report_cmd(&model, &data, test.as_deref(), &output)?);
+            asvm_train::stdio::out(&asvm_train::analysis::cli::report_cmd(&model, &data, test.as_deref(), &output)?);
             Ok(())
         }
         Cmd::Demo { output } => {
-            print!("{}", asvm_train::analysis::cli::demo_cmd(&output)?);
+            asvm_train::stdio::out(&asvm_train::analysis::cli::demo_cmd(&output)?);
             Ok(())
         }
         Cmd::Example { name, output, demos, samples, noise, seed } => {
@@ -480,25 +501,69 @@ fn run(cli: Cli) -> Result<()> {
             })?;
             let o = ExampleOptions { demos, samples, noise, seed };
             o.validate(kind)?;
+            let mut outs = Outputs::new();
+            if let Some(p) = &output {
+                outs.output(p, "--output");
+                outs.check()?;
+            }
             let ds = generate(kind, &o);
             match output {
                 Some(p) => {
-                    write_atomic(&p, ds.to_csv().as_bytes())?;
-                    eprintln!("wrote {} ({} points, {} classes)", p.display(), ds.len(), ds.classes.len());
+                    outs.put(&p, ds.to_csv().as_bytes())?;
+                    outs.commit()?;
+                    note!("wrote {} ({} points, {} classes)", p.display(), ds.len(), ds.classes.len());
                 }
-                None => print!("{}", ds.to_csv()),
+                None => asvm_train::stdio::out(&ds.to_csv()),
             }
             Ok(())
         }
     }
 }
 
+/// The stack of the thread the commands run on: room for the largest model (N = 6, f64,
+/// decoded by value) many times over; only the pages used are ever touched.
+const STACK_BYTES: usize = 256 << 20;
+
+/// Parses the command line; a usage error is one line (`asvm: error: …`, clap's message with its
+/// lines joined) and exit 2, help and version go to stdout with exit 0.
+fn parse_cli() -> Cli {
+    use clap::error::ErrorKind;
+    match Cli::try_parse() {
+        Ok(c) => c,
+        Err(e) if matches!(e.kind(), ErrorKind::DisplayHelp | ErrorKind::DisplayVersion) => {
+            asvm_train::stdio::out(&e.to_string());
+            std::process::exit(0)
+        }
+        Err(e) if e.kind() == ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand => {
+            note!("{e}");
+            std::process::exit(2)
+        }
+        Err(e) => {
+            let text = e.to_string();
+            let parts: Vec<&str> = text
+                .lines()
+                .map(str::trim)
+                .filter(|l| !l.is_empty() && !l.starts_with("Usage:") && !l.starts_with("For more information"))
+                .collect();
+            let line = parts.join(" ");
+            note!("asvm: error: {} (see --help)", line.strip_prefix("error: ").unwrap_or(&line));
+            std::process::exit(2)
+        }
+    }
+}
+
 fn main() -> ExitCode {
-    let cli = Cli::parse();
-    match run(cli) {
+    let cli = parse_cli();
+    let _ = rayon::ThreadPoolBuilder::new().stack_size(64 << 20).build_global();
+    let worker = std::thread::Builder::new().name("asvm".into()).stack_size(STACK_BYTES).spawn(move || run(cli));
+    let result = match worker {
+        Ok(h) => h.join().unwrap_or_else(|p| std::panic::resume_unwind(p)),
+        Err(e) => Err(TrainError::Model(format!("cannot start the worker thread: {e}"))),
+    };
+    match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("asvm: error: {e}");
+            note!("asvm: error: {e}");
             ExitCode::from(2)
         }
     }

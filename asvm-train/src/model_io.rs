@@ -2,7 +2,6 @@
 //! `asvm-core` model of the standard capacity, and files: written atomically (temporary file,
 //! then rename), read with the core parser.
 
-use std::io::Write;
 use std::path::Path;
 
 use asvm_core::profile::{Standard, DIMS};
@@ -179,22 +178,11 @@ pub fn parse_scalar(s: &str) -> Result<ScalarKind> {
 }
 
 /// Writes `bytes` to `path` through a temporary file in the same folder and a rename, so a
-/// failure never leaves a partial file behind.
+/// failure never leaves a partial file behind ([`crate::outputs::Outputs`] with one file).
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
-    let name = path.file_name().ok_or_else(|| TrainError::Parameter(format!("{}: not a file name", path.display())))?;
-    let tmp = dir.join(format!(".{}.tmp{}", name.to_string_lossy(), std::process::id()));
-    let res = (|| {
-        let mut f = std::fs::File::create(&tmp)?;
-        f.write_all(bytes)?;
-        f.sync_all()?;
-        std::fs::rename(&tmp, path)
-    })();
-    if let Err(e) = res {
-        let _ = std::fs::remove_file(&tmp);
-        return Err(TrainError::io(path, e));
-    }
-    Ok(())
+    let mut o = crate::outputs::Outputs::new();
+    o.put(path, bytes)?;
+    o.commit().map(drop)
 }
 
 /// Reads a model file's bytes and its header.
@@ -264,6 +252,19 @@ pub fn inspect(bytes: &[u8], header: &Header, path: &Path) -> Result<Value> {
     match ScalarKind::from_byte(header.scalar) {
         Some(ScalarKind::F32) => dispatch_dim!(header.dim as usize, inspect_n, f32, (bytes, path)),
         Some(ScalarKind::F64) => dispatch_dim!(header.dim as usize, inspect_n, f64, (bytes, path)),
+        None => Err(TrainError::Dataset { path: path.into(), msg: format!("unknown scalar type {}", header.scalar) }),
+    }
+}
+
+fn check_n<T: Scalar, const N: usize>(bytes: &[u8], path: &Path) -> Result<()> {
+    parse_standard::<T, N>(bytes, path).map(drop)
+}
+
+/// Parses a model file with every check of the format (what every reader does).
+pub fn check_model(bytes: &[u8], header: &Header, path: &Path) -> Result<()> {
+    match ScalarKind::from_byte(header.scalar) {
+        Some(ScalarKind::F32) => dispatch_dim!(header.dim as usize, check_n, f32, (bytes, path)),
+        Some(ScalarKind::F64) => dispatch_dim!(header.dim as usize, check_n, f64, (bytes, path)),
         None => Err(TrainError::Dataset { path: path.into(), msg: format!("unknown scalar type {}", header.scalar) }),
     }
 }

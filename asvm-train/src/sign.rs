@@ -1,18 +1,22 @@
 //! Ed25519 keys and signed model images for the model flash (`docs/model-flash.md`).
 //!
-//! - `asvm keygen -o KEY` writes the 32-byte secret seed to `KEY` (mode 0600, never overwritten)
-//!   and the 32-byte public key to `KEY.pub` (what the firmware trusts, e.g. via `include_bytes!`).
+//! - `asvm keygen -o KEY` writes the secret key to `KEY` as PKCS#8 PEM (`-----BEGIN PRIVATE
+//!   KEY-----`, what `openssl pkey -in KEY` reads; mode 0600, never overwritten) and the 32-byte
+//!   raw public key to `KEY.pub` (what the firmware trusts, e.g. via `include_bytes!`). Both are
+//!   written or neither. A secret key is recognised by its content, so a public key given as
+//!   `--key` is refused rather than used as a seed.
 //! - `asvm sign MODEL --key KEY -o SIGNED` writes `MODEL ‖ "ASIG" ‖ Ed25519(MODEL)`: the model
 //!   file unchanged, then a 68-byte trailer with the signature over all of its bytes.
 
-use std::io::{Read, Write};
+use std::io::Read;
 use std::path::{Path, PathBuf};
 
 use asvm_core::Header;
-use ed25519_compact::{KeyPair, PublicKey, Seed, Signature};
+use ed25519_compact::{KeyPair, PublicKey, SecretKey, Seed, Signature};
 
 use crate::error::{Result, TrainError};
-use crate::model_io::write_atomic;
+use crate::model_io::read_model;
+use crate::outputs::Outputs;
 
 /// Magic at the start of the signature trailer.
 pub const SIG_MAGIC: [u8; 4] = *b"ASIG";
@@ -43,32 +47,17 @@ pub fn keypair_from_seed(seed: [u8; SECRET_LEN]) -> KeyPair {
     KeyPair::from_seed(Seed::new(seed))
 }
 
-/// Writes `key` (the seed, mode 0600, created new: an existing file is an error) and
-/// `key.pub`. Returns the public key's path.
+/// Writes `key` (PKCS#8 PEM, mode 0600) and `key.pub` (32 raw bytes), both created new (an
+/// existing file is an error; neither is ever replaced) and both or neither. Returns the public
+/// key's path.
 pub fn write_keypair(key: &Path, kp: &KeyPair) -> Result<PathBuf> {
     let pub_path = public_path(key);
-    for p in [key, pub_path.as_path()] {
-        if p.exists() {
-            return Err(TrainError::Parameter(format!("{}: exists; refusing to overwrite a key", p.display())));
-        }
-    }
-    let seed = kp.sk.seed();
-    let res = (|| {
-        let mut opts = std::fs::OpenOptions::new();
-        opts.write(true).create_new(true);
-        #[cfg(unix)]
-        {
-            use std::os::unix::fs::OpenOptionsExt;
-            opts.mode(0o600);
-        }
-        let mut f = opts.open(key)?;
-        f.write_all(&seed[..])?;
-        f.sync_all()
-    })();
-    if let Err(e) = res {
-        return Err(TrainError::io(key, e));
-    }
-    write_atomic(&pub_path, &kp.pk[..])?;
+    let mut outs = Outputs::new();
+    outs.output(key, "--output").output(&pub_path, "the public key");
+    outs.check()?;
+    outs.put_new(key, kp.sk.to_pem().as_bytes(), 0o600)?;
+    outs.put_new(&pub_path, &kp.pk[..], 0o644)?;
+    outs.commit()?;
     Ok(pub_path)
 }
 
@@ -77,14 +66,23 @@ pub fn keygen(key: &Path) -> Result<PathBuf> {
     write_keypair(key, &generate()?)
 }
 
-/// Reads a secret key file (32-byte seed).
+/// Reads a secret key file (PKCS#8 PEM, as [`write_keypair`] writes).
 pub fn read_secret(path: &Path) -> Result<KeyPair> {
     let bytes = std::fs::read(path).map_err(|e| TrainError::io(path, e))?;
-    let seed: [u8; SECRET_LEN] = bytes.as_slice().try_into().map_err(|_| TrainError::Dataset {
-        path: path.into(),
-        msg: format!("not an asvm secret key: {} bytes, expected {SECRET_LEN}", bytes.len()),
-    })?;
-    Ok(keypair_from_seed(seed))
+    let bad = |msg: String| TrainError::Dataset { path: path.into(), msg };
+    let text = std::str::from_utf8(&bytes).ok().filter(|t| t.contains("-----BEGIN PRIVATE KEY-----"));
+    let Some(text) = text else {
+        return Err(bad(if bytes.len() == PUBLIC_LEN {
+            format!(
+                "not a secret key: {PUBLIC_LEN} raw bytes, as a public key (KEY.pub) is; give the key file \
+                 `asvm keygen` wrote without .pub (secret keys are PEM since this version; make a new pair)"
+            )
+        } else {
+            format!("not a secret key: expected a PEM 'PRIVATE KEY' (from `asvm keygen`), found {} bytes", bytes.len())
+        }));
+    };
+    let sk = SecretKey::from_pem(text).map_err(|e| bad(format!("not an Ed25519 secret key: {e}")))?;
+    Ok(KeyPair { pk: sk.public_key(), sk })
 }
 
 /// Reads a public key file (32 bytes).
@@ -141,11 +139,20 @@ pub fn model_of_image(image: &[u8]) -> (&[u8], bool) {
     (image, false)
 }
 
-/// `asvm sign MODEL --key KEY -o SIGNED`: signs and writes atomically.
+/// `asvm sign MODEL --key KEY -o SIGNED`: checks the model as every reader does (the whole
+/// format, not only its framing), signs, and writes atomically. The output may be neither input.
 pub fn sign_file(model: &Path, key: &Path, output: &Path) -> Result<usize> {
+    let mut outs = Outputs::new();
+    outs.input(model).input(key).output(output, "--output");
+    outs.check()?;
     let kp = read_secret(key)?;
     let bytes = std::fs::read(model).map_err(|e| TrainError::io(model, e))?;
+    if !model_of_image(&bytes).1 {
+        let (_, h) = read_model(model)?;
+        crate::model_io::check_model(&bytes, &h, model)?;
+    }
     let signed = sign_model(&bytes, &kp).map_err(|msg| TrainError::Dataset { path: model.into(), msg })?;
-    write_atomic(output, &signed)?;
+    outs.put(output, &signed)?;
+    outs.commit()?;
     Ok(signed.len())
 }

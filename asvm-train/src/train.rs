@@ -177,13 +177,64 @@ pub fn train(
         })
         .collect::<Result<_>>()?;
     let model = TrainedModel { dim, sigma: o.sigma, c: o.c, epsilon, fade_radius, classes };
-    let warnings = model_warnings(&model);
+    let mut warnings = data_warnings(data);
+    warnings.extend(model_warnings(&model));
     if o.strict {
         if let Some(w) = warnings.first() {
             return Err(TrainError::Check { class: w.class.clone(), msg: w.msg.clone() });
         }
     }
     Ok((model, warnings))
+}
+
+/// The fraction of a class's samples above which velocities pointing against the demonstrated
+/// motion are reported.
+pub const OPPOSING_FRACTION: f64 = 0.25;
+
+/// The samples whose velocity points against the demonstrated motion (v · Δx < 0, Δx the step to
+/// the next sample of the demonstration, or from the previous one at its end), and the samples
+/// for which both are non-zero.
+pub fn opposing_velocities(c: &crate::data::ClassData) -> (usize, usize) {
+    let (mut against, mut counted) = (0, 0);
+    for d in &c.demos {
+        let n = d.positions.len();
+        for i in 0..n {
+            let (a, b) = if i + 1 < n {
+                (i, i + 1)
+            } else if i > 0 {
+                (i - 1, i)
+            } else {
+                continue;
+            };
+            let dot: f64 =
+                (0..d.positions[i].len()).map(|k| d.velocities[i][k] * (d.positions[b][k] - d.positions[a][k])).sum();
+            let moving = d.velocities[i].iter().any(|v| *v != 0.0) && d.positions[a] != d.positions[b];
+            if moving {
+                counted += 1;
+                against += usize::from(dot < 0.0);
+            }
+        }
+    }
+    (against, counted)
+}
+
+/// What is suspicious in the data themselves: velocities that point against the motion.
+pub fn data_warnings(data: &Dataset) -> Vec<Warning> {
+    let mut w = Vec::new();
+    for c in &data.classes {
+        let (against, counted) = opposing_velocities(c);
+        if counted > 0 && against as f64 > OPPOSING_FRACTION * counted as f64 {
+            w.push(Warning {
+                class: c.label.clone(),
+                msg: format!(
+                    "{against} of {counted} velocities ({:.0}%) point against the demonstrated motion (v · Δx < 0): \
+                     are the velocity columns' signs and order, or the rows' time order, right?",
+                    100.0 * against as f64 / counted as f64
+                ),
+            });
+        }
+    }
+    w
 }
 
 /// What the checks say is wrong with a model (x* not a strict maximum, x* not won by its class).

@@ -64,10 +64,10 @@ fn missing_or_bad_header() {
     let c = Case::new();
     let f = c.file("d.csv", "a,1,1.0,1.0,-1.0,-1.0\n");
     let e = c.fit_fails(&f, &[]);
-    assert!(e.contains("d.csv:1:") && e.contains("bad header"), "{e}");
+    assert!(e.contains("d.csv:1:") && e.contains("unknown column 'a'"), "{e}");
     let f = c.file("d2.csv", "class,demo,x0,x1,v0\na,1,1,1,1\n");
     let e = c.fit_fails(&f, &[]);
-    assert!(e.contains("d2.csv:1:") && e.contains("expected 2N"), "{e}");
+    assert!(e.contains("d2.csv:1:") && e.contains("2 position columns but 1 velocity columns"), "{e}");
 }
 
 #[test]
@@ -137,7 +137,7 @@ fn sigma_and_c_must_be_positive() {
     let f = c.file("d.csv", GOOD);
     for (arg, val) in [("--sigma", "0"), ("--sigma", "-1"), ("--C", "0"), ("--C", "-2"), ("--sigma", "nan")] {
         let e = c.fit_fails(&f, &[arg, val]);
-        assert!(e.contains(&format!("{arg} must be a positive number")), "{e}");
+        assert!(e.contains(&format!("'{arg} <")) && e.contains("out of range"), "{e}");
     }
 }
 
@@ -156,7 +156,8 @@ fn same_point_in_two_classes() {
     assert!(e.contains("classes 'a' (line 3) and 'b' (line 6) both have a point at [0.5, 0.5]"), "{e}");
 }
 
-/// Nine classes do not fit an evaluator with room for eight.
+/// Nine classes do not fit an evaluator with room for eight: refused while reading, at the line of
+/// the ninth.
 #[test]
 fn model_over_capacity() {
     let c = Case::new();
@@ -170,7 +171,7 @@ fn model_over_capacity() {
     }
     let f = c.file("d.csv", &text);
     let e = c.fit_fails(&f, &["--sigma", "0.5", "--base-ds", "linear"]);
-    assert!(e.contains("classes (M) exceeded: needs 9, capacity 8 (over by 1)"), "{e}");
+    assert!(e.contains("d.csv:26: class 'c8' is class 9: a model holds at most 8"), "{e}");
 }
 
 #[test]
@@ -203,7 +204,7 @@ fn flash_errors_name_their_cause() {
     let err = run(&[missing.to_str().unwrap(), "--bus", "asvmnope9"]);
     assert!(err.contains("missing.asvm"), "{err}");
     let err = run(&[m, "--bus", "asvmnope9", "--timeout", "0"]);
-    assert!(err.contains("--timeout"), "{err}");
+    assert!(err.contains("--timeout") && err.contains("out of range"), "{err}");
     // --key with a model that does not frame: the signing refuses it, naming the file.
     let key = c.dir.path().join("key");
     assert!(Command::new(env!("CARGO_BIN_EXE_asvm")).args(["keygen", "-o"]).arg(&key).status().unwrap().success());

@@ -5,7 +5,9 @@ use std::path::Path;
 use std::process::Command;
 
 use asvm_core::{BaseDs, Centre, Class, Model};
-use asvm_train::sign::{keypair_from_seed, public_path, read_public, sign_model, verify_signed, write_keypair};
+use asvm_train::sign::{
+    keypair_from_seed, public_path, read_public, read_secret, sign_model, verify_signed, write_keypair,
+};
 use firmware_sim::flash::{verify_image, StandardProfile, TrustedKey};
 
 fn model_file() -> Vec<u8> {
@@ -66,9 +68,10 @@ fn keygen_and_sign_commands() {
     assert!(out.status.success(), "{out:?}");
     let secret = std::fs::read(&key).unwrap();
     let public = std::fs::read(public_path(&key)).unwrap();
-    assert_eq!((secret.len(), public.len()), (32, 32));
+    assert!(secret.starts_with(b"-----BEGIN PRIVATE KEY-----\n"), "PKCS#8 PEM");
+    assert_eq!(public.len(), 32);
     assert_eq!(std::fs::metadata(&key).unwrap().permissions().mode() & 0o777, 0o600);
-    assert_eq!(&keypair_from_seed(secret.clone().try_into().unwrap()).pk[..], &public[..]);
+    assert_eq!(&read_secret(&key).unwrap().pk[..], &public[..]);
     // Never overwrites a key.
     let err = one_line_error(&asvm(&["keygen", "-o", k]));
     assert!(err.contains("exists"), "{err}");

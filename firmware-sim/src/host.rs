@@ -4,10 +4,12 @@
 
 extern crate std;
 
-use std::fmt::Write as _;
+use std::fmt::{Display, Write as _};
 use std::fs::File;
 use std::io::{BufWriter, Write};
+use std::ops::RangeInclusive;
 use std::path::{Path, PathBuf};
+use std::str::FromStr;
 use std::string::{String, ToString};
 use std::time::{Duration, Instant};
 use std::vec::Vec;
@@ -15,40 +17,68 @@ use std::vec::Vec;
 use crate::can::message::decode_frame;
 use crate::can::{BusError, CanBus, CanFrame};
 
-/// Command-line arguments as `--name value` pairs and bare flags.
+/// The longest run `--duration` accepts (s): the nodes' clock counts µs since the start in a u64.
+pub const MAX_DURATION_S: u64 = u64::MAX / 1_000_000;
+
+/// The largest millisecond option (ms): its value in µs still fits a u64.
+pub const MAX_MS: u64 = u64::MAX / 1000;
+
+/// Linux interface names are shorter than `IFNAMSIZ` (16) bytes.
+const MAX_IFNAME_LEN: usize = 15;
+
+/// Command-line arguments as `--name value` pairs and bare flags, parsed once against the known
+/// options. Every accessor that checks a value exits 2 with one line
+/// `PROGRAM: --option "VALUE": cause (allowed ...)`, so a program that reads all of its options
+/// first refuses a bad one before it opens any bus or file.
 pub struct Args {
-    items: Vec<String>,
+    /// `(name, value)` in command-line order; bare flags have no value.
+    opts: Vec<(String, Option<String>)>,
     program: &'static str,
 }
 
 impl Args {
-    /// The process arguments.
-    #[must_use]
-    pub fn from_env(program: &'static str) -> Self {
-        Self { items: std::env::args().skip(1).collect(), program }
+    /// Parses `items` (the arguments after the program name): an option in `known` takes the
+    /// next item as its value (not itself an option or flag), one in `flags` takes none.
+    ///
+    /// # Errors
+    /// The message for an unknown argument or an option without its value.
+    pub fn parse(
+        program: &'static str,
+        items: impl IntoIterator<Item = String>,
+        known: &[&str],
+        flags: &[&str],
+    ) -> Result<Self, String> {
+        let is_option = |a: &str| known.contains(&a) || flags.contains(&a);
+        let mut opts = Vec::new();
+        let mut it = items.into_iter();
+        while let Some(a) = it.next() {
+            if flags.contains(&a.as_str()) {
+                opts.push((a, None));
+            } else if known.contains(&a.as_str()) {
+                match it.next() {
+                    Some(v) if !is_option(&v) => opts.push((a, Some(v))),
+                    _ => return Err(std::format!("{a} needs a value")),
+                }
+            } else {
+                return Err(std::format!("unknown argument {a:?}"));
+            }
+        }
+        Ok(Self { opts, program })
     }
 
     /// The process arguments of `program`, checked: `-h` / `--help` prints `help` and exits 0;
-    /// an option not in `known` (taking a value) or `flags` (bare) exits 2.
+    /// an option not in `known` (taking a value) or `flags` (bare), or one without its value,
+    /// exits 2.
     #[must_use]
     pub fn checked(program: &'static str, help: &str, known: &[&str], flags: &[&str]) -> Self {
-        let args = Self::from_env(program);
-        if args.flag("-h") || args.flag("--help") {
+        let items: Vec<String> = std::env::args().skip(1).collect();
+        if items.iter().any(|a| a == "-h" || a == "--help") {
             std::println!("{help}");
             std::process::exit(0);
         }
-        args.check_known(known, flags);
-        args
-    }
-
-    /// `--duration S` as seconds, if given (a positive number, else exit 2).
-    #[must_use]
-    pub fn duration(&self) -> Option<f64> {
-        self.value("--duration").map(|v| {
-            v.parse()
-                .ok()
-                .filter(|d: &f64| *d > 0.0)
-                .unwrap_or_else(|| self.fail("--duration: a positive number of seconds"))
+        Self::parse(program, items, known, flags).unwrap_or_else(|e| {
+            std::eprintln!("{program}: {e} (see --help)");
+            std::process::exit(2)
         })
     }
 
@@ -58,32 +88,33 @@ impl Args {
         std::process::exit(2)
     }
 
+    /// Exits with `PROGRAM: NAME "VALUE": CAUSE` (status 2). `cause` says what is allowed.
+    pub fn fail_value(&self, name: &str, value: &str, cause: &str) -> ! {
+        // The value quoted (`{:?}`), so that the message stays one line whatever it holds.
+        std::eprintln!("{}: {name} {value:?}: {cause}", self.program);
+        std::process::exit(2)
+    }
+
     /// True if `--flag` is present.
     #[must_use]
     pub fn flag(&self, name: &str) -> bool {
-        self.items.iter().any(|a| a == name)
+        self.opts.iter().any(|(n, v)| n == name && v.is_none())
     }
 
-    /// Every value of `--name`.
+    /// Every value of `--name` (an option that may be repeated).
     #[must_use]
     pub fn values(&self, name: &str) -> Vec<String> {
-        let mut out = Vec::new();
-        let mut it = self.items.iter();
-        while let Some(a) = it.next() {
-            if a == name {
-                match it.next() {
-                    Some(v) => out.push(v.clone()),
-                    None => self.fail(&std::format!("{name} needs a value")),
-                }
-            }
-        }
-        out
+        self.opts.iter().filter(|(n, _)| n == name).filter_map(|(_, v)| v.clone()).collect()
     }
 
-    /// The value of `--name`, if given.
+    /// The value of `--name`, if given; given more than once, exits 2.
     #[must_use]
     pub fn value(&self, name: &str) -> Option<String> {
-        self.values(name).pop()
+        let mut all = self.values(name);
+        if all.len() > 1 {
+            self.fail_value(name, &all[1], &std::format!("given {} times (allowed once)", all.len()));
+        }
+        all.pop()
     }
 
     /// The value of `--name`, required.
@@ -92,38 +123,201 @@ impl Args {
         self.value(name).unwrap_or_else(|| self.fail(&std::format!("missing {name}")))
     }
 
-    /// The value of `--name` parsed, or `default`.
-    pub fn parsed<T: std::str::FromStr>(&self, name: &str, default: T) -> T {
+    /// `--name`, an integer in `range`, or `default`.
+    pub fn integer<T>(&self, name: &str, default: T, range: RangeInclusive<T>) -> T
+    where
+        T: FromStr + PartialOrd + Display + Copy,
+    {
+        self.value(name)
+            .map_or(default, |v| parse_integer(&v, &range).unwrap_or_else(|e| self.fail_value(name, &v, &e)))
+    }
+
+    /// `--name MS` (at least `min_ms` ms, or `default_ms`) in µs: checked ×1000, so a value
+    /// whose µs do not fit a u64 is refused, never wrapped.
+    pub fn millis_as_micros(&self, name: &str, default_ms: u64, min_ms: u64) -> u64 {
         match self.value(name) {
-            None => default,
-            Some(v) => v.parse().unwrap_or_else(|_| self.fail(&std::format!("{name}: bad value {v:?}"))),
+            None => default_ms.checked_mul(1000).unwrap_or_else(|| self.fail(&std::format!("{name}: bad default"))),
+            Some(v) => parse_millis_as_micros(&v, min_ms).unwrap_or_else(|e| self.fail_value(name, &v, &e)),
         }
     }
 
-    /// Refuses any `--option` not in `known` (options that take a value are in `known` too).
-    pub fn check_known(&self, known: &[&str], flags: &[&str]) {
-        let mut it = self.items.iter();
-        while let Some(a) = it.next() {
-            if flags.contains(&a.as_str()) {
-                continue;
+    /// `--name MS`, a finite number of milliseconds in 0..=[`MAX_MS`] (or `default_ms`), in
+    /// seconds.
+    pub fn millis_f64_as_secs(&self, name: &str, default_ms: f64) -> f64 {
+        self.value(name).map_or(default_ms * 1e-3, |v| {
+            parse_millis_f64(&v).map(|ms| ms * 1e-3).unwrap_or_else(|e| self.fail_value(name, &v, &e))
+        })
+    }
+
+    /// `--duration S`, if given: a positive, finite number of seconds, at most
+    /// [`MAX_DURATION_S`]; anything else exits 2 (never a panic in the conversion).
+    #[must_use]
+    pub fn duration(&self) -> Option<Duration> {
+        self.value("--duration").map(|v| parse_duration(&v).unwrap_or_else(|e| self.fail_value("--duration", &v, &e)))
+    }
+
+    /// `--name IF`, required: a valid Linux interface name.
+    #[must_use]
+    pub fn interface(&self, name: &str) -> String {
+        let v = self.required(name);
+        check_interface(&v).unwrap_or_else(|e| self.fail_value(name, &v, &e));
+        v
+    }
+
+    /// `--name FILE`, if given: a non-empty path.
+    #[must_use]
+    pub fn path(&self, name: &str) -> Option<PathBuf> {
+        self.value(name).map(|v| {
+            if v.is_empty() {
+                self.fail_value(name, &v, "an empty path (allowed: a file name)");
             }
-            if known.contains(&a.as_str()) {
-                it.next();
-                continue;
+            PathBuf::from(v)
+        })
+    }
+
+    /// `--name FILE`, required: a non-empty path.
+    #[must_use]
+    pub fn required_path(&self, name: &str) -> PathBuf {
+        self.path(name).unwrap_or_else(|| self.fail(&std::format!("missing {name}")))
+    }
+
+    /// Refuses two options that would use the same file. Each entry: the option, its value, a
+    /// file it reads or writes, and what that file is. Paths are compared made absolute,
+    /// lexically (no file is touched: symlinks and `..` are not resolved).
+    pub fn distinct_files(&self, uses: &[(&str, &Path, PathBuf, &str)]) {
+        let abs = |p: &Path| std::path::absolute(p).unwrap_or_else(|_| p.to_path_buf());
+        for (i, (opt, value, file, what)) in uses.iter().enumerate() {
+            for (other, _, other_file, other_what) in &uses[..i] {
+                if opt != other && abs(file) == abs(other_file) {
+                    self.fail_value(
+                        opt,
+                        &value.to_string_lossy(),
+                        &std::format!(
+                            "{what} {} is also {other_what} of {other} (allowed: a file no other option uses)",
+                            file.display()
+                        ),
+                    );
+                }
             }
-            self.fail(&std::format!("unknown argument {a:?}"));
         }
     }
+}
+
+/// An integer in `range`; the error says why not and what is allowed.
+///
+/// # Errors
+/// Not an integer, or outside `range`.
+pub fn parse_integer<T>(v: &str, range: &RangeInclusive<T>) -> Result<T, String>
+where
+    T: FromStr + PartialOrd + Display + Copy,
+{
+    integer(v, range).map_err(|cause| std::format!("{cause} (allowed {}..={})", range.start(), range.end()))
+}
+
+/// An integer in `range`, or why not: "not an integer" or "out of range" (also for digits
+/// beyond the type).
+fn integer<T: FromStr + PartialOrd>(v: &str, range: &RangeInclusive<T>) -> Result<T, &'static str> {
+    let digits = v.strip_prefix(['+', '-']).unwrap_or(v);
+    match v.parse::<T>() {
+        Ok(n) if range.contains(&n) => Ok(n),
+        Ok(_) => Err("out of range"),
+        Err(_) if !digits.is_empty() && digits.bytes().all(|b| b.is_ascii_digit()) => Err("out of range"),
+        Err(_) => Err("not an integer"),
+    }
+}
+
+/// Milliseconds (an integer, at least `min_ms`) as µs, multiplied with a check: a value whose
+/// µs overflow a u64 is an error, not a wrapped timeout.
+///
+/// # Errors
+/// Not an integer, below `min_ms`, or more than [`MAX_MS`].
+pub fn parse_millis_as_micros(v: &str, min_ms: u64) -> Result<u64, String> {
+    let allowed = std::format!("(allowed {min_ms}..={MAX_MS} ms)");
+    let ms = integer(v, &(min_ms..=u64::MAX)).map_err(|cause| std::format!("{cause} {allowed}"))?;
+    ms.checked_mul(1000).ok_or_else(|| std::format!("too large: {ms} ms in µs overflows a u64 {allowed}"))
+}
+
+/// Milliseconds as a finite number in 0..=[`MAX_MS`].
+///
+/// # Errors
+/// Not a number, not finite, negative or too large.
+pub fn parse_millis_f64(v: &str) -> Result<f64, String> {
+    let allowed = std::format!("(allowed a finite number of ms in 0..={MAX_MS})");
+    let ms: f64 = v.parse().map_err(|_| std::format!("not a number {allowed}"))?;
+    if !ms.is_finite() {
+        Err(std::format!("not finite {allowed}"))
+    } else if ms < 0.0 {
+        Err(std::format!("negative {allowed}"))
+    } else if ms > MAX_MS as f64 {
+        Err(std::format!("too large {allowed}"))
+    } else {
+        Ok(ms)
+    }
+}
+
+/// Seconds as a [`Duration`]: positive, finite, at most [`MAX_DURATION_S`] and at least 1 ns.
+///
+/// # Errors
+/// Anything else (never a panic: the conversion is checked).
+pub fn parse_duration(v: &str) -> Result<Duration, String> {
+    let allowed = std::format!("(allowed 0 < S <= {MAX_DURATION_S} s)");
+    let s: f64 = v.parse().map_err(|_| std::format!("not a number of seconds {allowed}"))?;
+    if s.is_nan() {
+        return Err(std::format!("not a number of seconds {allowed}"));
+    }
+    if s <= 0.0 {
+        return Err(std::format!("not positive {allowed}"));
+    }
+    if s > MAX_DURATION_S as f64 {
+        return Err(std::format!("too long {allowed}"));
+    }
+    match Duration::try_from_secs_f64(s) {
+        Ok(d) if !d.is_zero() => Ok(d),
+        Ok(_) => Err(std::format!("shorter than 1 ns {allowed}")),
+        Err(e) => Err(std::format!("{e} {allowed}")),
+    }
+}
+
+/// A Linux network interface name: 1..=15 bytes, not `.` or `..`, without `/`, `:` or white
+/// space (what the kernel accepts).
+///
+/// # Errors
+/// What is wrong with it.
+pub fn check_interface(v: &str) -> Result<(), String> {
+    let allowed = "(allowed an interface name of 1..=15 bytes without '/', ':' or white space)";
+    if v.is_empty() || v.len() > MAX_IFNAME_LEN {
+        Err(std::format!("{} bytes long {allowed}", v.len()))
+    } else if v == "." || v == ".." || v.chars().any(|c| c == '/' || c == ':' || c.is_whitespace() || c.is_control()) {
+        Err(std::format!("not an interface name {allowed}"))
+    } else {
+        Ok(())
+    }
+}
+
+/// A duration in whole µs, saturating at `u64::MAX` (585 000 years) rather than truncating.
+#[must_use]
+pub fn micros(d: Duration) -> u64 {
+    u64::try_from(d.as_micros()).unwrap_or(u64::MAX)
 }
 
 /// The 1 kHz absolute-deadline schedule: tick k is due at `start + k·period` on the monotonic
 /// clock, so lateness never accumulates (no drift). A tick that wakes more than
 /// `late_threshold` after its deadline is late; ticks whose deadline passed entirely are
 /// skipped and counted as missed, never run in a burst.
+///
+/// Tick numbers are 64-bit and every step of `start + k·period` is checked (k·period in u128
+/// ns, then `Instant::checked_add`): at 1 kHz the count runs 585 million years. Should a tick
+/// number or its deadline ever not be representable, the schedule is over: [`next_deadline`]
+/// and [`wait`] return `None` (the programs then stop as after `--duration`), never a wrapped
+/// deadline in the past (a loop that stops sleeping) nor a panic.
+///
+/// [`next_deadline`]: Schedule::next_deadline
+/// [`wait`]: Schedule::wait
 pub struct Schedule {
     start: Instant,
     period: Duration,
-    next: u64,
+    /// The next tick's number; `None` once it would exceed `u64::MAX`.
+    next: Option<u64>,
     late_threshold: Duration,
     /// Wake-up latencies (µs) of every tick.
     pub latency_us: Histogram,
@@ -140,12 +334,27 @@ pub struct Schedule {
 
 impl Schedule {
     /// Starts now with `period`.
+    ///
+    /// # Panics
+    /// `period` is zero.
     #[must_use]
     pub fn new(period: Duration, late_threshold: Duration) -> Self {
+        Self::resume(period, late_threshold, Instant::now(), 0)
+    }
+
+    /// A schedule that started at `start` and whose next tick is number `next_tick` (the ticks
+    /// before it count as done, unrecorded): it continues an earlier one on the same clock. The
+    /// tests use it for tick counts a real run reaches only after weeks (2³² ms = 49.7 days).
+    ///
+    /// # Panics
+    /// `period` is zero.
+    #[must_use]
+    pub fn resume(period: Duration, late_threshold: Duration, start: Instant, next_tick: u64) -> Self {
+        assert!(!period.is_zero(), "Schedule: zero period");
         Self {
-            start: Instant::now(),
+            start,
             period,
-            next: 0,
+            next: Some(next_tick),
             late_threshold,
             latency_us: Histogram::new(),
             period_us: Histogram::new(),
@@ -159,37 +368,53 @@ impl Schedule {
     /// Time since the start (µs): the `now_us` of the nodes.
     #[must_use]
     pub fn now_us(&self) -> u64 {
-        self.start.elapsed().as_micros() as u64
+        micros(self.start.elapsed())
     }
 
-    /// The deadline of the next tick.
+    /// The number of the next tick (`None`: the schedule is over).
     #[must_use]
-    pub fn next_deadline(&self) -> Instant {
-        self.start + self.period * (self.next as u32)
+    pub fn next_tick(&self) -> Option<u64> {
+        self.next
     }
 
-    /// Sleeps until the next tick is due and returns its time (µs since start).
-    pub fn wait(&mut self) -> u64 {
-        let deadline = self.next_deadline();
-        let now = Instant::now();
-        if deadline > now {
-            std::thread::sleep(deadline - now);
+    /// The deadline of tick `tick`, `start + tick·period`, if the clock can represent it.
+    #[must_use]
+    pub fn deadline(&self, tick: u64) -> Option<Instant> {
+        const NS_PER_S: u128 = 1_000_000_000;
+        let ns = self.period.as_nanos().checked_mul(u128::from(tick))?;
+        let offset = Duration::new(u64::try_from(ns / NS_PER_S).ok()?, u32::try_from(ns % NS_PER_S).ok()?);
+        self.start.checked_add(offset)
+    }
+
+    /// The deadline of the next tick (`None`: the schedule is over).
+    #[must_use]
+    pub fn next_deadline(&self) -> Option<Instant> {
+        self.next.and_then(|k| self.deadline(k))
+    }
+
+    /// Sleeps until the next tick is due and returns its time (µs since start); `None` (at
+    /// once) if the schedule is over.
+    pub fn wait(&mut self) -> Option<u64> {
+        let deadline = self.next_deadline()?;
+        let sleep = deadline.saturating_duration_since(Instant::now());
+        if !sleep.is_zero() {
+            std::thread::sleep(sleep);
         }
         let woke = Instant::now();
         let lat = woke.saturating_duration_since(deadline);
         if lat > self.late_threshold {
-            self.late += 1;
+            self.late = self.late.saturating_add(1);
         }
         self.latency_us.record(lat);
         if let Some(prev) = self.last_start {
-            self.period_us.record(woke.duration_since(prev));
+            self.period_us.record(woke.saturating_duration_since(prev));
         }
         self.last_start = Some(woke);
         // Skip deadlines that are already over (no catch-up burst).
-        let behind = (lat.as_nanos() / self.period.as_nanos()) as u64;
-        self.missed += behind;
-        self.next += 1 + behind;
-        woke.duration_since(self.start).as_micros() as u64
+        let behind = u64::try_from(lat.as_nanos() / self.period.as_nanos()).unwrap_or(u64::MAX);
+        self.missed = self.missed.saturating_add(behind);
+        self.next = self.next.and_then(|k| k.checked_add(behind)).and_then(|k| k.checked_add(1));
+        Some(micros(woke.saturating_duration_since(self.start)))
     }
 
     /// Records the end of the tick's work.
@@ -221,8 +446,8 @@ impl Histogram {
 
     /// Adds one sample.
     pub fn record(&mut self, d: Duration) {
-        let us = d.as_micros().min(u128::from(u64::MAX)) as u64;
-        let b = ((us / Self::BUCKET_US) as usize).min(Self::BUCKETS - 1);
+        let us = micros(d);
+        let b = usize::try_from(us / Self::BUCKET_US).unwrap_or(usize::MAX).min(Self::BUCKETS - 1);
         self.counts[b] = self.counts[b].saturating_add(1);
         self.n += 1;
         self.max_us = self.max_us.max(us);
@@ -361,7 +586,7 @@ impl<B: CanBus> CanBus for Tracing<B> {
         let r = self.inner.transmit(frame);
         if r.is_ok() {
             if let Some(o) = &self.out {
-                let line = frame_json(self.clock.elapsed().as_micros() as u64, self.bus, frame);
+                let line = frame_json(micros(self.clock.elapsed()), self.bus, frame);
                 let _ = writeln!(o.borrow_mut(), "{line}");
             }
         }
@@ -392,4 +617,135 @@ pub fn stop_flag() -> std::sync::Arc<std::sync::atomic::AtomicBool> {
         std::eprintln!("warning: no SIGINT/SIGTERM handler: {e}");
     }
     flag
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const MS: Duration = Duration::from_millis(1);
+    /// 2³²: the first tick count the old `self.next as u32` cast wrapped (to 0), after 49.7 days
+    /// at 1 kHz.
+    const WRAP: u64 = 1 << 32;
+
+    /// `start + k·period` computed independently of [`Schedule::deadline`] (u64 ms).
+    fn exact(start: Instant, k_ms: u64) -> Instant {
+        start + Duration::from_millis(k_ms)
+    }
+
+    #[test]
+    fn deadlines_past_u32_ticks_are_exact_and_increasing() {
+        let start = Instant::now();
+        let s = Schedule::resume(MS, MS, start, 0);
+        let mut prev = None;
+        for k in [u64::from(u32::MAX) - 1, u64::from(u32::MAX), WRAP, WRAP + 1, WRAP + 2, 5 * WRAP + 7] {
+            let d = s.deadline(k).expect("representable");
+            assert_eq!(d, exact(start, k), "tick {k}");
+            assert!(prev.is_none_or(|p| d > p), "tick {k}: deadline not after the previous one");
+            prev = Some(d);
+        }
+        // What the old `start + period * (k as u32)` gave: tick 2³² due at the start again.
+        let old = start + MS * (WRAP as u32);
+        assert_eq!(old, start);
+        assert_ne!(s.deadline(WRAP), Some(old));
+        assert_eq!(Schedule::resume(MS, MS, start, WRAP + 3).next_deadline(), Some(exact(start, WRAP + 3)));
+    }
+
+    /// A schedule 2³² ticks in (started 49.7 days ago) still sleeps until its next deadline,
+    /// 30 ms from now: with the old cast its deadline was the start, so it returned at once and
+    /// counted 2³² ticks as missed (and the loop spun).
+    #[test]
+    fn wait_still_sleeps_after_2_pow_32_ticks() {
+        let ahead = Duration::from_millis(30);
+        let now = Instant::now();
+        let start = (now + ahead).checked_sub(Duration::from_millis(WRAP)).expect("the clock goes back 49.7 days");
+        let mut s = Schedule::resume(MS, Duration::from_secs(1), start, WRAP);
+        assert_eq!(s.next_deadline(), Some(now + ahead));
+        let t_us = s.wait().expect("a next tick");
+        assert!(now.elapsed() >= ahead, "woke {:?} after the call, before its deadline", now.elapsed());
+        // (A busy machine may wake it a few periods late: those are skipped, not 2³² of them.)
+        assert!(s.missed < 1000, "missed {}", s.missed);
+        assert!(t_us >= WRAP * 1000, "t_us {t_us}");
+        assert_eq!(s.next_tick(), Some(WRAP + 1 + s.missed));
+        assert_eq!(s.next_deadline(), Some(exact(start, WRAP + 1 + s.missed)));
+        assert!(s.next_deadline().is_some_and(|d| d > now + ahead));
+    }
+
+    #[test]
+    fn overflow_ends_the_schedule_instead_of_wrapping_or_panicking() {
+        let start = Instant::now();
+        // k·period beyond what a Duration holds, and beyond what an Instant holds.
+        let s = Schedule::resume(Duration::MAX, MS, start, 2);
+        assert_eq!(s.deadline(2), None);
+        assert_eq!(s.next_deadline(), None);
+        assert_eq!(s.deadline(u64::MAX), None);
+        assert_eq!(s.deadline(0), Some(start));
+        let s = Schedule::resume(Duration::from_secs(u64::MAX / 4), MS, start, 0);
+        assert!(s.deadline(1).is_some_and(|d| d > start));
+        assert_eq!(s.deadline(4), None);
+        let mut over = Schedule::resume(Duration::MAX, MS, start, 2);
+        assert_eq!(over.wait(), None);
+        // The tick number cannot pass u64::MAX: tick u64::MAX (1 ns period) is 10 ms overdue,
+        // `wait` returns it and the schedule is then over, not back at tick 0.
+        let now = Instant::now();
+        let start =
+            now.checked_sub(Duration::from_nanos(u64::MAX) + Duration::from_millis(10)).expect("585 years back");
+        let mut last = Schedule::resume(Duration::from_nanos(1), MS, start, u64::MAX);
+        assert_eq!(last.next_deadline(), Some(now - Duration::from_millis(10)));
+        assert!(last.wait().is_some());
+        assert_eq!(last.next_tick(), None);
+        assert_eq!(last.next_deadline(), None);
+        assert_eq!(last.wait(), None);
+    }
+
+    #[test]
+    fn argument_values_are_checked_without_panics() {
+        assert_eq!(parse_integer::<u8>("7", &(0..=127)), Ok(7));
+        assert_eq!(parse_integer::<u8>("x", &(0..=127)).unwrap_err(), "not an integer (allowed 0..=127)");
+        assert_eq!(parse_integer::<u8>("200", &(0..=127)).unwrap_err(), "out of range (allowed 0..=127)");
+        assert_eq!(parse_integer::<u8>("300", &(1..=255)).unwrap_err(), "out of range (allowed 1..=255)");
+        assert_eq!(parse_integer::<u8>("-1", &(1..=255)).unwrap_err(), "out of range (allowed 1..=255)");
+        assert_eq!(parse_millis_as_micros("5", 1), Ok(5000));
+        assert_eq!(parse_millis_as_micros(&MAX_MS.to_string(), 1), Ok(MAX_MS * 1000));
+        for bad in [MAX_MS + 1, u64::MAX] {
+            let e = parse_millis_as_micros(&bad.to_string(), 1).unwrap_err();
+            assert!(e.contains("overflows") && e.contains(&std::format!("1..={MAX_MS} ms")), "{e}");
+        }
+        assert!(parse_millis_as_micros("0", 1).unwrap_err().starts_with("out of range"));
+        assert!(parse_millis_as_micros("99999999999999999999999", 1).unwrap_err().starts_with("out of range"));
+        for bad in ["nan", "inf", "-inf", "-1", "1e300", "x", ""] {
+            assert!(parse_millis_f64(bad).is_err(), "{bad}");
+        }
+        assert_eq!(parse_millis_f64("1500"), Ok(1500.0));
+        assert_eq!(parse_duration("2.5"), Ok(Duration::from_millis(2500)));
+        for bad in ["1e20", "nan", "NaN", "-1", "0", "-0", "inf", "infinity", "1e-300", "x", ""] {
+            assert!(parse_duration(bad).is_err(), "{bad}");
+        }
+        assert_eq!(
+            parse_duration(&MAX_DURATION_S.to_string()).map(micros).map(|us| us / 1_000_000),
+            Ok(MAX_DURATION_S)
+        );
+        assert!(check_interface("vcan0").is_ok());
+        for bad in ["", "a-very-long-name0", "a/b", "a b", "a:1", ".", ".."] {
+            assert!(check_interface(bad).is_err(), "{bad:?}");
+        }
+    }
+
+    #[test]
+    fn options_take_their_value_and_unknown_ones_are_refused() {
+        let parse = |a: &[&str]| Args::parse("t", a.iter().map(|s| s.to_string()), &["--a", "--b"], &["--f"]);
+        let args = parse(&["--a", "1", "--f", "--b", "--x"]).expect("parses");
+        assert_eq!(args.value("--a").as_deref(), Some("1"));
+        assert_eq!(args.value("--b").as_deref(), Some("--x"));
+        assert!(args.flag("--f") && !args.flag("--a"));
+        assert_eq!(parse(&["--a", "--b", "2"]).err().as_deref(), Some("--a needs a value"));
+        assert_eq!(parse(&["--a"]).err().as_deref(), Some("--a needs a value"));
+        assert_eq!(parse(&["--a", "--f"]).err().as_deref(), Some("--a needs a value"));
+        assert_eq!(parse(&["--y"]).err().as_deref(), Some("unknown argument \"--y\""));
+    }
+
+    #[test]
+    fn zero_period_is_refused() {
+        assert!(std::panic::catch_unwind(|| Schedule::new(Duration::ZERO, MS)).is_err());
+    }
 }

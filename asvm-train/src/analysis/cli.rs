@@ -10,47 +10,69 @@ use super::report::{report_files, summary, ReportOptions};
 use super::{load_field, model_scale, simulate, SimOptions};
 use crate::data::Dataset;
 use crate::error::{Result, TrainError};
-use crate::model_io::write_atomic;
+use crate::outputs::Outputs;
 use crate::train::TrainOptions;
 
-/// Reads points: CSV with N numbers per row, an optional header.
-pub fn read_points(path: &Path) -> Result<Vec<Vec<f64>>> {
-    let text = std::fs::read_to_string(path).map_err(|e| TrainError::io(path, e))?;
+/// Reads points: CSV with N numbers per row and an optional header. The first line is the header
+/// when none of its fields is a number (`x,y`); a line with some numbers and some not (`0.5,O.5`)
+/// is an error, wherever it is. With `dim`, every row must have that many fields. Coordinates
+/// beyond ±[`asvm_core::COORD_LIMIT`] are refused (the evaluator would clamp them).
+pub fn read_points(path: &Path, dim: Option<usize>) -> Result<Vec<Vec<f64>>> {
+    let bytes = std::fs::read(path).map_err(|e| TrainError::io(path, e))?;
+    let text = std::str::from_utf8(&bytes).map_err(|e| TrainError::Data {
+        path: path.into(),
+        line: bytes[..e.valid_up_to()].iter().filter(|b| **b == b'\n').count() + 1,
+        msg: "not UTF-8 text".into(),
+    })?;
+    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
+    let err = |line: usize, msg: String| TrainError::Data { path: path.into(), line, msg };
     let mut out: Vec<Vec<f64>> = vec![];
-    let mut header_seen = false;
+    let mut width = dim;
+    let mut first = true;
     for (i, line) in text.lines().enumerate() {
         if line.trim().is_empty() {
             continue;
         }
-        let row: std::result::Result<Vec<f64>, _> = line.split(',').map(|f| f.trim().parse::<f64>()).collect();
-        match row {
-            Ok(r) => {
-                if r.iter().any(|v| !v.is_finite()) {
-                    return Err(TrainError::Data {
-                        path: path.into(),
-                        line: i + 1,
-                        msg: "a value is not finite".into(),
-                    });
-                }
-                if let Some(w) = out.first().map(|p| p.len()) {
-                    if r.len() != w {
-                        return Err(TrainError::Data {
-                            path: path.into(),
-                            line: i + 1,
-                            msg: format!("expected {w} fields, found {}", r.len()),
-                        });
-                    }
-                }
-                out.push(r);
-            }
-            Err(_) if out.is_empty() && !header_seen => header_seen = true,
-            Err(_) => {
-                return Err(TrainError::Data { path: path.into(), line: i + 1, msg: "a field is not a number".into() })
+        let fields: Vec<&str> = line.split(',').map(str::trim).collect();
+        let parsed: Vec<Option<f64>> = fields.iter().map(|f| f.parse::<f64>().ok()).collect();
+        let header = first && parsed.iter().all(Option::is_none);
+        first = false;
+        if let Some(w) = width {
+            if fields.len() != w {
+                let what = if header { "header fields" } else { "fields" };
+                let of = if dim.is_some() { format!(" (the model has dimension {w})") } else { String::new() };
+                return Err(err(i + 1, format!("expected {w} {what}{of}, found {}", fields.len())));
             }
         }
+        width = Some(fields.len());
+        if header {
+            continue;
+        }
+        let mut row = Vec::with_capacity(fields.len());
+        for (k, (f, v)) in fields.iter().zip(&parsed).enumerate() {
+            let v = v.ok_or_else(|| err(i + 1, format!("field {}: '{f}' is not a number", k + 1)))?;
+            if !v.is_finite() {
+                return Err(err(i + 1, format!("field {}: '{f}' is not finite", k + 1)));
+            }
+            if v.abs() > asvm_core::COORD_LIMIT {
+                return Err(err(
+                    i + 1,
+                    format!(
+                        "field {}: {f} is beyond ±{:e}, the evaluator's coordinate range",
+                        k + 1,
+                        asvm_core::COORD_LIMIT
+                    ),
+                ));
+            }
+            row.push(v);
+        }
+        out.push(row);
     }
     Ok(out)
 }
+
+/// The most rows `simulate --trajectories` writes.
+pub const MAX_TRAJECTORY_ROWS: usize = 20_000_000;
 
 /// `asvm simulate`: the CSV (header `start,winner,converged,steps,x0..`) as text; the
 /// trajectories (`start,step,t,x0..`) to `trajectories` if given.
@@ -58,15 +80,18 @@ pub fn simulate_cmd(model: &Path, starts: &Path, dt: f64, steps: usize, trajecto
     if !(dt.is_finite() && dt > 0.0) {
         return Err(TrainError::Parameter(format!("--dt must be a positive number (got {dt})")));
     }
+    let mut outs = Outputs::new();
+    outs.input(model).input(starts);
+    if let Some(t) = trajectories {
+        outs.output(t, "--trajectories");
+    }
+    outs.check()?;
     let f = load_field(model)?;
-    let pts = read_points(starts)?;
-    if let Some((i, p)) = pts.iter().enumerate().find(|(_, p)| p.len() != f.dim()) {
+    let pts = read_points(starts, Some(f.dim()))?;
+    if trajectories.is_some() && steps.saturating_add(1).saturating_mul(pts.len()) > MAX_TRAJECTORY_ROWS {
         return Err(TrainError::Parameter(format!(
-            "{}: start {} has {} coordinates, the model has dimension {}",
-            starts.display(),
-            i,
-            p.len(),
-            f.dim()
+            "--trajectories: {} starts × {steps} steps is more than {MAX_TRAJECTORY_ROWS} rows; use fewer --steps or starts",
+            pts.len()
         )));
     }
     let o = SimOptions { dt, steps, record_every: usize::from(trajectories.is_some()), ..SimOptions::default() };
@@ -108,9 +133,17 @@ pub fn simulate_cmd(model: &Path, starts: &Path, dt: f64, steps: usize, trajecto
                 c.push('\n');
             }
         }
-        write_atomic(out, c.as_bytes())?;
+        outs.put(out, c.as_bytes())?;
+        outs.commit()?;
     }
-    eprintln!(
+    for (k, t) in trajs.iter().enumerate().filter(|(_, t)| t.non_finite) {
+        crate::note!(
+            "asvm: warning: start {k} ({}): the state stopped being finite after {} steps (is --dt {dt:e} too large?)",
+            pts[k].iter().map(|v| v.to_string()).collect::<Vec<_>>().join(","),
+            t.steps
+        );
+    }
+    crate::note!(
         "{} starts, {} converged (tolerance {:.3e} = 1e-3 × model scale {:.3})",
         trajs.len(),
         trajs.iter().filter(|t| t.converged).count(),
@@ -120,14 +153,50 @@ pub fn simulate_cmd(model: &Path, starts: &Path, dt: f64, steps: usize, trajecto
     Ok(s)
 }
 
-/// `asvm gridsearch`: writes `OUT.csv` (means), `OUT_folds.csv` and `OUT.png`; returns a summary.
+/// The files `gridsearch -o OUT` writes: OUT.csv, OUT_folds.csv, OUT.png and (with the flow
+/// score) OUT_flow.csv, where OUT is the output with a final `.csv` removed (`s-0.5.csv` →
+/// `s-0.5`; `runs/gs` → `runs/gs`).
+pub fn gridsearch_files(output: &Path, flow: bool) -> Result<Vec<PathBuf>> {
+    let name = output
+        .file_name()
+        .and_then(|n| n.to_str())
+        .ok_or_else(|| TrainError::Parameter(format!("--output {}: not a UTF-8 file name", output.display())))?;
+    let stem = name.strip_suffix(".csv").unwrap_or(name);
+    if stem.is_empty() {
+        return Err(TrainError::Parameter(format!("--output {}: empty stem", output.display())));
+    }
+    let dir = output.parent().unwrap_or(Path::new(""));
+    let mut files =
+        vec![dir.join(format!("{stem}.csv")), dir.join(format!("{stem}_folds.csv")), dir.join(format!("{stem}.png"))];
+    if flow {
+        files.push(dir.join(format!("{stem}_flow.csv")));
+    }
+    Ok(files)
+}
+
+/// The most (σ, C) pairs one grid search takes.
+pub const MAX_GRID: usize = 10_000;
+
+/// `asvm gridsearch`: writes the files of [`gridsearch_files`], all or none; returns a summary.
 pub fn gridsearch_cmd(data: &Path, sigma: &str, c: &str, folds: usize, output: &Path, flow: bool) -> Result<String> {
     let sigmas = parse_range(sigma, "--sigma")?;
     let cs = parse_range(c, "--C")?;
-    let ds = Dataset::load(data)?;
-    if let Some(dir) = output.parent().filter(|p| !p.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).map_err(|e| TrainError::io(dir, e))?;
+    if sigmas.len().saturating_mul(cs.len()) > MAX_GRID {
+        return Err(TrainError::Parameter(format!(
+            "--sigma × --C: {} × {} = {} grid points, more than {MAX_GRID}",
+            sigmas.len(),
+            cs.len(),
+            sigmas.len() * cs.len()
+        )));
     }
+    let files = gridsearch_files(output, flow)?;
+    let mut outs = Outputs::creating_dirs();
+    outs.input(data);
+    for f in &files {
+        outs.output(f, "--output");
+    }
+    outs.check()?;
+    let ds = Dataset::load(data)?;
     let go = GridOptions {
         sigmas,
         cs,
@@ -137,26 +206,20 @@ pub fn gridsearch_cmd(data: &Path, sigma: &str, c: &str, folds: usize, output: &
         flow: flow.then(FlowOptions::default),
     };
     let gs = grid_search(&ds, data, &go)?;
-    let stem = output.with_extension("");
-    let csv = stem.with_extension("csv");
-    let fcsv = PathBuf::from(format!("{}_folds.csv", stem.display()));
-    let png = stem.with_extension("png");
-    write_atomic(&csv, gs.summary_csv().as_bytes())?;
-    write_atomic(&fcsv, gs.folds_csv().as_bytes())?;
-    plot_gridsearch(&gs, &png, &format!("e_m vs σ ({folds}-fold CV over demonstrations)"))?;
+    outs.put(&files[0], gs.summary_csv().as_bytes())?;
+    outs.put(&files[1], gs.folds_csv().as_bytes())?;
+    outs.put_with(&files[2], |p| plot_gridsearch(&gs, p, &format!("e_m vs σ ({folds}-fold CV over demonstrations)")))?;
     let mut s = gs.summary_csv();
-    let mut written = vec![csv.display().to_string(), fcsv.display().to_string(), png.display().to_string()];
     if flow {
-        let flow_csv = PathBuf::from(format!("{}_flow.csv", stem.display()));
-        write_atomic(&flow_csv, gs.flow_csv().as_bytes())?;
+        outs.put(&files[3], gs.flow_csv().as_bytes())?;
         s += &gs.flow_csv();
-        written.push(flow_csv.display().to_string());
     }
+    outs.commit()?;
     s += &format!(
         "best sigma = {} (C = {}, mean test e_m {:.3}%; {})\n",
         gs.best_sigma, gs.best_c, gs.best_test_em, gs.selection
     );
-    s += &format!("wrote {}\n", written.join(", "));
+    s += &format!("wrote {}\n", files.iter().map(|f| f.display().to_string()).collect::<Vec<_>>().join(", "));
     Ok(s)
 }
 
@@ -173,10 +236,13 @@ pub fn report_cmd(model: &Path, data: &Path, test: Option<&Path>, dir: &Path) ->
 /// `asvm demo`.
 pub fn demo_cmd(dir: &Path) -> Result<String> {
     let t0 = std::time::Instant::now();
-    let (files, text) = super::demo::run_demo(dir, true)?;
+    let mut outs = Outputs::creating_dirs();
+    let stage = outs.staging_dir(dir)?;
+    let (files, text) = super::demo::run_demo(&stage, true)?;
+    outs.commit()?;
     let mut s = text;
     for f in &files {
-        s += &format!("wrote {}\n", f.display());
+        s += &format!("wrote {}\n", dir.join(f.strip_prefix(&stage).unwrap_or(f)).display());
     }
     s += &format!("demo finished in {:.0} s\n", t0.elapsed().as_secs_f64());
     Ok(s)

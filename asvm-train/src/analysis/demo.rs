@@ -178,7 +178,7 @@ pub fn run_demo(dir: &Path, progress: bool) -> Result<(Vec<PathBuf>, String)> {
     for s in scenarios() {
         let (f, t) = run_scenario(&s, dir, progress)?;
         if progress {
-            eprintln!("finished scenario {}", s.name);
+            crate::note!("finished scenario {}", s.name);
         }
         files.extend(f);
         text += &t;

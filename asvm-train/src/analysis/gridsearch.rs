@@ -21,6 +21,9 @@ use crate::data::{ClassData, Dataset};
 use crate::error::{Result, TrainError};
 use crate::train::{train, TrainOptions};
 
+/// The most values one `LO:HI:N` range or list gives.
+pub const MAX_RANGE: usize = 1000;
+
 /// Parses `LO:HI:N` (N values evenly spaced from LO to HI) or a comma-separated list.
 pub fn parse_range(s: &str, name: &str) -> Result<Vec<f64>> {
     let bad = || {
@@ -34,6 +37,9 @@ pub fn parse_range(s: &str, name: &str) -> Result<Vec<f64>> {
         if n == 0 || hi < lo {
             return Err(bad());
         }
+        if n > MAX_RANGE {
+            return Err(TrainError::Parameter(format!("{name} '{s}': {n} values; at most {MAX_RANGE}")));
+        }
         (0..n).map(|i| if n == 1 { lo } else { lo + (hi - lo) * i as f64 / (n - 1) as f64 }).collect()
     } else if parts.len() == 1 {
         s.split(',').map(|p| p.trim().parse::<f64>()).collect::<std::result::Result<_, _>>().map_err(|_| bad())?
@@ -42,6 +48,9 @@ pub fn parse_range(s: &str, name: &str) -> Result<Vec<f64>> {
     };
     if v.is_empty() || v.iter().any(|x| !(x.is_finite() && *x > 0.0)) {
         return Err(bad());
+    }
+    if v.len() > MAX_RANGE {
+        return Err(TrainError::Parameter(format!("{name}: {} values; at most {MAX_RANGE}", v.len())));
     }
     Ok(v)
 }

@@ -13,6 +13,7 @@ use super::{
 use crate::data::Dataset;
 use crate::error::{Result, TrainError};
 use crate::model_io::write_atomic;
+use crate::outputs::Outputs;
 
 /// Report settings.
 #[derive(Debug, Clone)]
@@ -62,6 +63,9 @@ pub fn report(
 ) -> Result<ReportOutput> {
     if data.dim != f.dim() {
         return Err(TrainError::Parameter(format!("the data have dimension {}, the model {}", data.dim, f.dim())));
+    }
+    if let Some(t) = test.filter(|t| t.dim != f.dim()) {
+        return Err(TrainError::Parameter(format!("--test: the data have dimension {}, the model {}", t.dim, f.dim())));
     }
     std::fs::create_dir_all(dir).map_err(|e| TrainError::io(dir, e))?;
     let n = f.dim();
@@ -161,8 +165,9 @@ pub fn report(
         files.push(p);
     } else if n >= 3 {
         let near = 0.15 * model_scale(f);
-        for m in 0..f.classes() {
-            let p = dir.join(format!("planes_{}.png", sanitize(&f.label(m))));
+        let names = figure_names(f);
+        for (m, name) in names.iter().enumerate() {
+            let p = dir.join(name);
             let ovm =
                 Overlay { near: Some(near), ..Overlay { data: Some(data), spurious: ov.spurious.clone(), near: None } };
             plot_planes(
@@ -189,8 +194,48 @@ pub fn report(
     Ok(ReportOutput { json, files })
 }
 
-fn sanitize(s: &str) -> String {
-    s.chars().map(|c| if c.is_ascii_alphanumeric() || c == '-' || c == '_' { c } else { '_' }).collect()
+/// The per-class figure names of a model of dimension ≥ 3: `planes_LABEL.png`, with the label's
+/// letters and digits kept (any script), other characters as `_`, and `-K` (the class index)
+/// appended where two labels would give one name.
+pub fn figure_names(f: &dyn Field) -> Vec<String> {
+    let clean: Vec<String> = (0..f.classes())
+        .map(|m| {
+            f.label(m).chars().map(|c| if c.is_alphanumeric() || c == '-' || c == '_' { c } else { '_' }).collect()
+        })
+        .collect();
+    clean
+        .iter()
+        .enumerate()
+        .map(|(m, c)| {
+            let folded = c.to_lowercase();
+            let clash = clean.iter().enumerate().any(|(k, o)| k != m && o.to_lowercase() == folded);
+            if clash {
+                format!("planes_{c}-{m}.png")
+            } else {
+                format!("planes_{c}.png")
+            }
+        })
+        .collect()
+}
+
+/// Every file [`report`] writes for `f`, by name.
+pub fn report_file_names(f: &dyn Field) -> Vec<String> {
+    let mut v = vec!["report.json".to_string()];
+    match f.dim() {
+        2 => v.push("flow.png".into()),
+        n if n >= 3 => {
+            v.extend(figure_names(f));
+            v.push("trajectories_3d.png".into());
+        }
+        _ => {}
+    }
+    v
+}
+
+/// The hex SHA-512 of a model file, written into its fit report so that a report can be matched
+/// to its model.
+pub fn model_digest(bytes: &[u8]) -> String {
+    ed25519_compact::sha512::Hash::hash(bytes).iter().map(|b| format!("{b:02x}")).collect()
 }
 
 /// `asvm report MODEL DATA [--test DATA2] -o DIR`: reads the files (and `MODEL.report.json` if
@@ -203,13 +248,40 @@ pub fn report_files(
     o: &ReportOptions,
 ) -> Result<ReportOutput> {
     let f = load_field(model)?;
+    let mut outs = Outputs::creating_dirs();
+    outs.input(model).input(data);
+    if let Some(t) = test {
+        outs.input(t);
+    }
+    let names = report_file_names(f.as_ref());
+    let finals: Vec<PathBuf> = names.iter().map(|n| dir.join(n)).collect();
+    for p in &finals {
+        outs.output(p, "--output");
+    }
+    outs.check()?;
     let d = Dataset::load(data)?;
     let t = test.map(Dataset::load).transpose()?;
     let mut rp = model.as_os_str().to_owned();
     rp.push(".report.json");
-    let fit: Option<Value> =
-        std::fs::read_to_string(PathBuf::from(rp)).ok().and_then(|s| serde_json::from_str(&s).ok());
-    report(f.as_ref(), &d, t.as_ref(), fit.as_ref(), dir, o)
+    let rp = PathBuf::from(rp);
+    let mut fit: Option<Value> = std::fs::read_to_string(&rp).ok().and_then(|s| serde_json::from_str(&s).ok());
+    if let Some(digest) = fit.as_ref().and_then(|v| v["model_file"]["sha512"].as_str().map(str::to_owned)) {
+        let bytes = std::fs::read(model).map_err(|e| TrainError::io(model, e))?;
+        if digest != model_digest(&bytes) {
+            crate::note!(
+                "asvm: warning: {} belongs to another model (its model_file.sha512 differs): its fit checks are not used",
+                rp.display()
+            );
+            fit = None;
+        }
+    }
+    let stage = outs.staging_dir(dir)?;
+    let mut out = report(f.as_ref(), &d, t.as_ref(), fit.as_ref(), &stage, o)?;
+    outs.commit()?;
+    for p in &mut out.files {
+        *p = dir.join(p.strip_prefix(&stage).unwrap_or(p));
+    }
+    Ok(out)
 }
 
 /// A short human summary of a report.

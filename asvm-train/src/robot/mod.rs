@@ -29,6 +29,7 @@ use crate::data::{ClassData, Dataset, Demo};
 use crate::error::{Result, TrainError};
 use crate::examples::{velocity, Attractor};
 use crate::model_io::{parse_standard, read_model, write_atomic};
+use crate::outputs::Outputs;
 use crate::train::{train, BaseDsChoice, TrainOptions};
 
 /// Generator and training parameters of the built-in pitcher model.
@@ -261,7 +262,7 @@ pub fn pitcher_model(p: &PitcherParams) -> Result<(Vec<u8>, PathBuf)> {
                 stuck.push(x);
             }
         }
-        eprintln!(
+        crate::note!(
             "asvm: pitcher model, correction round {round}: the flow misses from {} of {} probe starts; {} demonstrations added",
             stuck.len(),
             p.probes,
@@ -275,7 +276,7 @@ pub fn pitcher_model(p: &PitcherParams) -> Result<(Vec<u8>, PathBuf)> {
         }
     };
     for w in &warnings {
-        eprintln!("asvm: warning: pitcher class '{}': {}", w.class, w.msg);
+        crate::note!("asvm: warning: pitcher class '{}': {}", w.class, w.msg);
     }
     std::fs::create_dir_all(&dir).map_err(|e| TrainError::io(&dir, e))?;
     write_atomic(&path, &bytes)?;
@@ -316,6 +317,22 @@ impl Start {
         let v: std::result::Result<Vec<f64>, _> = s.split(',').map(|f| f.trim().parse::<f64>()).collect();
         match v {
             Ok(v) if v.len() == DOF && v.iter().all(|x| x.is_finite()) => {
+                let l = RobotParams::<f64>::lwr4_omnirob().limits;
+                const NAMES: [&str; DOF] = ["x", "y", "yaw", "a1", "a2", "a3", "a4", "a5", "a6", "a7"];
+                for i in 0..DOF {
+                    if l.position_limited[i] && !(l.lower[i]..=l.upper[i]).contains(&v[i]) {
+                        return Err(TrainError::Parameter(format!(
+                            "--start: joint {} = {} is outside its limits {} ..= {}",
+                            NAMES[i], v[i], l.lower[i], l.upper[i]
+                        )));
+                    }
+                    if !l.position_limited[i] && v[i].abs() > 1e3 {
+                        return Err(TrainError::Parameter(format!(
+                            "--start: joint {} = {} rad: give an angle within ±1000 rad",
+                            NAMES[i], v[i]
+                        )));
+                    }
+                }
                 Ok(Start::Config(JointVector::from_column_slice(&v)))
             }
             _ => Err(TrainError::Parameter(format!("--start '{s}': expected random or {DOF} comma-separated numbers"))),
@@ -503,15 +520,25 @@ pub fn robot_cmd(model: Option<&Path>, scenario: &str, seed: u64, start: &str, o
         TrainError::Parameter(format!("unknown scenario '{scenario}': expected one of {}", names.join(", ")))
     })?;
     let start = Start::parse(start)?;
+    let mut outs = Outputs::creating_dirs();
+    if let Some(p) = model {
+        outs.input(p);
+    }
+    for name in ["summary.json", "trajectory.csv", "path.png"] {
+        outs.output(&out.join(name), "--output");
+    }
+    outs.check()?;
     let (bytes, path) = match model {
         Some(p) => (read_model(p)?.0, p.to_path_buf()),
         None => pitcher_model(&PitcherParams::default())?,
     };
     let m = load_model(&bytes, &path)?;
     let run = run_scenario(&m, sc, seed, &start, &RunConfig::default(), true)?;
-    write_outputs(&run, out)?;
+    let stage = outs.staging_dir(out)?;
+    write_outputs(&run, &stage)?;
+    outs.commit()?;
     let s = summary_json(&run);
-    println!("{}", serde_json::to_string(&s).expect("serialises"));
+    crate::outln!("{}", serde_json::to_string(&s).expect("serialises"));
     Ok(())
 }
 

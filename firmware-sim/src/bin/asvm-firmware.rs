@@ -31,22 +31,25 @@ OPTIONS:
   --base-bus IF         CAN FD interface of the base bus (e.g. vcan1)
   --flash-dir DIR       model store: slot-a.bin, slot-b.bin, meta-a.bin, meta-b.bin (created erased)
   --trusted-key FILE    the 32-byte Ed25519 public key models must be signed with (asvm keygen)
-  --duration S          stop after S seconds (default: run until SIGINT/SIGTERM)
+  --duration S          stop after S seconds (0 < S <= 18446744073709; default: until SIGINT/SIGTERM)
   --no-autostart        wait for an NMT Start addressed to the controller before moving
   --status FILE         write the node's status as JSON every 100 ms (atomically)
   --trace FILE          one JSON line per frame sent: time, bus, id, data, decoded signals
-  --late-us US          a tick waking more than US after its deadline is late (default 500)
+  --late-us US          a tick waking more than US µs after its deadline is late (0..=2^64-1, default 500)
   --stale-cycles N      cycles without fresh feedback of a joint before the stop (1..255, default 3)
-  --pose-timeout-ms MS  the object pose is stale after MS ms (default 50)
-  --heartbeat-consumer-ms MS  a drive heartbeat older than MS ms is lost (default 250)
-  --feedback-lag N      feedback echoing one of the last 1+N commands is fresh (default 0: only
-                        the last one, as the protocol says; more only on emulated machines)
+  --pose-timeout-ms MS  the object pose is stale after MS ms (1..=18446744073709551, default 50)
+  --heartbeat-consumer-ms MS  a drive heartbeat older than MS ms is lost (1..=18446744073709551,
+                        default 250)
+  --feedback-lag N      feedback echoing one of the last 1+N commands is fresh (0..=127, half the
+                        8-bit sequence; default 0: only the last one, as the protocol says; more
+                        only on emulated machines)
   -h, --help            this text
 
 On exit it prints one JSON object: cycles, late and missed ticks, wake-up latency, period and work
 time (p50/p99/max, µs), the final phase and fault, and the firmware's frame counters.
 Exit status: 0 after a clean stop, 1 if the buses or the flash directory cannot be opened, 2 for
-bad arguments.";
+bad arguments (every option is checked before any bus or file is opened; the two buses must differ
+and no two options may name the same file).";
 
 /// The flash page of the file flash (bytes).
 const PAGE: usize = 256;
@@ -117,7 +120,28 @@ fn status_json(s: &Snapshot) -> String {
     )
 }
 
-fn main() {
+/// Largest `--feedback-lag`: half the 8-bit command sequence; beyond it an old echo cannot be
+/// told from a recent one (at 255 every echo would count as fresh).
+const MAX_FEEDBACK_LAG: u8 = 127;
+
+/// The command line, every option checked (exit 2) before anything is opened.
+struct Options {
+    arm_if: String,
+    base_if: String,
+    flash_dir: PathBuf,
+    key_path: PathBuf,
+    duration: Option<Duration>,
+    autostart: bool,
+    status_path: Option<PathBuf>,
+    trace_path: Option<PathBuf>,
+    late_us: u64,
+    stale_cycles: u8,
+    pose_timeout_us: u64,
+    heartbeat_consumer_us: u64,
+    feedback_lag: u8,
+}
+
+fn options() -> Options {
     let args = Args::checked(
         "asvm-firmware",
         HELP,
@@ -137,19 +161,61 @@ fn main() {
         ],
         &["--no-autostart"],
     );
-    let arm_if = args.required("--arm-bus");
-    let base_if = args.required("--base-bus");
-    let flash_dir = PathBuf::from(args.required("--flash-dir"));
-    let key_path = PathBuf::from(args.required("--trusted-key"));
-    let duration = args.duration();
-    let late_us: u64 = args.parsed("--late-us", 500);
-    let stale_cycles: u8 = args.parsed("--stale-cycles", 3);
-    if stale_cycles == 0 {
-        args.fail("--stale-cycles must be 1..255");
+    let arm_if = args.interface("--arm-bus");
+    let base_if = args.interface("--base-bus");
+    if base_if == arm_if {
+        args.fail_value("--base-bus", &base_if, "the same interface as --arm-bus (allowed: another interface)");
     }
-    let pose_timeout_ms: u64 = args.parsed("--pose-timeout-ms", 50);
-    let status_path = args.value("--status").map(PathBuf::from);
-    let trace_path = args.value("--trace").map(PathBuf::from);
+    let flash_dir = args.required_path("--flash-dir");
+    let key_path = args.required_path("--trusted-key");
+    let status_path = args.path("--status");
+    let trace_path = args.path("--trace");
+    let mut files: Vec<(&str, &std::path::Path, PathBuf, &str)> =
+        vec![("--trusted-key", &key_path, key_path.clone(), "the key")];
+    for name in ["slot-a.bin", "slot-b.bin", "meta-a.bin", "meta-b.bin"] {
+        files.push(("--flash-dir", &flash_dir, flash_dir.join(name), "a flash file"));
+    }
+    if let Some(p) = &status_path {
+        files.push(("--status", p, p.clone(), "the status file"));
+        files.push(("--status", p, p.with_extension("tmp"), "the status file's temporary file"));
+    }
+    if let Some(p) = &trace_path {
+        files.push(("--trace", p, p.clone(), "the trace file"));
+    }
+    args.distinct_files(&files);
+    Options {
+        duration: args.duration(),
+        autostart: !args.flag("--no-autostart"),
+        late_us: args.integer("--late-us", 500, 0..=u64::MAX),
+        stale_cycles: args.integer("--stale-cycles", 3, 1..=u8::MAX),
+        pose_timeout_us: args.millis_as_micros("--pose-timeout-ms", 50, 1),
+        heartbeat_consumer_us: args.millis_as_micros("--heartbeat-consumer-ms", 250, 1),
+        feedback_lag: args.integer("--feedback-lag", 0, 0..=MAX_FEEDBACK_LAG),
+        arm_if,
+        base_if,
+        flash_dir,
+        key_path,
+        status_path,
+        trace_path,
+    }
+}
+
+fn main() {
+    let Options {
+        arm_if,
+        base_if,
+        flash_dir,
+        key_path,
+        duration,
+        autostart,
+        status_path,
+        trace_path,
+        late_us,
+        stale_cycles,
+        pose_timeout_us,
+        heartbeat_consumer_us,
+        feedback_lag,
+    } = options();
 
     let fatal = |what: String| -> ! {
         eprintln!("asvm-firmware: {what}");
@@ -177,10 +243,10 @@ fn main() {
     let mut bank = ModelBank::new(&mut a, &mut b);
     let params = controller_params(&RobotParams::<f64>::lwr4_omnirob());
     let config = FirmwareConfig {
-        autostart: !args.flag("--no-autostart"),
-        pose_timeout_us: pose_timeout_ms * 1000,
-        feedback_lag: args.parsed("--feedback-lag", 0),
-        heartbeat_consumer_us: args.parsed::<u64>("--heartbeat-consumer-ms", 250) * 1000,
+        autostart,
+        pose_timeout_us,
+        feedback_lag,
+        heartbeat_consumer_us,
         // The socket buffers hold far more than a cycle brings; after a stall of the process
         // the backlog must drain at once, or every later cycle reads old feedback.
         max_rx_per_cycle: 100_000,
@@ -220,8 +286,11 @@ fn main() {
     });
     let mut last_sent = (0u64, fw.phase(), fw.fault());
     while !stop.load(std::sync::atomic::Ordering::SeqCst) {
-        let now_us = sched.wait();
-        if duration.is_some_and(|d| now_us as f64 * 1e-6 >= d) {
+        let Some(now_us) = sched.wait() else {
+            eprintln!("asvm-firmware: the schedule's clock ran out");
+            break;
+        };
+        if duration.is_some_and(|d| Duration::from_micros(now_us) >= d) {
             break;
         }
         fw.cycle(now_us, &mut arm, &mut base, &mut bank, &mut scratch);

@@ -25,25 +25,44 @@ OPTIONS:
   --arm-bus IF         CAN FD interface of the arm bus (drives A1..A7)
   --base-bus IF        CAN FD interface of the base bus (drives X, Y, Yaw and the tracker)
   --scenario NAME      static | moved | rotated | falling | pushed (default static)
-  --seed S             seed of the random start configuration (default 1)
+  --seed S             seed of the random start configuration (0..=2^64-1, default 1)
   --fail SPEC          inject a fault (repeatable):
                          silent:J[@MS]     joint J (A1..A7, X, Y, Yaw) stops answering at MS ms
+                                           (0..=18446744073709551, default 0)
                          stuck-seq:J[@MS]  joint J echoes a stuck command sequence number
                          no-heartbeat:J[@MS]  joint J stops sending heartbeats
-                         garbage[:N]       a garbage frame every N ticks (default 10): unknown ids,
+                         garbage[:N]       a garbage frame every N ticks (1..=2^32-1, default 10): unknown ids,
                                            wrong lengths, repeated feedback
-  --event-ms MS        time of the scenario's event (default 500 ms after the start)
-  --watchdog-ms MS     drive command watchdog (default 5)
-  --heartbeat-consumer-ms MS  the controller's heartbeat is lost after MS ms (default 250)
-  --duration S         stop after S seconds (default: until SIGINT/SIGTERM)
+  --event-ms MS        time of the scenario's event (finite, 0..=18446744073709551; default 500 ms
+                       after the start)
+  --watchdog-ms MS     drive command watchdog (1..=18446744073709551, default 5)
+  --heartbeat-consumer-ms MS  the controller's heartbeat is lost after MS ms (1..=18446744073709551,
+                       default 250)
+  --duration S         stop after S seconds (0 < S <= 18446744073709; default: until SIGINT/SIGTERM)
   --status FILE        JSON status every 100 ms (atomically): joints, flange, object, drive states
   --trace FILE         one JSON line per frame sent (time, bus, id, data, decoded signals)
   -h, --help           this text
 
 The start configuration puts the flange 0.4-0.8 m from the object. Exit status: 0 after a clean
-stop, 1 if a bus cannot be opened, 2 for bad arguments.";
+stop, 1 if a bus cannot be opened, 2 for bad arguments (every option is checked before any bus or
+file is opened; the two buses must differ and --status and --trace must be different files).";
 
-fn main() {
+/// The command line, every option checked (exit 2) before anything is opened.
+struct Options {
+    arm_if: String,
+    base_if: String,
+    scenario: Scenario,
+    seed: u64,
+    faults: DriveFaults,
+    duration: Option<Duration>,
+    event_time: f64,
+    watchdog_us: u64,
+    heartbeat_consumer_us: u64,
+    status_path: Option<PathBuf>,
+    trace_path: Option<PathBuf>,
+}
+
+fn options() -> Options {
     let args = Args::checked(
         "asvm-servos",
         HELP,
@@ -62,21 +81,69 @@ fn main() {
         ],
         &[],
     );
-    let arm_if = args.required("--arm-bus");
-    let base_if = args.required("--base-bus");
-    let scenario_name = args.value("--scenario").unwrap_or_else(|| "static".into());
-    let scenario =
-        Scenario::parse(&scenario_name).unwrap_or_else(|| args.fail(&format!("unknown scenario {scenario_name:?}")));
-    let seed: u64 = args.parsed("--seed", 1);
+    let arm_if = args.interface("--arm-bus");
+    let base_if = args.interface("--base-bus");
+    if base_if == arm_if {
+        args.fail_value("--base-bus", &base_if, "the same interface as --arm-bus (allowed: another interface)");
+    }
+    let scenario = args.value("--scenario").map_or(Scenario::Static, |name| {
+        Scenario::parse(&name).unwrap_or_else(|| {
+            let names: Vec<&str> = Scenario::ALL.iter().map(|(n, _)| *n).collect();
+            args.fail_value("--scenario", &name, &format!("unknown scenario (allowed {})", names.join(" | ")))
+        })
+    });
     let mut faults = DriveFaults::default();
     for spec in args.values("--fail") {
-        faults = faults.parse_into(&spec).unwrap_or_else(|| args.fail(&format!("--fail: bad fault {spec:?}")));
+        faults = faults.parse_into(&spec).unwrap_or_else(|| {
+            args.fail_value(
+                "--fail",
+                &spec,
+                "bad fault (allowed silent:J[@MS], stuck-seq:J[@MS], no-heartbeat:J[@MS] with J one of A1..A7, X, \
+                 Y, Yaw and MS 0..=18446744073709551, or garbage[:N] with N 1..=4294967295)",
+            )
+        });
     }
-    let duration = args.duration();
-    let mut scene = SceneConfig::default();
-    scene.event_time = args.parsed::<f64>("--event-ms", 500.0) * 1e-3;
-    let status_path = args.value("--status").map(PathBuf::from);
-    let trace_path = args.value("--trace").map(PathBuf::from);
+    let status_path = args.path("--status");
+    let trace_path = args.path("--trace");
+    let mut files: Vec<(&str, &std::path::Path, PathBuf, &str)> = Vec::new();
+    if let Some(p) = &status_path {
+        files.push(("--status", p, p.clone(), "the status file"));
+        files.push(("--status", p, p.with_extension("tmp"), "the status file's temporary file"));
+    }
+    if let Some(p) = &trace_path {
+        files.push(("--trace", p, p.clone(), "the trace file"));
+    }
+    args.distinct_files(&files);
+    Options {
+        scenario,
+        seed: args.integer("--seed", 1, 0..=u64::MAX),
+        faults,
+        duration: args.duration(),
+        event_time: args.millis_f64_as_secs("--event-ms", 500.0),
+        watchdog_us: args.millis_as_micros("--watchdog-ms", 5, 1),
+        heartbeat_consumer_us: args.millis_as_micros("--heartbeat-consumer-ms", 250, 1),
+        arm_if,
+        base_if,
+        status_path,
+        trace_path,
+    }
+}
+
+fn main() {
+    let Options {
+        arm_if,
+        base_if,
+        scenario,
+        seed,
+        faults,
+        duration,
+        event_time,
+        watchdog_us,
+        heartbeat_consumer_us,
+        status_path,
+        trace_path,
+    } = options();
+    let scene = SceneConfig { event_time, ..SceneConfig::default() };
 
     let fatal = |what: String| -> ! {
         eprintln!("asvm-servos: {what}");
@@ -93,15 +160,7 @@ fn main() {
     let mut rng = SplitMix(seed);
     let q0 = random_start(&params, &mut rng, &object.position, scene.table_z, (0.4, 0.8), 0.7)
         .unwrap_or_else(|| fatal("no start configuration found".into()));
-    let watchdog_ms: u64 = args.parsed("--watchdog-ms", 5);
-    if watchdog_ms == 0 {
-        args.fail("--watchdog-ms must be positive");
-    }
-    let rig_config = RigConfig {
-        watchdog_us: watchdog_ms * 1000,
-        heartbeat_consumer_us: args.parsed::<u64>("--heartbeat-consumer-ms", 250) * 1000,
-        ..RigConfig::default()
-    };
+    let rig_config = RigConfig { watchdog_us, heartbeat_consumer_us, ..RigConfig::default() };
     let mut rig = DriveRig::new(rig_config, Servos::new(ServoConfig::default(), params, q0), object);
     rig.set_faults(faults);
     eprintln!("asvm-servos: arm {arm_if}, base {base_if}, scenario {}, seed {seed}", scenario.name());
@@ -144,6 +203,7 @@ fn main() {
     };
     let mut last_status = 0u64;
     let mut next_tick = sched.next_deadline();
+    let out_of_clock = || eprintln!("asvm-servos: the schedule's clock ran out");
     while !stop.load(std::sync::atomic::Ordering::SeqCst) {
         // Frames first (commands answered at once), then the tick if it is due: after a stall the
         // queued commands count before the watchdog looks at the time.
@@ -152,9 +212,16 @@ fn main() {
                 rig.on_frame(sched.now_us(), which, &f, bus);
             }
         }
-        if std::time::Instant::now() >= next_tick {
-            let now_us = sched.wait();
-            if duration.is_some_and(|d| now_us as f64 * 1e-6 >= d) {
+        let Some(due) = next_tick else {
+            out_of_clock();
+            break;
+        };
+        if std::time::Instant::now() >= due {
+            let Some(now_us) = sched.wait() else {
+                out_of_clock();
+                break;
+            };
+            if duration.is_some_and(|d| Duration::from_micros(now_us) >= d) {
                 break;
             }
             rig.tick(now_us, &mut arm, &mut base);
@@ -169,7 +236,7 @@ fn main() {
             continue;
         }
         // Block until a frame arrives or the tick is due: no busy polling.
-        let wait = next_tick.saturating_duration_since(std::time::Instant::now());
+        let wait = due.saturating_duration_since(std::time::Instant::now());
         let _ = wait_readable(&[arm.inner(), base.inner()], wait);
     }
     arm.flush();
