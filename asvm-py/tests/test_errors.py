@@ -54,7 +54,9 @@ def test_ragged_input_is_a_value_error():
     [
         (dict(sigma=-1.0), r"--sigma must be a positive number \(got -1\)"),
         (dict(sigma=float("nan")), r"--sigma must be a positive number"),
+        (dict(sigma=1e-300), r"--sigma must be within 1e-5 \.\.= 1e8 \(got 1e-300\)"),
         (dict(C=0.0), r"--C must be a positive number"),
+        (dict(C=1e11), r"--C must be within"),
         (dict(epsilon=-0.1), r"--epsilon must be ≥ 0"),
         (dict(solver="fast"), r"--solver 'fast': expected full, working-set or auto"),
         (dict(scalar="f16"), r"--scalar 'f16': expected f32 or f64"),

@@ -277,7 +277,8 @@ impl Dataset {
             .flexible(true)
             .trim(csv::Trim::All)
             .from_reader(text.as_bytes());
-        let mut records = rd.records().filter(|r| r.as_ref().map_or(true, |r| r.iter().any(|f| !f.is_empty())));
+        // A blank (or all-space) line is one empty field; a line of empty fields (`,,`) is a row.
+        let mut records = rd.records().filter(|r| r.as_ref().map_or(true, |r| !(r.len() == 1 && r[0].is_empty())));
         let line_of = |r: &csv::StringRecord| r.position().map_or(0, |p| p.line() as usize);
         let csv_err = |e: csv::Error| {
             let line = e.position().map_or(0, |p| p.line() as usize);

@@ -19,7 +19,7 @@ use asvm_train::examples::{generate, ExampleKind, ExampleOptions};
 use asvm_train::fit::SolverKind;
 use asvm_train::model_io::{eval_points, inspect, parse_scalar, read_model};
 use asvm_train::outputs::Outputs;
-use asvm_train::train::{train, BaseDsChoice, TrainOptions};
+use asvm_train::train::{train, BaseDsChoice, TrainOptions, PARAM_MAX, SIGMA_RANGE};
 use asvm_train::{note, outln};
 use clap::{Parser, Subcommand};
 use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
@@ -86,17 +86,17 @@ enum Cmd {
         #[arg(short, long)]
         output: PathBuf,
         /// RBF kernel width σ (data units).
-        #[arg(long, default_value_t = 0.3, allow_hyphen_values = true, value_parser = ranged(1e-5, 1e8, false))]
+        #[arg(long, default_value_t = 0.3, allow_hyphen_values = true, value_parser = ranged(SIGMA_RANGE.0, SIGMA_RANGE.1, false))]
         sigma: f64,
         /// Upper bound C of the Lyapunov multipliers β.
-        #[arg(long = "C", default_value_t = 10.0, allow_hyphen_values = true, value_parser = positive(1e10))]
+        #[arg(long = "C", default_value_t = 10.0, allow_hyphen_values = true, value_parser = positive(PARAM_MAX))]
         c: f64,
         /// Deflection floor ε [default: 5% of the median demonstrated speed].
-        #[arg(long, allow_hyphen_values = true, value_parser = ranged(0.0, 1e10, false))]
+        #[arg(long, allow_hyphen_values = true, value_parser = ranged(0.0, PARAM_MAX, false))]
         epsilon: Option<f64>,
         /// Radius around each attractor within which ε fades to 0 [default: 10% of the median
         /// distance of the samples to their attractor].
-        #[arg(long, allow_hyphen_values = true, value_parser = positive(1e10))]
+        #[arg(long, allow_hyphen_values = true, value_parser = positive(PARAM_MAX))]
         fade_radius: Option<f64>,
         /// Attractor of a class, LABEL=x,y,... [default: mean of its demos' last points].
         #[arg(long = "attractor", value_name = "LABEL=x,y,...")]

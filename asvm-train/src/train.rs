@@ -74,25 +74,37 @@ impl Default for TrainOptions {
     }
 }
 
+/// The σ training accepts: the kernel precision 1/(2σ²) must stay within the model format's
+/// magnitude limit (1e10), and beyond 1e8 the kernel is flat to f32 precision at any data scale
+/// the format takes.
+pub const SIGMA_RANGE: (f64, f64) = (1e-5, 1e8);
+/// The largest C, ε and fade radius: the model format's magnitude limit.
+pub const PARAM_MAX: f64 = asvm_core::MAGNITUDE_LIMIT;
+
 impl TrainOptions {
-    /// Checks the ranges of the numeric options.
+    /// Checks the ranges of the numeric options (the CLI checks the same ranges while parsing).
     pub fn validate(&self) -> Result<()> {
-        let pos = |name: &str, v: f64| {
-            if v.is_finite() && v > 0.0 {
-                Ok(())
-            } else {
+        let within = |name: &str, v: f64, lo: f64, hi: f64| {
+            if !(v.is_finite() && v > 0.0) {
                 Err(TrainError::Parameter(format!("{name} must be a positive number (got {v})")))
+            } else if v < lo || v > hi {
+                Err(TrainError::Parameter(format!("{name} must be within {lo:e} ..= {hi:e} (got {v:e})")))
+            } else {
+                Ok(())
             }
         };
-        pos("--sigma", self.sigma)?;
-        pos("--C", self.c)?;
+        within("--sigma", self.sigma, SIGMA_RANGE.0, SIGMA_RANGE.1)?;
+        within("--C", self.c, 0.0, PARAM_MAX)?;
         if let Some(e) = self.epsilon {
             if !(e.is_finite() && e >= 0.0) {
                 return Err(TrainError::Parameter(format!("--epsilon must be ≥ 0 (got {e})")));
             }
+            if e > PARAM_MAX {
+                return Err(TrainError::Parameter(format!("--epsilon must be at most {PARAM_MAX:e} (got {e:e})")));
+            }
         }
         if let Some(r) = self.fade_radius {
-            pos("--fade-radius", r)?;
+            within("--fade-radius", r, 0.0, PARAM_MAX)?;
         }
         Ok(())
     }

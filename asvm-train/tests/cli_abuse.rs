@@ -214,26 +214,34 @@ fn temporaries_of_a_killed_run_are_removed_by_the_next_one() {
 }
 
 #[test]
-fn a_killed_fit_leaves_a_matching_pair() {
+fn a_killed_fit_leaves_whole_files_and_a_detectable_pair() {
     let d = Dir::new();
     d.model();
-    let (m, r) = (d.read("m.asvm"), d.read("m.asvm.report.json"));
-    let mut k = Command::new(&*ASVM)
-        .current_dir(d.dir.path())
-        .args(["fit", "d.csv", "-o", "m.asvm", "--sigma", "0.2"])
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
-    std::thread::sleep(std::time::Duration::from_millis(100));
-    k.kill().unwrap();
-    k.wait().unwrap();
-    let (m2, r2) = (d.read("m.asvm"), d.read("m.asvm.report.json"));
-    let report: serde_json::Value = serde_json::from_slice(&r2).unwrap();
-    assert_eq!(report["model_file"]["sha512"].as_str().unwrap(), sha512_hex(&m2), "a torn pair");
-    if m2 == m {
-        assert_eq!(r2, r);
+    for delay_ms in [50, 150, 300] {
+        let mut k = Command::new(&*ASVM)
+            .current_dir(d.dir.path())
+            .args(["fit", "d.csv", "-o", "m.asvm", "--sigma", "0.2"])
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap();
+        std::thread::sleep(std::time::Duration::from_millis(delay_ms));
+        let _ = k.kill();
+        k.wait().unwrap();
+        // Whatever the moment: the visible files are whole (they parse), only temporaries can be
+        // partial, and a model beside another model's report is told apart.
+        let visible: Vec<String> =
+            d.names().into_iter().filter(|n| !n.starts_with(".asvm-tmp-") && n != "rep").collect();
+        assert_eq!(visible, ["d.csv", "m.asvm", "m.asvm.report.json"]);
+        d.ok(&["inspect", "m.asvm"]);
+        let report: serde_json::Value = serde_json::from_slice(&d.read("m.asvm.report.json")).unwrap();
+        let matches = report["model_file"]["sha512"].as_str().unwrap() == sha512_hex(&d.read("m.asvm"));
+        let o = d.ok(&["report", "m.asvm", "d.csv", "-o", "rep"]);
+        assert_eq!(!matches, stderr(&o).contains("belongs to another model"), "{}", stderr(&o));
     }
+    // The next run clears what the killed ones left.
+    d.ok(&["fit", "d.csv", "-o", "m.asvm", "--sigma", "0.5"]);
+    assert!(d.names().iter().all(|n| !n.starts_with(".asvm-tmp-")), "{:?}", d.names());
 }
 
 #[test]

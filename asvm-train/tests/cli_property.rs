@@ -35,8 +35,9 @@ use std::process::{Command, ExitStatus, Stdio};
 use std::time::{Duration, Instant, SystemTime};
 
 const BIN: &str = env!("CARGO_BIN_EXE_asvm");
-/// A run taking longer than this is killed and counts as a hang.
-const TIME_LIMIT: Duration = Duration::from_secs(20);
+/// A run taking longer than this is killed and counts as a hang (the slowest legitimate case,
+/// a `report`, takes ~12 s on a quiet 2-core machine: the margin is for slow and loaded ones).
+const TIME_LIMIT: Duration = Duration::from_secs(90);
 /// Seeds 0..DEFAULT_CASES unless `ASVM_PROP_SEEDS` / `ASVM_PROP_CASES` say otherwise.
 const DEFAULT_CASES: u64 = 1500;
 
