@@ -80,8 +80,9 @@ pub fn fit(
         let report = |label: &str, msg: String| rep.report(label, msg);
         let (model, warnings) = train(&ds, Path::new(ARRAYS), &o, &report)?;
         let bytes = model.to_bytes(scalar)?;
+        let report = model.fit_report(&warnings, &bytes);
         let warnings: Vec<(String, String)> = warnings.into_iter().map(|w| (w.class, w.msg)).collect();
-        Ok::<_, TrainError>((bytes, model.report_json(), warnings))
+        Ok::<_, TrainError>((bytes, report, warnings))
     })?;
     let (bytes, report, warnings) = result.py_err()?;
     fitted(py, bytes, report, warnings)

@@ -402,7 +402,7 @@ impl Dataset {
         let n = labels.len();
         if !DIMS.contains(&dim) {
             return Err(TrainError::Parameter(format!(
-                "X has {dim} columns: the tools support N = {}..={} coordinates per row",
+                "X has {dim} columns (dimension {dim}): the tools support dimensions {}..={}",
                 DIMS.start(),
                 DIMS.end()
             )));

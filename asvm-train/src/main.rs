@@ -11,7 +11,6 @@ use std::process::ExitCode;
 use std::sync::Mutex;
 
 use asvm_train::analysis::cli::read_points;
-use asvm_train::analysis::report::model_digest;
 use asvm_train::data::Dataset;
 use asvm_train::data::ReadOptions;
 use asvm_train::error::{Result, TrainError};
@@ -337,13 +336,7 @@ fn fit_cmd(cmd: Cmd) -> Result<()> {
     }
     let (model, warnings) = result?;
     let bytes = model.to_bytes(scalar)?;
-    let mut rj = model.report_json();
-    rj["model_file"] = serde_json::json!({
-        "name": output.file_name().map(|n| n.to_string_lossy().into_owned()),
-        "bytes": bytes.len(),
-        "sha512": model_digest(&bytes),
-    });
-    rj["warnings"] = warnings.iter().map(|w| serde_json::json!({"class": w.class, "msg": w.msg})).collect();
+    let rj = model.fit_report(&warnings, &bytes);
     let report_text = serde_json::to_string_pretty(&rj).expect("report serialises");
     outs.put(&output, &bytes)?;
     outs.put(&report_path, report_text.as_bytes())?;

@@ -146,6 +146,16 @@ impl TrainedModel {
         }
     }
 
+    /// The fit report written beside a model file (`MODEL.report.json`): [`Self::report_json`],
+    /// the training `warnings`, and `model_file` with the size and the SHA-512 of the model file
+    /// `bytes`, so that a report can be matched to its model.
+    pub fn fit_report(&self, warnings: &[crate::train::Warning], bytes: &[u8]) -> Value {
+        let mut v = self.report_json();
+        v["model_file"] = json!({"bytes": bytes.len(), "sha512": crate::analysis::report::model_digest(bytes)});
+        v["warnings"] = warnings.iter().map(|w| json!({"class": w.class, "msg": w.msg})).collect();
+        v
+    }
+
     /// The fit report (stats and checks per class) as JSON.
     pub fn report_json(&self) -> Value {
         json!({

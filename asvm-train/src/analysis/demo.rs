@@ -126,7 +126,7 @@ pub fn run_scenario(s: &Scenario, dir: &Path, progress: bool) -> Result<(Vec<Pat
     let mpath = out.join("model.asvm");
     write_atomic(&mpath, &bytes)?;
     files.push(mpath.clone());
-    let fit_report = model.report_json();
+    let fit_report = model.fit_report(&warnings, &bytes);
     let rpath = out.join("model.asvm.report.json");
     write_atomic(&rpath, serde_json::to_string_pretty(&fit_report).expect("serialises").as_bytes())?;
     files.push(rpath);
