@@ -247,7 +247,7 @@ fn ranged(lo: f64, hi: f64, open: bool) -> impl Fn(&str) -> std::result::Result<
         if ok {
             Ok(v)
         } else {
-            Err(format!("{s} is out of range: allowed {}{lo} .. {hi}", if open { "> " } else { "" }))
+            Err(format!("{s} is out of range: allowed {}{lo:?} ..= {hi:?}", if open { "> " } else { "" }))
         }
     }
 }

@@ -14,6 +14,8 @@
 //! leaves them behind; the next command writing into that folder removes the ones whose process
 //! no longer exists ([`clean_stale`]).
 //!
+//! An output that is a special file (`/dev/null`, a FIFO) is written to, not renamed over.
+//!
 //! Files that must never be replaced (secret keys) are put with [`Outputs::put_new`]: they are
 //! hard-linked into place, which fails if the name exists, and a failure undoes the files of the
 //! set already placed.
@@ -299,7 +301,9 @@ impl Outputs {
         self.commit_dirs()?;
         let mut placed: Vec<&Path> = vec![];
         for s in &self.staged {
-            let r = if s.no_replace {
+            let r = if is_special(&s.dest) {
+                write_through(&s.tmp, &s.dest)
+            } else if s.no_replace {
                 std::fs::hard_link(&s.tmp, &s.dest).and_then(|_| std::fs::remove_file(&s.tmp))
             } else {
                 std::fs::rename(&s.tmp, &s.dest)
@@ -341,6 +345,22 @@ impl Drop for Outputs {
             }
         }
     }
+}
+
+/// Whether `p` exists and is neither a regular file nor a folder (a device such as `/dev/null`,
+/// a FIFO, a socket): renaming over it would replace the special file itself.
+fn is_special(p: &Path) -> bool {
+    std::fs::metadata(p).is_ok_and(|m| !m.is_file() && !m.is_dir())
+}
+
+/// Copies a staged temporary into a special file (written to, as a shell redirection would) and
+/// removes the temporary.
+fn write_through(tmp: &Path, dest: &Path) -> std::io::Result<()> {
+    let mut from = File::open(tmp)?;
+    let mut to = std::fs::OpenOptions::new().write(true).open(dest)?;
+    std::io::copy(&mut from, &mut to)?;
+    to.flush()?;
+    std::fs::remove_file(tmp)
 }
 
 /// An exclusive `flock` of a folder, released when dropped.

@@ -289,6 +289,25 @@ fn gridsearch_files_keep_the_whole_stem() {
     assert_eq!(f, ["runs/gs.csv", "runs/gs_folds.csv", "runs/gs.png", "runs/gs_flow.csv"]);
 }
 
+#[test]
+fn an_output_that_is_a_fifo_is_written_to_not_replaced() {
+    let d = Dir::new();
+    assert!(Command::new("mkfifo").arg(d.p("fifo")).status().unwrap().success());
+    let (tx, rx) = std::sync::mpsc::channel();
+    let p = d.p("fifo");
+    // Detached: if the FIFO is replaced, this open never returns (and the process exit ends it).
+    std::thread::spawn(move || tx.send(std::fs::read(p).unwrap()));
+    d.ok(&["example", "straight-2d", "--demos", "1", "--samples", "5", "-o", "fifo"]);
+    let got = rx.recv_timeout(std::time::Duration::from_secs(20)).expect("nothing was written into the FIFO");
+    assert!(got.starts_with(b"class,demo,x0,x1,v0,v1\n"), "{}", String::from_utf8_lossy(&got));
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::FileTypeExt;
+        assert!(std::fs::metadata(d.p("fifo")).unwrap().file_type().is_fifo(), "the FIFO was replaced");
+    }
+    assert_eq!(d.names(), ["fifo"]);
+}
+
 // ---- panics and aborts ----
 
 /// Runs `asvm ARGS` with its standard output a pipe whose reader is gone (as after `| head`
@@ -323,7 +342,7 @@ fn out_of_range_numbers_are_refused_while_parsing() {
     let d = Dir::new();
     d.model();
     for (args, says) in [
-        (&["flash", "m.asvm", "--bus", "nosuchcan0", "--timeout", "1e20"][..], "allowed > 0 .. 86400"),
+        (&["flash", "m.asvm", "--bus", "nosuchcan0", "--timeout", "1e20"][..], "allowed > 0.0 ..= 86400.0"),
         (&["flash", "m.asvm", "--bus", "nosuchcan0", "--timeout", "nan"], "out of range"),
         (&["flash", "m.asvm", "--bus", "nosuchcan0", "--ack-timeout-ms", "0"], "1..=60000"),
         (&["example", "curved-2d", "--samples", "18446744073709551615"], "points"),
@@ -333,7 +352,7 @@ fn out_of_range_numbers_are_refused_while_parsing() {
         (&["gridsearch", "d.csv", "--sigma", "0.1:1:1000", "--C", "1:2:1000"], "more than 10000"),
         (&["simulate", "m.asvm", "d.csv", "--steps", "18446744073709551615"], "10000000"),
         (&["simulate", "m.asvm", "d.csv", "--dt", "0"], "out of range"),
-        (&["fit", "d.csv", "-o", "x.asvm", "--sigma", "1e-300"], "allowed 0.00001 .. 100000000"),
+        (&["fit", "d.csv", "-o", "x.asvm", "--sigma", "1e-300"], "allowed 1e-5 ..= 100000000.0"),
         (&["fit", "d.csv", "-o", "x.asvm", "--C", "inf"], "out of range"),
         (&["fit", "d.csv", "-o", "x.asvm", "--epsilon", "1e11"], "out of range"),
     ] {
