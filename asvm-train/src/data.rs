@@ -204,8 +204,30 @@ impl ClassData {
     }
 }
 
-/// Appends a sample to its demonstration of its class, both made on first appearance.
-fn push_sample(classes: &mut Vec<ClassData>, class: &str, demo: &str, x: &[f64], v: &[f64], line: usize) {
+/// Checks a class label seen for the first time against the model's limits (label bytes,
+/// [`MAX_CLASSES`]), given the classes so far.
+fn check_new_class(classes: &[ClassData], class: &str) -> std::result::Result<(), String> {
+    check_label(class).map_err(|m| format!("class '{class}': {m}"))?;
+    if classes.len() == MAX_CLASSES {
+        return Err(format!(
+            "class '{class}' is class {}: a model holds at most {MAX_CLASSES} (classes {})",
+            MAX_CLASSES + 1,
+            classes.iter().map(|c| format!("'{}'", c.label)).collect::<Vec<_>>().join(", ")
+        ));
+    }
+    Ok(())
+}
+
+/// Appends a sample to its demonstration of its class, both made on first appearance; returns
+/// the class's and the demonstration's index.
+fn push_sample(
+    classes: &mut Vec<ClassData>,
+    class: &str,
+    demo: &str,
+    x: &[f64],
+    v: &[f64],
+    line: usize,
+) -> (usize, usize) {
     let ci = match classes.iter().position(|c| c.label == class) {
         Some(ci) => ci,
         None => {
@@ -225,6 +247,7 @@ fn push_sample(classes: &mut Vec<ClassData>, class: &str, demo: &str, x: &[f64],
     d.positions.push(x.to_vec());
     d.velocities.push(v.to_vec());
     d.lines.push(line);
+    (ci, di)
 }
 
 /// A whole data set.
@@ -329,39 +352,13 @@ impl Dataset {
                 v[k] = number(cols.v[k])?;
             }
             let t = cols.t.map(number).transpose()?;
-            let ci = match classes.iter().position(|c| c.label == class) {
-                Some(ci) => ci,
-                None => {
-                    check_label(class).map_err(|m| data_err(ln, format!("class '{class}': {m}")))?;
-                    if classes.len() == MAX_CLASSES {
-                        return Err(data_err(
-                            ln,
-                            format!(
-                                "class '{class}' is class {}: a model holds at most {MAX_CLASSES} (classes {})",
-                                MAX_CLASSES + 1,
-                                classes.iter().map(|c| format!("'{}'", c.label)).collect::<Vec<_>>().join(", ")
-                            ),
-                        ));
-                    }
-                    classes.push(ClassData { label: class.to_string(), demos: Vec::new() });
-                    times.push(Vec::new());
-                    class_lines.push(ln);
-                    classes.len() - 1
-                }
-            };
-            let demos = &mut classes[ci].demos;
-            let di = match demos.iter().position(|d| d.name == demo) {
-                Some(di) => di,
-                None => {
-                    demos.push(Demo { name: demo.to_string(), positions: vec![], velocities: vec![], lines: vec![] });
-                    times[ci].push(Vec::new());
-                    demos.len() - 1
-                }
-            };
-            let d = &mut demos[di];
-            d.positions.push(x.clone());
-            d.velocities.push(v.clone());
-            d.lines.push(ln);
+            if !classes.iter().any(|c| c.label == class) {
+                check_new_class(&classes, class).map_err(|m| data_err(ln, m))?;
+                class_lines.push(ln);
+            }
+            let (ci, di) = push_sample(&mut classes, class, demo, &x, &v, ln);
+            times.resize_with(classes.len(), Vec::new);
+            times[ci].resize_with(classes[ci].demos.len(), Vec::new);
             if let Some(t) = t {
                 times[ci][di].push(t);
             }
@@ -443,14 +440,7 @@ impl Dataset {
                 return Err(arr_err("labels", i, "empty class label".into()));
             }
             if !classes.iter().any(|c| c.label == class) {
-                check_label(class).map_err(|m| arr_err("labels", i, format!("class '{class}': {m}")))?;
-                if classes.len() == MAX_CLASSES {
-                    return Err(arr_err(
-                        "labels",
-                        i,
-                        format!("class '{class}' is class {}: a model holds at most {MAX_CLASSES}", MAX_CLASSES + 1),
-                    ));
-                }
+                check_new_class(&classes, class).map_err(|m| arr_err("labels", i, m))?;
             }
             let demo = demos.map_or("0", |d| d[i].as_str());
             if demo.is_empty() {

@@ -15,7 +15,9 @@ use firmware_sim::can::socketcan::SocketCanBus;
 use firmware_sim::controller::ControllerConfig;
 use firmware_sim::controller::State;
 use firmware_sim::flash::{FileFlash, ModelStore, Profile, TrustedKey, SIG_TRAILER_LEN};
-use firmware_sim::host::{json_f64, stop_flag, trace_file, write_atomic, Args, Schedule, Tracing};
+use firmware_sim::host::{
+    json_f64, status_and_trace_files, stop_flag, trace_file, write_atomic, Args, Schedule, Tracing,
+};
 use firmware_sim::node::{Firmware, FirmwareConfig, FirmwareStats, ModelBank, Phase};
 use firmware_sim::plant::controller_params;
 use firmware_sim::robot::{IkConfig, RobotParams};
@@ -175,13 +177,7 @@ fn options() -> Options {
     for name in ["slot-a.bin", "slot-b.bin", "meta-a.bin", "meta-b.bin"] {
         files.push(("--flash-dir", &flash_dir, flash_dir.join(name), "a flash file"));
     }
-    if let Some(p) = &status_path {
-        files.push(("--status", p, p.clone(), "the status file"));
-        files.push(("--status", p, p.with_extension("tmp"), "the status file's temporary file"));
-    }
-    if let Some(p) = &trace_path {
-        files.push(("--trace", p, p.clone(), "the trace file"));
-    }
+    files.extend(status_and_trace_files(status_path.as_deref(), trace_path.as_deref()));
     args.distinct_files(&files);
     Options {
         duration: args.duration(),

@@ -10,7 +10,9 @@ use std::time::Duration;
 
 use firmware_sim::can::socketcan::{wait_readable, SocketCanBus};
 use firmware_sim::can::{Bus, Joint};
-use firmware_sim::host::{json_f64, stop_flag, trace_file, write_atomic, Args, Schedule, Tracing};
+use firmware_sim::host::{
+    json_f64, status_and_trace_files, stop_flag, trace_file, write_atomic, Args, Schedule, Tracing,
+};
 use firmware_sim::node::{DriveFaults, DriveRig, RigConfig};
 use firmware_sim::plant::{random_start, ObjectSim, Scenario, SceneConfig, ServoConfig, Servos, SplitMix};
 use firmware_sim::robot::{forward_kinematics, RobotParams};
@@ -105,15 +107,7 @@ fn options() -> Options {
     }
     let status_path = args.path("--status");
     let trace_path = args.path("--trace");
-    let mut files: Vec<(&str, &std::path::Path, PathBuf, &str)> = Vec::new();
-    if let Some(p) = &status_path {
-        files.push(("--status", p, p.clone(), "the status file"));
-        files.push(("--status", p, p.with_extension("tmp"), "the status file's temporary file"));
-    }
-    if let Some(p) = &trace_path {
-        files.push(("--trace", p, p.clone(), "the trace file"));
-    }
-    args.distinct_files(&files);
+    args.distinct_files(&status_and_trace_files(status_path.as_deref(), trace_path.as_deref()));
     Options {
         scenario,
         seed: args.integer("--seed", 1, 0..=u64::MAX),
