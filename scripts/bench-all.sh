@@ -13,6 +13,7 @@ nice -n 10 cargo bench -p firmware-sim --bench controller
 [ "${SKIP_TRAIN:-0}" = 1 ] || nice -n 10 cargo bench -p asvm-train --bench train
 scripts/bench-m4.sh
 [ "${SKIP_TRAIN:-0}" = 1 ] || scripts/bench-train.sh
+[ "${SKIP_TRAIN:-0}" = 1 ] || scripts/bench-certify.sh
 # The Python package (~10 min with its 28,000-point fits; SKIP_TRAIN=1 leaves those out).
 scripts/setup-python.sh
 asvm-py/.venv/bin/python asvm-py/bench/bench.py $([ "${SKIP_TRAIN:-0}" = 1 ] && echo --skip-28k)

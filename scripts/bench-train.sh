@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Training time and peak memory against the number of points, full and working-set solvers, on
 # the built-in curved 2-D 4-attractor example (linear base DS, σ = 0.3). Appends nothing: writes
-# $OUT/results.csv (default target/bench-train) with one row per run.
+# $OUT/results.csv (default target/bench-train) with one row per run. The solver alone: without
+# the certification search (`--no-certify`; scripts/bench-certify.sh measures that).
 #
 #   scripts/bench-train.sh [POINTS ...]      default: 500 1000 2000 4000 8000 16000 28000
 #
@@ -31,7 +32,7 @@ for p in "${sizes[@]}"; do
     if [ "$solver" = full ] && [ "$p" -gt "$full_max" ]; then continue; fi
     for r in $(seq 1 "$runs"); do
       /usr/bin/time -f "%e %M" -o "$out/time.txt" \
-        nice -n 10 $asvm fit "$out/p$p.csv" -o "$out/m$p-$solver.asvm" --solver "$solver" --base-ds linear \
+        nice -n 10 $asvm fit "$out/p$p.csv" -o "$out/m$p-$solver.asvm" --solver "$solver" --base-ds linear --no-certify \
         > "$out/fit-$p-$solver.txt" 2>&1
       read -r secs kb < "$out/time.txt"
       svs=$(python3 -c "import json,sys; r=json.load(open(sys.argv[1])); print(sum(c['solve']['alpha_svs']+c['solve']['beta_svs'] for c in r['classes']))" "$out/m$p-$solver.asvm.report.json" 2>/dev/null || echo "")

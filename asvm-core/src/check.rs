@@ -1,6 +1,7 @@
-//! Validation of a model's contents: every number finite, every parameter in range, every base
-//! DS provably stable (P ≻ 0 and A_kᵀP + PA_k ≺ 0 by Cholesky). The parser runs it on every model
-//! it reads, and the trainer on every model it writes.
+//! Validation of a model's contents: every number finite, every parameter in range, the
+//! curvature Z symmetric, every base DS provably stable (P ≻ 0 and A_kᵀP + PA_k ≺ 0 by
+//! Cholesky). The parser runs it on every model it reads, and the trainer on every model it
+//! writes.
 
 use crate::linalg::{cholesky, lyapunov_margin, max_abs};
 use crate::model::{log_norm, BaseDsKind, Model};
@@ -9,7 +10,8 @@ use crate::scalar::Scalar;
 /// The largest magnitude any number in a model may have. With every parameter within ±1e10
 /// (and inputs clamped to ±1e18), no intermediate value of an f32 evaluation overflows: a kernel
 /// term is non-zero only where λ‖d‖² < 104, which bounds ‖d‖ by √(104/λ), and then every product
-/// in h and ∇h stays below ~1e36 even summed over 65 535 centres.
+/// in h and ∇h stays below ~1e36 even summed over 65 535 centres. (The curvature term is formed
+/// from e = 2λd, ‖e‖² < 416λ, so that its products stay below ~1e30 for N ≤ 6.)
 pub const MAGNITUDE_LIMIT: f64 = 1e10;
 
 /// What is wrong with a model.
@@ -42,6 +44,8 @@ pub enum Invalid {
     LinearNeedsOneComponent,
     /// The Lyapunov matrix P is not symmetric.
     LyapunovNotSymmetric,
+    /// The curvature Z is not exactly symmetric (Z\[i\]\[j\] ≠ Z\[j\]\[i\]).
+    CurvatureNotSymmetric,
     /// The Lyapunov matrix P is not positive definite.
     LyapunovNotPositiveDefinite,
     /// A_kᵀP + PA_k is not negative definite: this component is not provably stable.
@@ -73,6 +77,7 @@ impl Invalid {
             Invalid::NoComponents => "base DS has no components",
             Invalid::LinearNeedsOneComponent => "linear base DS must have exactly one component",
             Invalid::LyapunovNotSymmetric => "Lyapunov matrix P is not symmetric",
+            Invalid::CurvatureNotSymmetric => "curvature Z is not symmetric",
             Invalid::LyapunovNotPositiveDefinite => "Lyapunov matrix P is not positive definite",
             Invalid::UnstableComponent => "A'P + PA is not negative definite (unstable base DS)",
             Invalid::BadPrior => "component prior is not in (0, 1]",
@@ -170,6 +175,14 @@ impl<T: Scalar, const N: usize, const M: usize, const S: usize, const K: usize> 
             ctx.finite(c.precision, "precision")?;
             ctx.finite(c.bias, "bias")?;
             ctx.all_finite(&c.gamma, "gamma")?;
+            ctx.all_finite(c.curvature.iter().flatten(), "curvature")?;
+            // Exactly: the trainer symmetrises Z before it writes it, and the f32 rounding of a
+            // symmetric f64 Z is symmetric. (Z ≽ 0 is the trainer's to ensure: not checked.)
+            for i in 0..N {
+                if (0..i).any(|j| c.curvature[i][j] != c.curvature[j][i]) {
+                    return Err(ctx.err(Invalid::CurvatureNotSymmetric, "curvature"));
+                }
+            }
             if !(c.precision > T::ZERO) {
                 return Err(ctx.err(Invalid::NonPositivePrecision, "precision"));
             }

@@ -191,6 +191,81 @@ fn accumulate<T: Scalar, const N: usize>(
     }
 }
 
+/// The attractor terms of one class at d = x − x*, k = k(x, x*), added to the sums in the form
+/// of [`accumulate`] (h gains k·coef, ∇h gains k·q − 2λ·k·coef·d):
+///
+/// - γ: −2λk·γᵀd, a centre at x* with q = −2λγ (coef = dᵀq);
+/// - Z: −k·(4λ²·dᵀZd − 2λ·tr Z), with ∇ = −k·[8λ²·Zd − 2λ·d·(4λ²·dᵀZd − 2λ·tr Z)]. With
+///   e = 2λd and u = Ze this is coef += 2λ·tr Z − eᵀu and q −= 2·2λ·u (q varies with x here).
+///
+/// The kernel is the one of the centres ([`kernel`]: the same scale and unit, and both terms are
+/// dropped together where it is negligible), and nothing of the Z term is computed before that
+/// test: it is formed from e = 2λd, which is small wherever the kernel is kept (in f32
+/// λ‖d‖² < 87, so ‖e‖² < 348λ), so that eᵀZe stays finite in f32 even for a tiny λ and an x far
+/// from x*, where dᵀZd itself would overflow. Z = 0 adds only zeros.
+#[inline(always)]
+fn accumulate_attractor<T: Scalar, const N: usize>(
+    x: &[T; N],
+    attractor: &[T; N],
+    gamma: &[T; N],
+    z: &[[T; N]; N],
+    two_lam: T,
+    scale: T,
+    acc: &mut Sums<T, N>,
+) {
+    let mut d = [T::ZERO; N];
+    for i in 0..N {
+        d[i] = x[i] - attractor[i];
+    }
+    let mut r2 = T::ZERO;
+    if let Some(&d0) = d.first() {
+        r2 = d0 * d0;
+    }
+    for &di in d.iter().skip(1) {
+        r2 += di * di;
+    }
+    let Some(k) = kernel(scale, r2) else { return };
+    // Sums start from their first term rather than from 0, which would cost an instruction each
+    // (0 + v is not v for v = −0, so the compiler keeps the addition). coef starts at 2λ·tr Z,
+    // +0 for Z = 0, so that the γ part is summed as `accumulate` sums it.
+    let mut tr = T::ZERO;
+    if let Some(z0) = z.first() {
+        tr = z0[0];
+    }
+    for (i, zi) in z.iter().enumerate().skip(1) {
+        tr += zi[i];
+    }
+    let mut coef = two_lam * tr;
+    // γ, as a centre at x* with q = −2λγ.
+    let mut q = [T::ZERO; N];
+    for i in 0..N {
+        q[i] = -(two_lam * gamma[i]);
+    }
+    for i in 0..N {
+        coef += d[i] * q[i];
+    }
+    // Z: coef −= eᵀu and q −= 2·2λ·u, with e = 2λd and u = Ze.
+    let mut e = [T::ZERO; N];
+    for i in 0..N {
+        e[i] = two_lam * d[i];
+    }
+    let four_lam = two_lam + two_lam;
+    for i in 0..N {
+        let mut u = z[i][0] * e[0];
+        for j in 1..N {
+            u += z[i][j] * e[j];
+        }
+        coef -= e[i] * u;
+        q[i] -= four_lam * u;
+    }
+    let kc = k * coef;
+    acc.0 += kc;
+    for i in 0..N {
+        acc.1[i] += k * q[i];
+        acc.2[i] += kc * d[i];
+    }
+}
+
 /// The sums of one class's kernel terms: Σ k·coef, Σ k·q, Σ k·coef·d (kept apart so that no
 /// sum waits on another).
 type Sums<T, const N: usize> = (T, [T; N], [T; N]);
@@ -241,7 +316,10 @@ impl<T: Scalar, const N: usize, const S: usize, const K: usize> Class<T, N, S, K
     /// dropped; in f64 it is libm's exp, and only values that underflow to 0 are dropped. The
     /// support vectors are taken [`EVAL_LANES`] at a time; one after another on the Cortex-M4F,
     /// where f32 classes of dimension 3 run a hand-written kernel with the same operations
-    /// (module `m4`, bit-identical to the Rust loop).
+    /// (module `m4`, bit-identical to the Rust loop). The attractor terms, γ and the curvature Z
+    /// (h gains −2λk*·γᵀd − k*·(4λ²·dᵀZd − 2λ·tr Z), d = x − x*, k* = k(x, x*)), are added once
+    /// per class after the sweep, in Rust on every path, with the same kernel and the same
+    /// dropping rule.
     #[inline]
     pub fn value_and_gradient(&self, x: &[T; N], grad: &mut [T; N]) -> T {
         let scale = kernel_scale(self.precision);
@@ -374,16 +452,13 @@ impl<T: Scalar, const N: usize, const S: usize, const K: usize> Class<T, N, S, K
         acc
     }
 
-    /// Adds the attractor term to the sums and forms h and ∇h.
+    /// Adds the attractor terms (γ and Z, [`accumulate_attractor`]) to the sums and forms h and
+    /// ∇h. Every evaluation path ends here, so the attractor terms are the same Rust code
+    /// whichever sweep (lanes, sequential, the M4 kernel) summed the centres.
     #[inline(always)]
     fn finish(&self, x: &[T; N], scale: T, mut acc: Sums<T, N>, grad: &mut [T; N]) -> T {
         let two_lam = self.precision + self.precision;
-        // The attractor term −2λk*γᵀ(x − x*) is a centre at x* with q = −2λγ.
-        let mut qa = [T::ZERO; N];
-        for (q, g) in qa.iter_mut().zip(&self.gamma) {
-            *q = -(two_lam * *g);
-        }
-        accumulate(x, &self.attractor, T::ZERO, &qa, scale, &mut acc);
+        accumulate_attractor(x, &self.attractor, &self.gamma, &self.curvature, two_lam, scale, &mut acc);
         let unit = kernel_unit::<T>();
         let (hs, gq, gd) = acc;
         for i in 0..N {

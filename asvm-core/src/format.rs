@@ -5,7 +5,7 @@
 //! ```text
 //! offset  size  field
 //!      0     4  magic "ASVM"
-//!      4     2  format version (u16 LE) = 1
+//!      4     2  format version (u16 LE) = 2
 //!      6     1  scalar type: 1 = f32, 2 = f64
 //!      7     1  N, state dimension
 //!      8     1  M, number of classes
@@ -22,8 +22,9 @@ use crate::scalar::{Scalar, ScalarKind};
 
 /// The file magic.
 pub const MAGIC: [u8; 4] = *b"ASVM";
-/// The format version this crate reads and writes.
-pub const FORMAT_VERSION: u16 = 1;
+/// The format version this crate reads and writes (2: a class carries the curvature Z after γ;
+/// version 1, without it, is refused).
+pub const FORMAT_VERSION: u16 = 2;
 /// Header bytes.
 pub const HEADER_LEN: usize = 16;
 /// Trailer (CRC) bytes.
@@ -126,7 +127,13 @@ impl core::fmt::Display for FormatError {
             FormatError::TrailingBytes { extra } => write!(f, "{extra} unexpected bytes after the CRC"),
             FormatError::BadMagic => f.write_str("not a model file (bad magic)"),
             FormatError::UnsupportedVersion { found } => {
-                write!(f, "unsupported format version {found} (this build reads {FORMAT_VERSION})")
+                write!(f, "unsupported format version {found} (this build reads {FORMAT_VERSION})")?;
+                if *found == 1 {
+                    f.write_str(
+                        " (format version 1 has no curvature term: re-train the model with this build's `asvm fit`)",
+                    )?;
+                }
+                Ok(())
             }
             FormatError::BadCrc { stored, computed } => {
                 write!(f, "CRC mismatch: stored {stored:#010x}, computed {computed:#010x}")
@@ -264,7 +271,7 @@ impl<T: Scalar, const N: usize, const M: usize, const S: usize, const K: usize> 
         let component = t * (2 + N + 2 * N * N);
         let base = 1 + t * N * N + varint + K * component;
         let centre = t * (2 * N + 2);
-        let class = varint + LABEL_CAPACITY + t * (2 * N + 2) + varint + S * centre + base;
+        let class = varint + LABEL_CAPACITY + t * (2 * N + 2 + N * N) + varint + S * centre + base;
         HEADER_LEN + CRC_LEN + 2 * t + varint + M * class
     };
 

@@ -6,7 +6,9 @@
 //!
 //! A [`Model`] holds, per class m, the modulation function
 //! h_m(x) = b + Σ α_i y_i k(x, x_i) + Σ β_j ∂k(x, x_j)/∂x_jᵀ v̂_j − Σ γ_c ∂k(x, x*)/∂x*_c
-//! (RBF kernel) and a stable base DS f_m. [`Model::evaluate`] returns every h_m(x), the winner
+//! − Σ Z_ab ∂²k(x, x*)/∂x*_a∂x*_b (RBF kernel; the last term, from the multipliers Z of the
+//! constraint that the Hessian of h_m at x* be ≼ −δI, is −k(x, x*)·(4λ²·dᵀZd − 2λ·tr Z) with
+//! d = x − x*) and a stable base DS f_m. [`Model::evaluate`] returns every h_m(x), the winner
 //! m̂ = argmax h_m, ∇h_m̂ and the modulated velocity, which climbs h_m̂ at all times, so the flow
 //! never leaves its region and converges to that region's attractor.
 //!

@@ -1,11 +1,12 @@
 //! The trained model as a fixed-capacity value: per class its attractor, kernel precision, bias,
-//! kernel centres (support vectors) and base dynamics, plus the deflection settings shared by all
-//! classes. Capacities are const generics: `N` state dimension, `M` classes, `S` kernel centres per
-//! class, `K` Gaussian components of a class's base DS. Nothing here allocates.
+//! attractor multipliers (γ and the curvature Z), kernel centres (support vectors) and base
+//! dynamics, plus the deflection settings shared by all classes. Capacities are const generics:
+//! `N` state dimension, `M` classes, `S` kernel centres per class, `K` Gaussian components of a
+//! class's base DS. Nothing here allocates.
 //!
 //! A kernel centre carries both kinds of support vector of the A-SVM dual: an α support vector
 //! contributes `ay = α·y` and a β support vector contributes `beta·v` (β times the unit velocity);
-//! a training point that is both is stored once. γ is kept apart, since its centre is the
+//! a training point that is both is stored once. γ and Z are kept apart, since their centre is the
 //! attractor.
 
 use heapless::{String, Vec};
@@ -182,6 +183,11 @@ pub struct Class<T, const N: usize, const S: usize, const K: usize> {
     /// γ: the multipliers of the stationarity constraint ∇h(x*) = 0.
     #[serde_as(as = "[_; N]")]
     pub gamma: [T; N],
+    /// Z: the multipliers of the Hessian constraint H(x*) ≼ −δI (symmetric positive semidefinite;
+    /// 0 when the constraint is inactive). h gains −k(x, x*)·(4λ²·dᵀZd − 2λ·tr Z), d = x − x*
+    /// (row-major; the model checks require it exactly symmetric).
+    #[serde_as(as = "[[_; N]; N]")]
+    pub curvature: [[T; N]; N],
     /// The support vectors.
     pub(crate) centres: Vec<Centre<T, N>, S>,
     /// The class's own stable dynamics.
@@ -201,6 +207,8 @@ struct ClassRepr<T, const N: usize, const S: usize, const K: usize> {
     bias: T,
     #[serde_as(as = "[_; N]")]
     gamma: [T; N],
+    #[serde_as(as = "[[_; N]; N]")]
+    curvature: [[T; N]; N],
     centres: Vec<Centre<T, N>, S>,
     base: BaseDs<T, N, K>,
 }
@@ -213,6 +221,7 @@ impl<T: Scalar, const N: usize, const S: usize, const K: usize> From<ClassRepr<T
             precision: r.precision,
             bias: r.bias,
             gamma: r.gamma,
+            curvature: r.curvature,
             centres: r.centres,
             base: r.base,
         };
@@ -295,7 +304,8 @@ impl<T: Scalar, const N: usize, const K: usize> BaseDs<T, N, K> {
 }
 
 impl<T: Scalar, const N: usize, const S: usize, const K: usize> Class<T, N, S, K> {
-    /// A class with no support vectors yet.
+    /// A class with no support vectors yet and curvature Z = 0 (set [`Class::curvature`]
+    /// afterwards where the Hessian constraint is active).
     pub fn new(
         label: &str,
         attractor: [T; N],
@@ -309,7 +319,7 @@ impl<T: Scalar, const N: usize, const S: usize, const K: usize> Class<T, N, S, K
             needed: label.len(),
             capacity: LABEL_CAPACITY,
         })?;
-        Ok(Self { label, attractor, precision, bias, gamma, centres: Vec::new(), base })
+        Ok(Self { label, attractor, precision, bias, gamma, curvature: [[T::ZERO; N]; N], centres: Vec::new(), base })
     }
 
     /// Sets the support vectors; a list longer than `S` is an error saying by how much.
@@ -397,6 +407,7 @@ impl<T: Scalar, const N: usize, const M: usize, const S: usize, const K: usize> 
                 precision: c(cl.precision),
                 bias: c(cl.bias),
                 gamma: arr(&cl.gamma),
+                curvature: mat(&cl.curvature),
                 centres,
                 base: BaseDs { kind: cl.base.kind, p: mat(&cl.base.p), components: comps },
             };

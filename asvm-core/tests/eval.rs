@@ -1,8 +1,10 @@
 //! The evaluator against finite differences, an independent f64 reference, its own f32 build,
-//! and the modulation invariants of math §4.
+//! and the modulation invariants of math §4; the curvature term Z against its formula and its
+//! Hessian at the attractor.
 mod common;
 
-use asvm_core::{modulate, BaseDs, Component, Model, Scalar, COORD_LIMIT};
+use asvm_core::linalg::cholesky;
+use asvm_core::{modulate, BaseDs, Class, Component, Model, Scalar, COORD_LIMIT};
 use common::*;
 use proptest::prelude::*;
 
@@ -12,7 +14,9 @@ use proptest::prelude::*;
 fn gradient_matches_central_differences() {
     let mut worst = 0.0f64;
     for seed in 0..40u64 {
-        let m: M3<f64> = random_model(seed, 3, if seed % 2 == 0 { 0 } else { 3 });
+        let mut m: M3<f64> = random_model(seed, 3, if seed % 2 == 0 { 0 } else { 3 });
+        // Classes 1 and 2 with a curvature term, class 0 without.
+        curve_model(&mut m, seed);
         let mut rng = Rng(seed ^ 0xABCD);
         for _ in 0..25 {
             let x: [f64; 3] = rng.point(-2.0, 2.0);
@@ -42,7 +46,7 @@ type C3<T> = asvm_core::Class<T, 3, 64, 4>;
 type Eval<T> = fn(&C3<T>, &[T; 3], &mut [T; 3]) -> T;
 
 /// Worst errors of one evaluation path against the term-by-term reference over 60 random
-/// models × 50 points: f64 (relative to 1 + the sum of |terms|), and f32 h and ∇h against the
+/// models (classes 1 and 2 with a random PSD curvature Z, class 0 with Z = 0) × 50 points: f64 (relative to 1 + the sum of |terms|), and f32 h and ∇h against the
 /// reference on the f32 model's own (rounded) parameters at the f32-rounded point, so the bound
 /// measures the evaluator, not the rounding of its input. Asserts 1e-12 (f64) and 4e-6 (f32);
 /// `also` sees every f32 result (h, ∇h, the class, the point, and the scales of h's and ∇h's
@@ -54,7 +58,9 @@ fn sweep_against_reference(
 ) -> (f64, f64, f64) {
     let (mut worst64, mut worst32_h, mut worst32_g) = (0.0f64, 0.0f64, 0.0f64);
     for seed in 100..160u64 {
-        let m: M3<f64> = random_model(seed, 3, 0);
+        let mut m: M3<f64> = random_model(seed, 3, 0);
+        curve_model(&mut m, seed);
+        assert!(m.classes[1].curvature != [[0.0; 3]; 3]);
         let m32: M3<f32> = m.convert();
         let m_r = m32.convert::<f64>();
         let mut rng = Rng(seed);
@@ -115,6 +121,190 @@ fn sequential_sweep_matches_reference_and_f32_bound() {
         },
     );
     println!("sequential: f64 vs reference {w64:.2e}; f32 vs f64 h {wh:.2e}, grad {wg:.2e}; lanes vs sequential (f32) {worst_lanes:.2e}");
+}
+
+/// A class whose h is the bias and the curvature term alone (no centres, γ = 0), random PSD Z
+/// (rank 1 to 3): h(x) = b − k(x, x*)·(4λ²·dᵀZd − 2λ·tr Z) and
+/// ∇h = −k·[8λ²·Zd − 2λ·d·(4λ²·dᵀZd − 2λ·tr Z)], d = x − x*, written out here.
+fn curvature_only(rng: &mut common::Rng, rank: usize) -> C3<f64> {
+    let lam = rng.uniform(0.5, 20.0);
+    let mut c: C3<f64> = Class::new(
+        "z",
+        rng.point(-1.0, 1.0),
+        lam,
+        rng.uniform(-1.0, 1.0),
+        [0.0; 3],
+        BaseDs::linear(stable_matrix(rng), identity()).unwrap(),
+    )
+    .unwrap();
+    c.curvature = random_curvature(rng, lam, rank);
+    c
+}
+
+/// (h, ∇h, Σ|terms of h|) of [`curvature_only`]'s class from the formula.
+fn curvature_formula(c: &C3<f64>, x: &[f64; 3]) -> (f64, [f64; 3], f64) {
+    let lam = c.precision();
+    let z = c.curvature;
+    let d: [f64; 3] = core::array::from_fn(|i| x[i] - c.attractor[i]);
+    let k = (-lam * (d[0] * d[0] + d[1] * d[1] + d[2] * d[2])).exp();
+    let zd: [f64; 3] = core::array::from_fn(|i| z[i][0] * d[0] + z[i][1] * d[1] + z[i][2] * d[2]);
+    let dzd = d[0] * zd[0] + d[1] * zd[1] + d[2] * zd[2];
+    let tr = z[0][0] + z[1][1] + z[2][2];
+    let inner = 4.0 * lam * lam * dzd - 2.0 * lam * tr;
+    let g = core::array::from_fn(|i| -k * (8.0 * lam * lam * zd[i] - 2.0 * lam * d[i] * inner));
+    (c.bias - k * inner, g, c.bias.abs() + k * (4.0 * lam * lam * dzd).abs() + k * (2.0 * lam * tr).abs())
+}
+
+/// The curvature term alone: every path's f64 h and ∇h equal the formula to rounding, ∇h equals
+/// central differences of h, and the f32 build agrees with the formula on its own rounded
+/// parameters within the evaluator's f32 bound.
+#[test]
+fn curvature_term_matches_formula_differences_and_f32() {
+    let paths: [(Eval<f64>, Eval<f32>); 3] = [
+        (C3::value_and_gradient, C3::value_and_gradient),
+        (C3::value_and_gradient_sequential, C3::value_and_gradient_sequential),
+        (C3::value_and_gradient_portable, C3::value_and_gradient_portable),
+    ];
+    let mut rng = common::Rng(0x2A);
+    let (mut w64, mut wfd, mut w32) = (0.0f64, 0.0f64, 0.0f64);
+    for n in 0..60 {
+        let c = curvature_only(&mut rng, 1 + n % 3);
+        let c32: C3<f32> = {
+            let mut m: M3<f64> = Model::new(0.1, 0.1);
+            m.push_class(c.clone()).unwrap();
+            m.convert::<f32>().classes[0].clone()
+        };
+        let c_r: C3<f64> = {
+            let mut m: M3<f32> = Model::new(0.1, 0.1);
+            m.push_class(c32.clone()).unwrap();
+            m.convert::<f64>().classes[0].clone()
+        };
+        let sigma = (0.5 / c.precision()).sqrt();
+        for _ in 0..40 {
+            // Within a few σ of x*, where the term is not negligible.
+            let x: [f64; 3] = core::array::from_fn(|i| c.attractor[i] + rng.uniform(-3.0, 3.0) * sigma);
+            let (hr, gr, scale) = curvature_formula(&c, &x);
+            let gs = 1.0 + gr.iter().map(|v| v.abs()).fold(0.0, f64::max);
+            for (e64, e32) in paths {
+                let mut g = [0.0; 3];
+                let h = e64(&c, &x, &mut g);
+                let e = ((h - hr).abs() / (1.0 + scale))
+                    .max(g.iter().zip(&gr).map(|(a, b)| (a - b).abs() / gs).fold(0.0, f64::max));
+                w64 = w64.max(e);
+                assert!(e < 1e-13, "f64 {e:.2e} at {x:?}: h {h} vs {hr}, g {g:?} vs {gr:?}");
+
+                let x32 = x.map(|v| v as f32);
+                let (hr32, gr32, scale32) = curvature_formula(&c_r, &x32.map(f64::from));
+                let gs32 = 1.0 + gr32.iter().map(|v| v.abs()).fold(0.0, f64::max);
+                let mut g32 = [0f32; 3];
+                let h32 = e32(&c32, &x32, &mut g32);
+                let e = ((h32 as f64 - hr32).abs() / (1.0 + scale32))
+                    .max(g32.iter().zip(&gr32).map(|(a, b)| (*a as f64 - b).abs() / gs32).fold(0.0, f64::max));
+                w32 = w32.max(e);
+                assert!(e < 4e-6, "f32 {e:.2e} at {x:?}: h {h32} vs {hr32}, g {g32:?} vs {gr32:?}");
+            }
+            let step = 1e-6;
+            for i in 0..3 {
+                let (mut xp, mut xm) = (x, x);
+                xp[i] += step;
+                xm[i] -= step;
+                let fd = (c.value(&xp) - c.value(&xm)) / (2.0 * step);
+                let e = (fd - gr[i]).abs() / gs;
+                wfd = wfd.max(e);
+                assert!(e < 1e-7, "FD {fd} vs ∇h {} (dim {i}) at {x:?}", gr[i]);
+            }
+        }
+    }
+    println!("curvature term: f64 vs formula {w64:.2e}, FD {wfd:.2e}, f32 {w32:.2e}");
+}
+
+/// The Hessian of h at x* by central differences of ∇h (f64).
+fn hessian_fd(c: &C3<f64>, x: &[f64; 3]) -> [[f64; 3]; 3] {
+    let step = 1e-5;
+    let mut h = [[0.0; 3]; 3];
+    for j in 0..3 {
+        let (mut xp, mut xm) = (*x, *x);
+        xp[j] += step;
+        xm[j] -= step;
+        let (mut gp, mut gm) = ([0.0; 3], [0.0; 3]);
+        c.value_and_gradient(&xp, &mut gp);
+        c.value_and_gradient(&xm, &mut gm);
+        for i in 0..3 {
+            h[i][j] = (gp[i] - gm[i]) / (2.0 * step);
+        }
+    }
+    h
+}
+
+/// −4λ²(2Z + tr Z·I): the curvature term's Hessian at x*.
+fn curvature_hessian(c: &C3<f64>) -> [[f64; 3]; 3] {
+    let lam = c.precision();
+    let z = c.curvature;
+    let tr = z[0][0] + z[1][1] + z[2][2];
+    core::array::from_fn(|i| {
+        core::array::from_fn(|j| -4.0 * lam * lam * (2.0 * z[i][j] + if i == j { tr } else { 0.0 }))
+    })
+}
+
+fn max_abs_diff(a: &[[f64; 3]; 3], b: &[[f64; 3]; 3]) -> f64 {
+    (0..9).map(|k| (a[k / 3][k % 3] - b[k / 3][k % 3]).abs()).fold(0.0, f64::max)
+}
+
+/// At x* the curvature term has no gradient and the Hessian −4λ²(2Z + tr Z·I), negative definite
+/// for PSD Z ≠ 0: a class of the term alone has exactly that Hessian (finite differences of ∇h)
+/// and an exactly zero gradient (f64 and f32); a full class (centres, γ) gains exactly that
+/// Hessian over the same class with Z = 0.
+#[test]
+fn hessian_at_the_attractor_is_the_closed_form() {
+    let mut rng = common::Rng(0x4E55);
+    let mut worst = 0.0f64;
+    for n in 0..40 {
+        let c = curvature_only(&mut rng, 1 + n % 3);
+        let x = c.attractor;
+        let mut g = [1.0; 3];
+        assert_eq!(
+            c.value_and_gradient(&x, &mut g),
+            c.bias + 2.0 * c.precision() * (0..3).map(|i| c.curvature[i][i]).sum::<f64>()
+        );
+        assert_eq!(g, [0.0; 3], "∇h(x*) ≠ 0");
+        let mut m: M3<f64> = Model::new(0.1, 0.1);
+        m.push_class(c.clone()).unwrap();
+        let m32: M3<f32> = m.convert();
+        let mut g32 = [1.0f32; 3];
+        m32.classes[0].value_and_gradient(&m32.classes[0].attractor, &mut g32);
+        assert_eq!(g32, [0.0; 3], "f32 ∇h(x*) ≠ 0");
+
+        let want = curvature_hessian(&c);
+        let got = hessian_fd(&c, &x);
+        let scale = 1.0 + want.iter().flatten().map(|v| v.abs()).fold(0.0, f64::max);
+        let e = max_abs_diff(&got, &want) / scale;
+        worst = worst.max(e);
+        assert!(e < 1e-6, "Hessian {got:?} vs {want:?}");
+        // Negative definite (Z has rank ≥ 1, so tr Z > 0).
+        let neg = want.map(|r| r.map(|v| -v));
+        assert!(cholesky(&neg, 0.0).is_some(), "−4λ²(2Z + tr Z·I) not negative definite: {want:?}");
+    }
+    for seed in 0..20u64 {
+        let mut m: M3<f64> = random_model(seed, 3, 0);
+        curve_model(&mut m, seed);
+        for c in &m.classes[1..] {
+            let mut flat = c.clone();
+            flat.curvature = [[0.0; 3]; 3];
+            let want = curvature_hessian(c);
+            let (hz, h0) = (hessian_fd(c, &c.attractor), hessian_fd(&flat, &c.attractor));
+            let diff: [[f64; 3]; 3] = core::array::from_fn(|i| core::array::from_fn(|j| hz[i][j] - h0[i][j]));
+            let scale = 1.0 + hz.iter().chain(&h0).flatten().map(|v| v.abs()).fold(0.0, f64::max);
+            let e = max_abs_diff(&diff, &want) / scale;
+            worst = worst.max(e);
+            assert!(e < 1e-6, "seed {seed}: H(Z) − H(0) = {diff:?}, want {want:?}");
+            // ∇h(x*) does not change with Z.
+            let (mut gz, mut g0) = ([0.0; 3], [0.0; 3]);
+            c.value_and_gradient(&c.attractor, &mut gz);
+            flat.value_and_gradient(&c.attractor, &mut g0);
+            assert_eq!(gz, g0);
+        }
+    }
+    println!("Hessian at x* vs −4λ²(2Z + tr Z·I): worst {worst:.2e} (relative to 1 + max |H|)");
 }
 
 /// The posterior weights against an independent evaluation of the Gaussian densities.

@@ -87,7 +87,8 @@ def fit_28k(cli, runs):
         for side in (["cli", "python"] if r % 2 == 0 else ["python", "cli"]):
             t = time.perf_counter()
             if side == "cli":
-                sh(cli, "fit", csv, "-o", OUT / "m28k-cli.asvm", "--base-ds", "linear")
+                # asvm.fit certifies only with certify=True: the CLI's fit without its search.
+                sh(cli, "fit", csv, "-o", OUT / "m28k-cli.asvm", "--base-ds", "linear", "--no-certify")
             else:
                 m = asvm.fit(data.X, data.V, data.labels, demo=data.demo, base_ds="linear")
                 m.save(OUT / "m28k-py.asvm")

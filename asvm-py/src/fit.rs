@@ -2,6 +2,7 @@
 
 use std::path::{Path, PathBuf};
 
+use asvm_train::analysis::Region;
 use asvm_train::data::Dataset;
 use asvm_train::error::TrainError;
 use asvm_train::examples::{generate, ExampleKind, ExampleOptions};
@@ -32,7 +33,8 @@ fn flat(a: &PyReadonlyArray2<'_, f64>) -> (usize, usize, Vec<f64>) {
 #[pyfunction]
 #[pyo3(signature = (
     x, v, labels, demo=None, *, sigma=None, c=None, epsilon=None, fade_radius=None,
-    attractors=None, base_ds="lpv", solver="auto", scalar="f32", strict=false, progress=None
+    attractors=None, base_ds="lpv", solver="auto", scalar="f32", strict=false, certify=false, workspace=None,
+    hessian_margin=None, progress=None
 ))]
 #[allow(clippy::too_many_arguments)]
 pub fn fit(
@@ -50,6 +52,9 @@ pub fn fit(
     solver: &str,
     scalar: &str,
     strict: bool,
+    certify: bool,
+    workspace: Option<(Vec<f64>, Vec<f64>)>,
+    hessian_margin: Option<f64>,
     progress: Option<Bound<'_, PyAny>>,
 ) -> PyResult<Model> {
     let (n, dim, xs) = flat(&x);
@@ -73,6 +78,20 @@ pub fn fit(
     };
     o.fit.solver = SolverKind::parse(solver).py_err()?;
     let scalar = parse_scalar(scalar).py_err()?;
+    // As `asvm fit` sets them (which certifies unless --no-certify): the search evaluates the
+    // model in the scalar type it is written in.
+    o.certify.enabled = certify;
+    o.certify.scalar = scalar;
+    o.certify.workspace = match workspace {
+        Some(_) if !certify => {
+            return Err(value_error("workspace is the box the certification searches: it needs certify=True"))
+        }
+        Some((lo, hi)) => Some(workspace_region(lo, hi, dim)?),
+        None => None,
+    };
+    if let Some(d) = hessian_margin {
+        o.fit.hessian_margin = Some(d);
+    }
     o.validate().py_err()?;
     let ds = Dataset::from_arrays(dim, &xs, &vs, &labels, demo.as_deref()).py_err()?;
     let result = work::run(py, progress.as_ref(), move |rep| {
@@ -86,6 +105,27 @@ pub fn fit(
     })?;
     let (bytes, report, warnings) = result.py_err()?;
     fitted(py, bytes, report, warnings)
+}
+
+/// The certification's workspace box from its corners, checked as `asvm fit --workspace` checks
+/// them (finite, within ±1e10, lo < hi on every axis) and against the data's dimension.
+fn workspace_region(lo: Vec<f64>, hi: Vec<f64>, dim: usize) -> PyResult<Region> {
+    if lo.len() != dim || hi.len() != dim {
+        return Err(value_error(format!(
+            "workspace: lo has {} and hi {} coordinates, but the data has dimension {dim}",
+            lo.len(),
+            hi.len()
+        )));
+    }
+    for (name, corner) in [("lo", &lo), ("hi", &hi)] {
+        if let Some((i, v)) = corner.iter().enumerate().find(|(_, v)| !(v.is_finite() && v.abs() <= 1e10)) {
+            return Err(value_error(format!("workspace: {name}[{i}] = {v} is not a number within ±1e10")));
+        }
+    }
+    if let Some(i) = (0..dim).find(|&i| !(lo[i] < hi[i])) {
+        return Err(value_error(format!("workspace: axis {i}: lo {} is not below hi {}", lo[i], hi[i])));
+    }
+    Ok(Region { lo, hi })
 }
 
 /// The trainer's defaults of the options `fit` leaves at None: sigma, C.

@@ -17,6 +17,8 @@ def strip_timings(report):
     for c in report["classes"]:
         for k in TIMINGS:
             c["solve"].pop(k, None)
+    if report.get("certificate"):
+        report["certificate"].pop("seconds", None)
     return report
 
 
@@ -33,6 +35,7 @@ def test_example_is_what_the_cli_writes(cli, tmp, small2d):
     assert labels == small2d.labels and demo == small2d.demo
 
 
+# `asvm fit` certifies unless told --no-certify; `asvm.fit` only with certify=True.
 @pytest.mark.parametrize(
     "cli_args, kwargs",
     [
@@ -48,10 +51,38 @@ def test_example_is_what_the_cli_writes(cli, tmp, small2d):
 def test_fit_gives_the_cli_model_bytes_and_report(cli, tmp, small2d, cli_args, kwargs):
     X, V, labels, demo = small2d
     cli("example", "curved-2d", "--demos", 3, "--samples", 40, "-o", tmp / "d.csv")
-    cli("fit", tmp / "d.csv", "-o", tmp / "m.asvm", *cli_args)
+    cli("fit", tmp / "d.csv", "-o", tmp / "m.asvm", "--no-certify", *cli_args)
     model = asvm.fit(X, V, labels, demo=demo, **kwargs)
     assert model.to_bytes() == (tmp / "m.asvm").read_bytes()
     cli_report = json.loads((tmp / "m.asvm.report.json").read_text())
+    assert model.report["certificate"] is None and cli_report["certificate"] is None
+    assert strip_timings(model.report) == strip_timings(cli_report)
+
+
+@pytest.mark.filterwarnings("ignore::asvm.ASVMWarning")
+@pytest.mark.parametrize(
+    "cli_args, kwargs",
+    [
+        ([], {}),
+        (["--workspace", "-2,-1.5:2.5,2"], dict(workspace=([-2, -1.5], np.array([2.5, 2.0])))),
+    ],
+    ids=["default-workspace", "workspace"],
+)
+def test_certified_fit_gives_the_cli_model_and_certificate(cli, tmp, cli_args, kwargs):
+    """certify=True is plain `asvm fit` (which certifies): the same model bytes, report and
+    certificate (but for the time it took), whether the model came out certified or not."""
+    X, V, labels, demo = asvm.datasets.example("curved-2d", demos=2, samples=20)
+    cli("example", "curved-2d", "--demos", 2, "--samples", 20, "-o", tmp / "d.csv")
+    cli("fit", tmp / "d.csv", "-o", tmp / "m.asvm", "--sigma", "0.8", *cli_args)
+    model = asvm.fit(X, V, labels, demo=demo, sigma=0.8, certify=True, **kwargs)
+    cli_report = json.loads((tmp / "m.asvm.report.json").read_text())
+    mine, theirs = model.report["certificate"], cli_report["certificate"]
+    assert mine is not None and theirs is not None
+    assert mine.pop("seconds") >= 0 and theirs.pop("seconds") >= 0
+    assert mine == theirs
+    if "workspace" in kwargs:
+        assert mine["workspace"] == {"lo": [-2.0, -1.5], "hi": [2.5, 2.0]}
+    assert model.to_bytes() == (tmp / "m.asvm").read_bytes()
     assert strip_timings(model.report) == strip_timings(cli_report)
 
 

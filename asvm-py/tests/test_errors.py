@@ -83,19 +83,61 @@ def test_a_raising_progress_callable_stops_the_fit():
 def test_progress_reaches_the_callable():
     X, V, L = two_classes()
     seen = []
-    # This data's attractors are saddles of h at σ = 0.5: the fit's check says so as a warning.
-    with pytest.warns(asvm.ASVMWarning, match="the attractor is NOT a strict maximum"):
-        m = asvm.fit(X, V, L, sigma=0.5, progress=lambda label, msg: seen.append((label, msg)))
+    # Class a's attractor given at class b's end point lies in b's region: the fit's check says so
+    # as a warning. (This data's attractors were saddles of h before the Hessian constraint; now
+    # they are strict maxima.)
+    with pytest.warns(asvm.ASVMWarning, match="class 'a': class 'b' has a higher h at this class's attractor"):
+        m = asvm.fit(X, V, L, sigma=0.5, attractors={"a": [-1.0, -0.1]}, progress=lambda label, msg: seen.append((label, msg)))
     assert {label for label, _ in seen} == {"a", "b"}
     assert any(msg.startswith("done:") for _, msg in seen)
     assert m.warnings and m.warnings[0][0] == "a"
-    assert m.report["classes"][0]["checks"]["strict_maximum"] is False
+    assert m.report["classes"][0]["checks"]["strict_maximum"] is True
+    assert m.report["certificate"] is None
 
 
 def test_strict_turns_a_failed_check_into_an_error():
     X, V, L = two_classes()
-    with pytest.raises(ValueError, match="class 'a': the attractor is NOT a strict maximum"):
-        asvm.fit(X, V, L, sigma=0.5, strict=True)
+    with pytest.raises(ValueError, match="class 'a': class 'b' has a higher h at this class's attractor"):
+        asvm.fit(X, V, L, sigma=0.5, attractors={"a": [-1.0, -0.1]}, strict=True)
+
+
+def test_strict_refuses_a_model_that_is_not_certified():
+    # Head-on classes 0.2 apart at σ = 0.5: about half the starts of the search miss their
+    # attractor, and the rounds do not repair that.
+    X, V, L = two_classes()
+    seen = []
+    with pytest.raises(ValueError, match=r"^not certified after \d+ round\(s\) over 1681 starts: 'a' \d+/\d+ starts converge"):
+        asvm.fit(X, V, L, sigma=0.5, certify=True, strict=True, progress=lambda label, msg: seen.append((label, msg)))
+    assert any(label == "certify" for label, _ in seen)
+
+
+@pytest.mark.parametrize(
+    "workspace, match",
+    [
+        (([0, 0], [1]), r"workspace: lo has 2 and hi 1 coordinates, but the data has dimension 2"),
+        (([0, 0, 0], [1, 1, 1]), r"workspace: lo has 3 and hi 3 coordinates, but the data has dimension 2"),
+        (([0, float("nan")], [1, 1]), r"workspace: lo\[1\] = NaN is not a number within ±1e10"),
+        (([0, 0], [1, float("inf")]), r"workspace: hi\[1\] = inf is not a number within ±1e10"),
+        (([0, 0], [1, 1e11]), r"workspace: hi\[1\] = 100000000000 is not a number"),
+        (([0, 1], [1, 1]), r"workspace: axis 1: lo 1 is not below hi 1"),
+        (([2, 0], [1, 1]), r"workspace: axis 0: lo 2 is not below hi 1"),
+        (([0, 0],), r"workspace must be a pair \(lo, hi\)"),
+        ("0,0:1,1", r"workspace must be a pair \(lo, hi\)"),
+        (([[0, 0]], [1, 1]), r"workspace lo must be a sequence of N numbers"),
+        (([0, 1j], [1, 1]), r"workspace lo is complex"),
+    ],
+    ids=["hi-short", "dim-3", "nan", "inf", "huge", "empty-axis", "reversed", "one-corner", "string", "2-d", "complex"],
+)
+def test_bad_workspace_is_a_value_error(workspace, match):
+    X, V, L = two_classes()
+    with pytest.raises(ValueError, match=match):
+        asvm.fit(X, V, L, sigma=0.5, certify=True, workspace=workspace)
+
+
+def test_workspace_needs_certify():
+    X, V, L = two_classes()
+    with pytest.raises(ValueError, match=r"workspace is the box the certification searches: it needs certify=True"):
+        asvm.fit(X, V, L, sigma=0.5, workspace=([-1, -1], [1, 1]))
 
 
 def test_files(tmp, model2d):
@@ -156,3 +198,20 @@ def test_example_arguments():
         asvm.datasets.example("curved-2d", demos=-1)
     with pytest.raises(ValueError, match="samples ≥ 2"):
         asvm.datasets.example("curved-2d", samples=1)
+
+
+@pytest.mark.parametrize("value", [-1.0, float("nan"), float("inf"), 1e4])
+def test_bad_hessian_margin_is_a_value_error(value):
+    X, V, L = two_classes()
+    with pytest.raises(ValueError, match=r"--hessian-margin must be within 0 \.\.= 1e3"):
+        asvm.fit(X, V, L, sigma=0.5, hessian_margin=value)
+
+
+def test_hessian_margin_reaches_the_fit():
+    # δ = hessian_margin/σ² is in the fit report's checks, and bounds the Hessian at x*.
+    X, V, L = two_classes()
+    for rel in (0.01, 0.5):
+        m = asvm.fit(X, V, L, sigma=0.5, hessian_margin=rel)
+        for c in m.report["classes"]:
+            assert c["checks"]["hessian_margin"] == pytest.approx(rel / 0.25, rel=1e-12)
+            assert max(c["checks"]["hessian_eigenvalues"]) <= -0.99 * rel / 0.25

@@ -1,6 +1,8 @@
 """`Model.evaluate` against an independent numpy recomputation, in f64, from `Model.to_dict()`
-alone (the formulas of docs: h and ∇h of math §2, the LPV base DS, the modulation of §4), and
-∇h against finite differences of h.
+alone (numpy_model.py: h and ∇h of math §2 with the attractor's γ and curvature Z terms of
+docs/model-format.md, the LPV base DS, the modulation of §4), and ∇h against finite differences
+of h. The planted-saddle model has Z ≠ 0 (its Hessian constraint is active), so that the Z term
+is exercised; the curved sets' models have Z = 0.
 
 Tolerance: relative 1e-6 with an absolute floor of 1e-9 × the largest magnitude of the batch. An
 f64 model is evaluated with libm's exp, so both sides agree to ~1e-13; 1e-6 is the issue's bound
@@ -13,76 +15,15 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-
-def class_h_grad(c, P):
-    """h and ∇h of one class (dict from to_dict()) at the rows of P (n×N), vectorised."""
-    lam = c["kernel_precision"]
-    h = np.full(len(P), c["bias"], dtype=float)
-    g = np.zeros_like(P)
-    if c["alpha"]:
-        Xa = np.array([a["x"] for a in c["alpha"]])
-        ay = np.array([a["ay"] for a in c["alpha"]])
-        D = P[:, None, :] - Xa[None, :, :]
-        K = np.exp(-lam * np.einsum("nsd,nsd->ns", D, D))
-        h += K @ ay
-        g += -2 * lam * np.einsum("ns,s,nsd->nd", K, ay, D)
-    if c["beta"]:
-        Xb = np.array([b["x"] for b in c["beta"]])
-        Vb = np.array([b["v"] for b in c["beta"]])
-        bb = np.array([b["b"] for b in c["beta"]])
-        D = P[:, None, :] - Xb[None, :, :]
-        K = np.exp(-lam * np.einsum("nsd,nsd->ns", D, D))
-        dv = np.einsum("nsd,sd->ns", D, Vb)
-        h += 2 * lam * np.einsum("ns,s,ns->n", K, bb, dv)
-        g += 2 * lam * (np.einsum("ns,s,sd->nd", K, bb, Vb) - 2 * lam * np.einsum("ns,s,ns,nsd->nd", K, bb, dv, D))
-    gam = np.array(c["gamma"])
-    D = P - np.array(c["attractor"])
-    k = np.exp(-lam * np.einsum("nd,nd->n", D, D))
-    dg = D @ gam
-    h -= 2 * lam * k * dg
-    g -= 2 * lam * (k[:, None] * gam[None, :] - 2 * lam * (k * dg)[:, None] * D)
-    return h, g
-
-
-def base_velocity(c, P):
-    ds = c["base_ds"]
-    E = P - np.array(c["attractor"])
-    comps = ds["components"]
-    if ds["kind"] == "linear" or len(comps) == 1:
-        return E @ np.array(comps[0]["A"]).T
-    logits = []
-    for k in comps:
-        cov = np.array(k["cov"])
-        diff = P - np.array(k["mean"])
-        sign, logdet = np.linalg.slogdet(cov)
-        assert sign > 0
-        maha = np.einsum("nd,nd->n", diff, np.linalg.solve(cov, diff.T).T)
-        logits.append(np.log(k["prior"]) - 0.5 * (logdet + P.shape[1] * np.log(2 * np.pi) + maha))
-    L = np.array(logits).T
-    W = np.exp(L - L.max(axis=1, keepdims=True))
-    W /= W.sum(axis=1, keepdims=True)
-    return sum(W[:, [i]] * (E @ np.array(k["A"]).T) for i, k in enumerate(comps))
+from numpy_model import NpModel, class_h_grad, np_class
 
 
 def reference(d, P):
-    hg = [class_h_grad(c, P) for c in d["classes"]]
-    H = np.stack([h for h, _ in hg], axis=1)
-    G = np.stack([g for _, g in hg], axis=1)
-    win = H.argmax(axis=1)
-    vel = np.empty_like(P)
-    for i, x in enumerate(P):
-        c = d["classes"][win[i]]
-        v0 = base_velocity(c, x[None, :])[0]
-        g = G[i, win[i]]
-        r = np.linalg.norm(x - np.array(c["attractor"]))
-        eps = d["epsilon"] * min(1.0, r / d["fade_radius"])
-        gn = np.linalg.norm(g)
-        if gn == 0:
-            vel[i] = v0
-            continue
-        n = g / gn
-        dn = n @ v0
-        vel[i] = v0 + (max(eps, dn) - dn) * n
+    """h (n×M), winner, ∇h (n×M×N) and the modulated velocity of the model dict ``d`` at P, by
+    the numpy model of numpy_model.py (h with its γ and curvature Z terms)."""
+    m = NpModel(d)
+    H, G = m.h_grad(P)
+    win, vel = m.evaluate(P)
     return H, win, G, vel
 
 
@@ -97,10 +38,10 @@ def close(a, b, rtol):
     np.testing.assert_allclose(a, b, rtol=rtol, atol=rtol * 1e-3 * max(np.abs(b).max(), 1e-300))
 
 
-@pytest.mark.parametrize("name", ["model2d_f64", "model3d_f64"])
-def test_f64_evaluate_equals_numpy(name, request, small2d, small3d):
+@pytest.mark.parametrize("name", ["model2d_f64", "model3d_f64", "saddle_f64"])
+def test_f64_evaluate_equals_numpy(name, request, small2d, small3d, saddle2d):
     model = request.getfixturevalue(name)
-    data = small2d if model.dim == 2 else small3d
+    data = {"model2d_f64": small2d, "model3d_f64": small3d, "saddle_f64": saddle2d}[name]
     d = model.to_dict()
     assert d["scalar"] == "f64"
     P = points(model, data)
@@ -111,7 +52,13 @@ def test_f64_evaluate_equals_numpy(name, request, small2d, small3d):
     clear = np.sort(H, axis=1)[:, -1] - np.sort(H, axis=1)[:, -2] > 1e-9 * np.abs(H).max()
     assert clear.mean() > 0.95
     assert np.array_equal(e.winner[clear], win[clear])
-    close(e.velocity[clear], vel[clear], 1e-6)
+    # The modulation's direction n = ∇h/‖∇h‖ is rounding noise where ∇h of the winner vanishes
+    # to rounding (on the planted saddle's demos, where the Lyapunov constraints hold with
+    # equality): compared where ‖∇h‖ is above 1e-9 of its largest.
+    gw = np.linalg.norm(G[np.arange(len(P)), win], axis=1)
+    steep = clear & (gw > 1e-9 * gw.max())
+    assert steep.mean() > 0.9
+    close(e.velocity[steep], vel[steep], 1e-6)
 
 
 def test_f32_evaluate_is_near_numpy(model2d, small2d):
@@ -142,3 +89,27 @@ def test_every_attractor_is_stationary_and_won_by_its_class(model2d_f64):
     own = e.grad[np.arange(model2d_f64.n_classes), e.winner]
     assert np.abs(own).max() < 1e-8 * np.abs(e.grad).max() + 1e-12
     assert np.abs(e.velocity).max() < 1e-12
+
+
+def test_the_curvature_term_is_evaluated(saddle_f64, saddle2d):
+    """The planted saddle's h_a has Z ≠ 0; numpy without the Z term misses the evaluator by far
+    more than the tolerance near x*_a (there the term is −k·(4λ²·dᵀZd − 2λ·tr Z) ≈ 2λ·tr Z), and
+    with it agrees."""
+    d = saddle_f64.to_dict()
+    c = d["classes"][0]
+    assert c["label"] == "a"
+    Z = np.array(c["curvature"])
+    assert np.abs(Z).max() > 1e-4 and np.array_equal(Z, Z.T)
+    assert np.linalg.eigvalsh(Z).min() >= -1e-12 * np.abs(Z).max()
+    x_star = np.array(c["attractor"])
+    P = np.concatenate([points(saddle_f64, saddle2d, n=100), x_star + np.random.default_rng(5).normal(scale=0.05, size=(50, 2))])
+    e = saddle_f64.evaluate(P)
+    H, _, G, _ = reference(d, P)
+    close(e.h, H, 1e-6)
+    close(e.grad, G, 1e-6)
+    no_z = dict(c, curvature=np.zeros_like(Z).tolist())
+    h0, _ = class_h_grad(np_class(no_z), P)
+    near = np.linalg.norm(P - x_star, axis=1) < 0.1
+    assert near.any()
+    lam = c["kernel_precision"]
+    assert np.abs(e.h[near, 0] - h0[near]).max() > 0.5 * 2 * lam * np.trace(Z)

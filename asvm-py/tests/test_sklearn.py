@@ -22,6 +22,18 @@ def test_params_round_trip():
     assert p["sigma"] == 0.7 and p["C"] == 20.0 and p["base_ds"] == "linear" and p["scalar"] == "f32"
     c = clone(est).set_params(sigma=0.9)
     assert c.sigma == 0.9 and est.sigma == 0.7
+    assert p["certify"] is False and p["workspace"] is None
+    w = ASVMRegressor(certify=True, workspace=([-1, -1], [1, 1]))
+    assert clone(w).get_params()["certify"] is True and clone(w).workspace == ([-1, -1], [1, 1])
+
+
+def test_certify_and_workspace_reach_fit(small2d):
+    X, V, labels, demo = small2d
+    # The workspace is checked before anything is fitted: its errors show it was passed on.
+    with pytest.raises(ValueError, match="it needs certify=True"):
+        ASVMRegressor(sigma=0.8, workspace=([-1, -1], [1, 1])).fit(X, V, labels=labels, demo=demo)
+    with pytest.raises(ValueError, match="axis 0: lo 1 is not below hi 1"):
+        ASVMRegressor(sigma=0.8, certify=True, workspace=([1, -1], [1, 1])).fit(X, V, labels=labels, demo=demo)
 
 
 def test_fit_predict_score(small2d, model2d):

@@ -72,6 +72,14 @@ pub enum TrainError {
     /// Training was cancelled by the caller ([`crate::fit::ClassFitOptions::cancel`]).
     #[error("training cancelled")]
     Cancelled,
+    /// The certification search found failures it could not remove, and `--strict` was given
+    /// (the model is not written).
+    #[error("{0}")]
+    NotCertified(String),
+    /// The command ran and wrote its outputs, but the quality criterion failed (e.g. no σ of a
+    /// grid search passes the flow criteria).
+    #[error("{0}")]
+    QualityFailed(String),
     /// A fit check failed and `--strict` was given.
     #[error("class '{class}': {msg}")]
     Check {
@@ -83,6 +91,15 @@ pub enum TrainError {
 }
 
 impl TrainError {
+    /// The process exit code for this error: 3 for a run whose quality criterion failed
+    /// (certification, grid search, demo), 2 for everything else (usage, data, I/O).
+    pub fn exit_code(&self) -> u8 {
+        match self {
+            TrainError::NotCertified(_) | TrainError::QualityFailed(_) => 3,
+            _ => 2,
+        }
+    }
+
     /// An I/O error on `path`.
     pub fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
         TrainError::Io { path: path.into(), source }

@@ -17,7 +17,7 @@ use rayon::prelude::*;
 use crate::error::{Result, TrainError};
 use crate::hfun::HFunction;
 use crate::problem::ClassProblem;
-use crate::qp::{entry, solve_subset, Entries, QpSettings, QpSolution, Var};
+use crate::qp::{entry, solve_subset, svec, Entries, QpSettings, QpSolution, Var};
 
 /// How the dual QP is solved.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -42,6 +42,9 @@ impl SolverKind {
     }
 }
 
+/// The default relative Hessian margin (see [`ClassFitOptions::hessian_margin`]).
+pub const DEFAULT_HESSIAN_MARGIN: f64 = 0.01;
+
 /// Above this many variables [`SolverKind::Auto`] uses the working set.
 pub const FULL_LIMIT: usize = 800;
 
@@ -64,6 +67,15 @@ pub struct ClassFitOptions {
     /// α and β below this fraction of their largest value are dropped as non-support vectors
     /// (default 1e-8: an interior-point solver leaves inactive multipliers near, not at, 0).
     pub sv_threshold: f64,
+    /// The Hessian constraint H(x*) ≼ −δI with δ = `hessian_margin`/σ² (default `Some(0.01)`):
+    /// h has unit margins, so its curvature on the kernel's length scale is of order 1/σ², and
+    /// 1 % of that makes x* a strict maximum that f32 rounding cannot flatten. The unit follows
+    /// the data's (σ is in data units). `None`: the paper's QP, without the constraint.
+    pub hessian_margin: Option<f64>,
+    /// Working set: start from these α and β candidates (indices) instead of a spread, e.g. the
+    /// support vectors of a previous solve of a problem with more constraints added
+    /// (certification's re-solves; default none).
+    pub warm_start: Option<(Vec<usize>, Vec<usize>)>,
     /// Set to true (from another thread) to stop training with [`TrainError::Cancelled`] at the
     /// next check: before each QP solve and between the steps of a class (default: none).
     pub cancel: Option<Arc<AtomicBool>>,
@@ -89,6 +101,8 @@ impl Default for ClassFitOptions {
             kkt_tol: 1e-8,
             max_rounds: 60,
             sv_threshold: 1e-8,
+            hessian_margin: Some(DEFAULT_HESSIAN_MARGIN),
+            warm_start: None,
             cancel: None,
         }
     }
@@ -99,7 +113,7 @@ impl Default for ClassFitOptions {
 pub struct FitChecks {
     /// min over α candidates of y·h − 1 (≥ 0 for a hard margin).
     pub worst_margin: f64,
-    /// β candidates with v̂ᵀ∇h < 0.
+    /// β candidates with v̂ᵀ∇h below their margin (0 for demonstrations).
     pub lyapunov_violations: usize,
     /// Of those, how many have β below C (the KKT conditions allow violations only at β = C).
     pub lyapunov_violations_below_c: usize,
@@ -113,6 +127,14 @@ pub struct FitChecks {
     pub hessian_eigenvalues: Vec<f64>,
     /// All eigenvalues negative: x* is a strict local maximum of h.
     pub strict_maximum: bool,
+    /// δ of the Hessian constraint H(x*) ≼ −δI (absolute), if it was imposed.
+    pub hessian_margin: Option<f64>,
+    /// The Hessian constraint is active (Z ≠ 0): it changed the optimum.
+    pub curvature_active: bool,
+    /// Virtual stability constraints (certification) in this class's QP.
+    pub virtual_constraints: usize,
+    /// Of them, those with v̂ᵀ∇h below their margin.
+    pub virtual_violations: usize,
     /// Σ α y.
     pub sum_alpha_y: f64,
     /// Σ α.
@@ -161,6 +183,8 @@ pub struct ClassFit {
     pub stats: SolveStats,
     /// The checks.
     pub checks: FitChecks,
+    /// Indices of the α and β candidates that are support vectors.
+    pub support: (Vec<usize>, Vec<usize>),
 }
 
 fn dot(a: &[f64], b: &[f64]) -> f64 {
@@ -218,7 +242,7 @@ pub fn h_from_solution(p: &ClassProblem, sol: &QpSolution, sv_threshold: f64) ->
             }
         }
     }
-    let mut h = HFunction::new(lam, 0.0, centres, att.clone(), gamma);
+    let mut h = HFunction::new(lam, 0.0, centres, att.clone(), gamma).with_curvature(&sol.curvature);
     // b from the clearly active α only: an interior-point optimum leaves inactive multipliers
     // slightly above 0, and their margins are not 1.
     let amax_kept = alpha.iter().cloned().fold(0.0, f64::max);
@@ -235,7 +259,7 @@ pub fn h_from_solution(p: &ClassProblem, sol: &QpSolution, sv_threshold: f64) ->
     h
 }
 
-/// Margins y_i h(x_i) − 1 of every α candidate and Lyapunov values v̂_jᵀ∇h(x_j) of every β
+/// Margins y_i h(x_i) − 1 of every α candidate and Lyapunov slacks v̂_jᵀ∇h(x_j) − μ_j of every β
 /// candidate, plus max ‖∇h‖ over both.
 fn kkt_values(p: &ClassProblem, h: &HFunction) -> (Vec<f64>, Vec<f64>, f64) {
     let margins: Vec<(f64, f64)> = (0..p.n_alpha())
@@ -249,7 +273,7 @@ fn kkt_values(p: &ClassProblem, h: &HFunction) -> (Vec<f64>, Vec<f64>, f64) {
         .into_par_iter()
         .map(|j| {
             let (_, g) = h.value_grad(p.b_pos(j));
-            (dot(p.b_dir(j), &g), dot(&g, &g).sqrt())
+            (dot(p.b_dir(j), &g) - p.bmargin[j], dot(&g, &g).sqrt())
         })
         .collect();
     let gmax = margins.iter().chain(&lyap).map(|m| m.1).fold(0.0, f64::max);
@@ -290,13 +314,21 @@ pub fn solve_class(
     }
     let mut in_a = vec![false; p.n_alpha()];
     let mut in_b = vec![false; p.n_beta()];
-    // Start with all of the class's own points up to half the budget, and a spread of the rest.
-    let na0 = (o.initial * 2 / 3).min(p.n_alpha());
-    for i in spread(p.n_alpha(), na0, p.class) {
-        in_a[i] = true;
-    }
-    for j in spread(p.n_beta(), (o.initial - na0).min(p.n_beta()), p.class) {
-        in_b[j] = true;
+    match &o.warm_start {
+        Some((wa, wb)) if !wa.is_empty() => {
+            wa.iter().filter(|&&i| i < p.n_alpha()).for_each(|&i| in_a[i] = true);
+            wb.iter().filter(|&&j| j < p.n_beta()).for_each(|&j| in_b[j] = true);
+        }
+        _ => {
+            // A spread of the candidates, two thirds of the budget α.
+            let na0 = (o.initial * 2 / 3).min(p.n_alpha());
+            for i in spread(p.n_alpha(), na0, p.class) {
+                in_a[i] = true;
+            }
+            for j in spread(p.n_beta(), (o.initial - na0).min(p.n_beta()), p.class) {
+                in_b[j] = true;
+            }
+        }
     }
     let (mut iters, mut secs) = (0u32, 0.0);
     for round in 1..=o.max_rounds {
@@ -354,6 +386,42 @@ pub fn solve_class(
 /// and satisfies the KKT conditions of every other variable on the whole data set; otherwise
 /// the solver's own point is returned unchanged.
 pub fn polish(p: &ClassProblem, sol: &QpSolution, o: &ClassFitOptions) -> (QpSolution, bool) {
+    let n = p.dim;
+    let lam = p.precision;
+    let zmax = if sol.curvature.iter().any(|z| *z != 0.0) {
+        nalgebra::DMatrix::from_row_slice(n, n, &sol.curvature).symmetric_eigenvalues().max()
+    } else {
+        0.0
+    };
+    // Z is held at the solver's value (the complementarity of an active LMI is not a linear
+    // system); an inactive constraint leaves Z at rounding level, and then Z = 0 is tried first.
+    let mut tries = vec![];
+    if let Some(delta) = p.hessian_margin {
+        if 4.0 * lam * lam * (n as f64 + 2.0) * zmax <= 1e-6 * delta {
+            tries.push(vec![0.0; n * n]);
+        }
+    }
+    tries.push(sol.curvature.clone());
+    for z in tries {
+        let (out, ok) = polish_with(p, sol, o, &z);
+        if ok && hessian_holds(p, &out) {
+            return (out, true);
+        }
+    }
+    (sol.clone(), false)
+}
+
+/// Whether a solution meets the Hessian constraint (to 1e-6 relative).
+fn hessian_holds(p: &ClassProblem, sol: &QpSolution) -> bool {
+    let Some(delta) = p.hessian_margin else { return true };
+    let h = h_from_solution(p, sol, 0.0);
+    let n = p.dim;
+    let hs = nalgebra::DMatrix::from_row_slice(n, n, &h.hessian(&p.attractor));
+    let top = ((&hs + hs.transpose()) * 0.5).symmetric_eigenvalues().max();
+    top <= -delta * (1.0 - 1e-6)
+}
+
+fn polish_with(p: &ClassProblem, sol: &QpSolution, o: &ClassFitOptions, z: &[f64]) -> (QpSolution, bool) {
     let amax = sol.alpha.iter().cloned().fold(0.0, f64::max);
     let at_c = |b: f64| b >= p.c_beta * (1.0 - 1e-7);
     let mut s: Vec<usize> = (0..p.n_alpha()).filter(|&i| sol.alpha[i] > o.sv_threshold * amax.max(1e-300)).collect();
@@ -367,7 +435,7 @@ pub fn polish(p: &ClassProblem, sol: &QpSolution, o: &ClassFitOptions) -> (QpSol
         if s.is_empty() || s.len() + f.len() > POLISH_MAX_VARIABLES {
             return (sol.clone(), false);
         }
-        let Some(out) = solve_active_set(p, sol, &s, &f, &u) else {
+        let Some(out) = solve_active_set(p, sol, &s, &f, &u, z) else {
             return (sol.clone(), false);
         };
         let bad_a: Vec<usize> = s.iter().copied().filter(|&i| !(out.alpha[i] > 0.0)).collect();
@@ -405,11 +473,19 @@ pub fn polish(p: &ClassProblem, sol: &QpSolution, o: &ClassFitOptions) -> (QpSol
 pub const POLISH_MAX_VARIABLES: usize = 400;
 
 /// The KKT point with α on `s`, β free on `f` and at C on `u`, everything else 0.
-fn solve_active_set(p: &ClassProblem, sol: &QpSolution, s: &[usize], f: &[usize], u: &[usize]) -> Option<QpSolution> {
+fn solve_active_set(
+    p: &ClassProblem,
+    sol: &QpSolution,
+    s: &[usize],
+    f: &[usize],
+    u: &[usize],
+    z: &[f64],
+) -> Option<QpSolution> {
     let vars: Vec<Var> =
         s.iter().map(|&i| Var::A(i)).chain(f.iter().map(|&j| Var::B(j))).chain((0..p.dim).map(Var::G)).collect();
     let n = vars.len() + 1;
     let e = Entries::new(p);
+    let t: Vec<f64> = if p.hessian_margin.is_some() { svec(p.dim, z) } else { vec![] };
     let mut m = nalgebra::DMatrix::<f64>::zeros(n, n);
     let mut rhs = nalgebra::DVector::<f64>::zeros(n);
     for (r, &rv) in vars.iter().enumerate() {
@@ -418,16 +494,22 @@ fn solve_active_set(p: &ClassProblem, sol: &QpSolution, s: &[usize], f: &[usize]
             m[(r, c)] = v;
             m[(c, r)] = v;
         }
-        let fixed: f64 = u.iter().map(|&j| entry(&e, rv, Var::B(j)) * p.c_beta).sum();
+        let fixed: f64 = u.iter().map(|&j| entry(&e, rv, Var::B(j)) * p.c_beta).sum::<f64>()
+            + t.iter().enumerate().map(|(k, tk)| entry(&e, rv, Var::Z(k)) * tk).sum::<f64>();
         rhs[r] = -fixed;
-        if let Var::A(i) = rv {
-            rhs[r] += 1.0;
-            m[(r, n - 1)] = p.ay[i];
-            m[(n - 1, r)] = p.ay[i];
+        match rv {
+            Var::A(i) => {
+                rhs[r] += 1.0;
+                m[(r, n - 1)] = p.ay[i];
+                m[(n - 1, r)] = p.ay[i];
+            }
+            Var::B(j) => rhs[r] += p.bmargin[j],
+            _ => {}
         }
     }
-    let z = m.svd(true, true).solve(&rhs, 1e-13).ok()?;
+    let sv = m.svd(true, true).solve(&rhs, 1e-13).ok()?;
     let mut out = sol.clone();
+    out.curvature = z.to_vec();
     out.alpha.iter_mut().for_each(|a| *a = 0.0);
     out.beta.iter_mut().for_each(|b| *b = 0.0);
     for &j in u {
@@ -435,9 +517,10 @@ fn solve_active_set(p: &ClassProblem, sol: &QpSolution, s: &[usize], f: &[usize]
     }
     for (k, &v) in vars.iter().enumerate() {
         match v {
-            Var::A(i) => out.alpha[i] = z[k],
-            Var::B(j) => out.beta[j] = z[k],
-            Var::G(c) => out.gamma[c] = z[k],
+            Var::A(i) => out.alpha[i] = sv[k],
+            Var::B(j) => out.beta[j] = sv[k],
+            Var::G(c) => out.gamma[c] = sv[k],
+            Var::Z(_) => {}
         }
     }
     Some(out)
@@ -472,15 +555,53 @@ fn kkt_violators(
     }
 }
 
-/// ½zᵀQz − Σα of a solution, with zᵀQz = ‖w‖² computed from h (see [`check_fit`]).
+/// The dual objective ½zᵀQz − Σα − Σμβ − δ tr Z of a solution, with zᵀQz = ‖w‖² computed from
+/// h (see [`check_fit`]).
 fn objective(p: &ClassProblem, sol: &QpSolution) -> f64 {
     let h = h_from_solution(p, sol, 0.0);
+    let w2 = w_norm2(&h);
+    let margins: f64 = sol.beta.iter().zip(&p.bmargin).map(|(b, m)| b * m).sum();
+    let tr: f64 = (0..p.dim).map(|i| sol.curvature[i * p.dim + i]).sum();
+    0.5 * w2 - sol.alpha.iter().sum::<f64>() - margins - p.hessian_margin.unwrap_or(0.0) * tr
+}
+
+/// ‖w‖² = Σα y (h(x_i) − b) + Σ β v̂ᵀ∇h − tr(Z H(x*)) from h (the γ terms vanish as ∇h(x*) = 0).
+fn w_norm2(h: &HFunction) -> f64 {
     let mut w2 = 0.0;
     for (x, ay, b, v) in &h.centres {
         let (val, g) = h.value_grad(x);
         w2 += ay * (val - h.bias) + b * dot(v, &g);
     }
-    0.5 * w2 - sol.alpha.iter().sum::<f64>()
+    if h.has_curvature() {
+        let hs = h.hessian(&h.attractor);
+        w2 -= h.curvature.iter().zip(&hs).map(|(z, e)| z * e).sum::<f64>();
+    }
+    w2
+}
+
+/// A solve with the Hessian constraint failed: solves once more without it, and if that
+/// succeeds, names the constraint as the cause (and what to change) instead of the solver status.
+/// (In exact arithmetic the constraint is always feasible: the kernel at x* alone has a strict
+/// maximum there with ∇h(x*) = 0, and every other constraint has a slack. A failure is numerical,
+/// e.g. from a margin so large that Z dwarfs the other multipliers.)
+fn diagnose_lmi(p: &ClassProblem, label: &str, o: &ClassFitOptions, e: TrainError) -> TrainError {
+    let (Some(delta), TrainError::Solver { status, iterations, .. }) = (p.hessian_margin, &e) else { return e };
+    let mut q = p.clone();
+    q.hessian_margin = None;
+    if o.check_cancel().is_err() || solve_class(&q, label, o, &|_| {}).is_err() {
+        return e;
+    }
+    let relative = delta / (2.0 * p.precision);
+    TrainError::Solver {
+        class: label.into(),
+        status: status.clone(),
+        iterations: *iterations,
+        detail: format!(
+            "the solve with the Hessian constraint H(x*) <= -delta*I (delta = {delta:.3e}, --hessian-margin {relative}) \
+             failed, while without it the QP solves (and x* need not be a strict maximum of h); lower \
+             --hessian-margin or try another --sigma"
+        ),
+    }
 }
 
 /// Fits h of one class and checks it.
@@ -491,15 +612,24 @@ pub fn fit_class(
     progress: &(dyn Fn(String) + Sync),
 ) -> Result<ClassFit> {
     let t0 = Instant::now();
-    let (sol, rounds, iterations, solver_seconds) = solve_class(p, label, o, progress)?;
+    let (sol, rounds, iterations, solver_seconds) = match solve_class(p, label, o, progress) {
+        Err(e @ TrainError::Solver { .. }) if p.hessian_margin.is_some() => return Err(diagnose_lmi(p, label, o, e)),
+        r => r?,
+    };
     o.check_cancel()?;
     let (mut sol, polished) = polish(p, &sol, o);
     if polished {
         sol.objective = objective(p, &sol);
     }
     progress(format!("polish {}", if polished { "accepted" } else { "rejected: kept the solver's point" }));
-    let h = h_from_solution(p, &sol, if polished { 0.0 } else { o.sv_threshold });
+    let threshold = if polished { 0.0 } else { o.sv_threshold };
+    let h = h_from_solution(p, &sol, threshold);
     let checks = check_fit(p, &h);
+    let amax = sol.alpha.iter().cloned().fold(0.0, f64::max);
+    let support = (
+        (0..p.n_alpha()).filter(|&i| sol.alpha[i] > threshold * amax.max(1e-300)).collect(),
+        (0..p.n_beta()).filter(|&j| sol.beta[j] > threshold * p.c_beta).collect(),
+    );
     let alpha_svs = h.centres.iter().filter(|c| c.1 != 0.0).count();
     let beta_svs = h.centres.iter().filter(|c| c.2 > 0.0).count();
     let beta_at_c = h.centres.iter().filter(|c| c.2 >= p.c_beta * (1.0 - 1e-6)).count();
@@ -517,7 +647,7 @@ pub fn fit_class(
         polished,
         iterations,
     };
-    Ok(ClassFit { h, stats, checks })
+    Ok(ClassFit { h, stats, checks, support })
 }
 
 /// The checks of a fit (see [`FitChecks`]).
@@ -529,6 +659,8 @@ pub fn check_fit(p: &ClassProblem, h: &HFunction) -> FitChecks {
     // A violation is a value below −1e-9 relative to max‖∇h‖: rounding, not the optimum, is below.
     let viol: Vec<usize> = (0..lyap.len()).filter(|&j| lyap[j] < -1e-9 * scale).collect();
     let below_c = viol.iter().filter(|&&j| !at_c(j)).count();
+    let virtual_constraints = p.bmargin.iter().filter(|m| **m > 0.0).count();
+    let virtual_violations = viol.iter().filter(|&&j| p.bmargin[j] > 0.0).count();
     let worst_lyapunov = lyap.iter().cloned().fold(0.0, f64::min);
     let (_, g_star) = h.value_grad(&p.attractor);
     let grad_at_attractor = dot(&g_star, &g_star).sqrt();
@@ -539,16 +671,24 @@ pub fn check_fit(p: &ClassProblem, h: &HFunction) -> FitChecks {
     eig.sort_by(f64::total_cmp);
     let sum_alpha_y: f64 = h.centres.iter().map(|c| c.1).sum();
     let sum_alpha: f64 = h.centres.iter().map(|c| c.1.abs()).sum();
-    // ‖w‖² = Σ_terms coefficient · (Qz)_term = Σα y (h(x_i) − b) + Σ β v̂ᵀ∇h (γ terms vanish).
-    let mut w2 = 0.0;
-    let mut at_c_sum = 0.0;
-    for (x, ay, b, v) in &h.centres {
-        let (val, g) = h.value_grad(x);
-        w2 += ay * (val - h.bias) + b * dot(v, &g);
-        if *b >= p.c_beta * (1.0 - 1e-6) {
-            at_c_sum += p.c_beta * dot(v, &g);
+    // At the optimum, by complementarity: ‖w‖² = Σα + Σ_{0<β<C} βμ + C Σ_{β=C} v̂ᵀ∇h + δ tr Z.
+    let w2 = w_norm2(h);
+    let mut expected = sum_alpha;
+    for (x, _, b, v) in &h.centres {
+        if *b > 0.0 {
+            let (_, g) = h.value_grad(x);
+            if *b >= p.c_beta * (1.0 - 1e-6) {
+                expected += p.c_beta * dot(v, &g);
+            } else {
+                let mu = (0..p.n_beta())
+                    .find(|&j| p.b_pos(j) == x.as_slice() && p.b_dir(j) == v.as_slice())
+                    .map_or(0.0, |j| p.bmargin[j]);
+                expected += b * mu;
+            }
         }
     }
+    let tr: f64 = (0..n).map(|i| h.curvature[i * n + i]).sum();
+    expected += p.hessian_margin.unwrap_or(0.0) * tr;
     FitChecks {
         worst_margin,
         lyapunov_violations: viol.len(),
@@ -558,9 +698,13 @@ pub fn check_fit(p: &ClassProblem, h: &HFunction) -> FitChecks {
         max_grad,
         strict_maximum: eig.iter().all(|e| *e < 0.0),
         hessian_eigenvalues: eig,
+        hessian_margin: p.hessian_margin,
+        curvature_active: h.has_curvature(),
+        virtual_constraints,
+        virtual_violations,
         sum_alpha_y,
         sum_alpha,
         w_norm2: w2,
-        w_norm2_expected: sum_alpha + at_c_sum,
+        w_norm2_expected: expected,
     }
 }

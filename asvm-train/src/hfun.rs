@@ -17,6 +17,10 @@ pub struct HFunction {
     pub attractor: Vec<f64>,
     /// γ.
     pub gamma: Vec<f64>,
+    /// Z, the multipliers of the Hessian constraint H(x*) ≼ −δI (row-major N × N, symmetric
+    /// positive semidefinite; all 0 when the constraint is inactive). Its term is
+    /// −k(x, x*)·(4λ² dᵀZd − 2λ tr Z) with d = x − x*.
+    pub curvature: Vec<f64>,
     /// Each term is k(x, c)·(a + 2λ dᵀw) with w = β v̂, or w = −γ at the attractor.
     terms: Vec<(Vec<f64>, f64, Vec<f64>)>,
 }
@@ -35,7 +39,38 @@ impl HFunction {
             .map(|(x, ay, b, v)| (x.clone(), *ay, v.iter().map(|vi| b * vi).collect()))
             .chain(std::iter::once((attractor.clone(), 0.0, gamma.iter().map(|g| -g).collect())))
             .collect();
-        HFunction { dim: attractor.len(), precision, bias, centres, attractor, gamma, terms }
+        let n = attractor.len();
+        HFunction { dim: n, precision, bias, centres, attractor, gamma, curvature: vec![0.0; n * n], terms }
+    }
+
+    /// The same h with curvature multipliers Z (row-major N × N, symmetrised here).
+    pub fn with_curvature(mut self, z: &[f64]) -> Self {
+        let n = self.dim;
+        assert_eq!(z.len(), n * n, "Z must be N × N");
+        for i in 0..n {
+            for j in 0..n {
+                self.curvature[i * n + j] = 0.5 * (z[i * n + j] + z[j * n + i]);
+            }
+        }
+        self
+    }
+
+    /// Whether Z has a non-zero entry.
+    pub fn has_curvature(&self) -> bool {
+        self.curvature.iter().any(|z| *z != 0.0)
+    }
+
+    /// Parts of the curvature term at x: d = x − x*, u = 4λ² dᵀZd − 2λ tr Z, Zd and k(x, x*).
+    fn curvature_parts(&self, x: &[f64]) -> (Vec<f64>, f64, Vec<f64>, f64) {
+        let n = self.dim;
+        let lam = self.precision;
+        let d: Vec<f64> = (0..n).map(|i| x[i] - self.attractor[i]).collect();
+        let zd: Vec<f64> = (0..n).map(|i| (0..n).map(|j| self.curvature[i * n + j] * d[j]).sum()).collect();
+        let dzd: f64 = (0..n).map(|i| d[i] * zd[i]).sum();
+        let tr: f64 = (0..n).map(|i| self.curvature[i * n + i]).sum();
+        let u = 4.0 * lam * lam * dzd - 2.0 * lam * tr;
+        let k = (-lam * d.iter().map(|a| a * a).sum::<f64>()).exp();
+        (d, u, zd, k)
     }
 
     fn terms(&self) -> impl Iterator<Item = (&[f64], f64, &[f64])> + '_ {
@@ -64,6 +99,14 @@ impl HFunction {
             h += k * coef;
             for i in 0..self.dim {
                 grad[i] += 2.0 * lam * k * (w[i] - d[i] * coef);
+            }
+        }
+        if self.has_curvature() {
+            // −k·u, gradient −k·(8λ² Zd − 2λ d u).
+            let (d, u, zd, k) = self.curvature_parts(x);
+            h -= k * u;
+            for i in 0..self.dim {
+                grad[i] -= k * (8.0 * lam * lam * zd[i] - 2.0 * lam * d[i] * u);
             }
         }
         h
@@ -103,6 +146,63 @@ impl HFunction {
                 }
             }
         }
+        if self.has_curvature() {
+            // −k[8λ²Z − 2λuI − 2λ(d∇uᵀ + ∇u dᵀ) + 4λ²u ddᵀ] with ∇u = 8λ² Zd.
+            let (d, u, zd, k) = self.curvature_parts(x);
+            let l2 = lam * lam;
+            for i in 0..n {
+                for j in 0..n {
+                    let eye = if i == j { 1.0 } else { 0.0 };
+                    let gu_i = 8.0 * l2 * zd[i];
+                    let gu_j = 8.0 * l2 * zd[j];
+                    hs[i * n + j] -= k
+                        * (8.0 * l2 * self.curvature[i * n + j]
+                            - 2.0 * lam * u * eye
+                            - 2.0 * lam * (d[i] * gu_j + gu_i * d[j])
+                            + 4.0 * l2 * u * d[i] * d[j]);
+                }
+            }
+        }
         hs
+    }
+
+    /// An upper bound of the spectral norm of the Hessian of h over the ball of radius `rho`
+    /// about `p`: a Lipschitz constant of ∇h there.
+    ///
+    /// With t = λ‖x − c‖², each term's Hessian is bounded by derivatives of the kernel
+    /// k = e^{−t}: ‖∇²(a k)‖ ≤ |a| λ e^{−t}(2 + 4t), ‖∇²(2λ dᵀw k)‖ = ‖∇³k[w]‖ ≤
+    /// ‖w‖ λ^{3/2} e^{−t}(8 t^{3/2} + 12 t^{1/2}), and the curvature term, −Σ Z_ij ∂_i∂_j k,
+    /// ≤ ‖Z‖_* λ² e^{−t}(16t² + 48t + 12). Splitting e^{−t} = e^{−t/2}·e^{−t/2} and
+    /// t^k e^{−t/2} ≤ (2k/e)^k bounds each over all x with ‖x − c‖ ≥ r by a constant times
+    /// e^{−λr²/2}, and r is at least ‖p − c‖ − ρ in the ball.
+    pub fn hessian_bound(&self, p: &[f64], rho: f64) -> f64 {
+        let lam = self.precision;
+        let e = std::f64::consts::E;
+        let c2 = lam * (2.0 + 8.0 / e);
+        let c3 = lam.powf(1.5) * (8.0 * (3.0 / e).powf(1.5) + 12.0 / e.sqrt());
+        let c4 = lam * lam * (16.0 * (4.0 / e).powi(2) + 96.0 / e + 12.0);
+        let tail = |c: &[f64]| {
+            let r = (c.iter().zip(p).map(|(a, b)| (a - b) * (a - b)).sum::<f64>().sqrt() - rho).max(0.0);
+            (-0.5 * lam * r * r).exp()
+        };
+        let mut bound = 0.0;
+        for (c, a, w) in self.terms() {
+            let wn = w.iter().map(|v| v * v).sum::<f64>().sqrt();
+            bound += (a.abs() * c2 + wn * c3) * tail(c);
+        }
+        if self.has_curvature() {
+            // The nuclear norm of Z, at most √N times its Frobenius norm.
+            let fro = self.curvature.iter().map(|z| z * z).sum::<f64>().sqrt();
+            bound += (self.dim as f64).sqrt() * fro * c4 * tail(&self.attractor);
+        }
+        bound
+    }
+
+    /// Whether ∇h has no zero in the ball of radius `rho` about `p`, proven by
+    /// ‖∇h(p)‖ > ρ·[`HFunction::hessian_bound`] (with a relative allowance of 1e-9 for rounding).
+    pub fn gradient_nonzero_in_ball(&self, p: &[f64], rho: f64) -> bool {
+        let (_, g) = self.value_grad(p);
+        let gn = g.iter().map(|v| v * v).sum::<f64>().sqrt();
+        gn > rho * self.hessian_bound(p, rho) * (1.0 + 1e-9)
     }
 }

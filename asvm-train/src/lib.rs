@@ -7,6 +7,7 @@
 //! for large data sets, and every fit is checked (margins, Lyapunov, ∇h(x*) = 0, Hessian at x*).
 pub mod analysis;
 pub mod base_ds;
+pub mod certify;
 pub mod data;
 pub mod error;
 pub mod examples;

@@ -109,9 +109,23 @@ enum Cmd {
         /// Scalar type of the model file (the target uses f32).
         #[arg(long, default_value = "f32")]
         scalar: String,
-        /// Fail if an attractor is not a strict maximum of its h or not inside its own region.
+        /// Fail (exit 3, nothing written) if an attractor is not a strict maximum of its h or not
+        /// inside its own region, or the model is not certified.
         #[arg(long)]
         strict: bool,
+        /// Skip the certification search (spurious attractors, flows that miss their attractor).
+        #[arg(long)]
+        no_certify: bool,
+        /// The box the certification searches, LO:HI with comma-separated corners, e.g.
+        /// -1,-1:1,1 [default: the data's bounding box, half-widths × 1.5].
+        #[arg(long, value_name = "LO:HI", allow_hyphen_values = true)]
+        workspace: Option<String>,
+        /// Most certification rounds (remedies and re-solve).
+        #[arg(long, default_value_t = 8, value_parser = clap::value_parser!(u64).range(0..=100))]
+        certify_rounds: u64,
+        /// δ·σ² of the Hessian constraint H(x*) ≼ −δI (0: H ≼ 0 only).
+        #[arg(long, default_value_t = asvm_train::fit::DEFAULT_HESSIAN_MARGIN, allow_hyphen_values = true, value_parser = ranged(0.0, 1e3, false))]
+        hessian_margin: f64,
         /// Where to write the fit report (JSON) [default: MODEL.report.json].
         #[arg(long)]
         report: Option<PathBuf>,
@@ -216,6 +230,9 @@ enum Cmd {
         /// convergence ≥ 99% and r_ROA > 0.5 per class, support vectors < 10%).
         #[arg(long)]
         no_flow: bool,
+        /// Score the flow of the uncertified fit of each σ (no certification search).
+        #[arg(long)]
+        no_certify: bool,
     },
     /// Analyse a model: DIR/report.json (SVs, e_m, r_ROA, spurious attractors, Hessian at x*,
     /// fit checks of MODEL.report.json) and figures.
@@ -280,6 +297,10 @@ fn fit_cmd(cmd: Cmd) -> Result<()> {
         solver,
         scalar,
         strict,
+        no_certify,
+        workspace,
+        certify_rounds,
+        hessian_margin,
         report,
         ignore_columns,
     } = cmd
@@ -304,6 +325,13 @@ fn fit_cmd(cmd: Cmd) -> Result<()> {
         ..TrainOptions::default()
     };
     o.fit.solver = SolverKind::parse(&solver)?;
+    o.fit.hessian_margin = Some(hessian_margin);
+    o.certify.enabled = !no_certify;
+    o.certify.scalar = scalar;
+    o.certify.max_rounds = certify_rounds as usize;
+    if let Some(w) = &workspace {
+        o.certify.workspace = Some(asvm_train::certify::parse_workspace(w)?);
+    }
     o.validate()?;
     let report_path = report.unwrap_or_else(|| {
         let mut p = output.clone().into_os_string();
@@ -379,6 +407,42 @@ fn fit_cmd(cmd: Cmd) -> Result<()> {
             c.checks.hessian_eigenvalues.last().copied().unwrap_or(f64::NAN),
             format!("{:?}:{}", c.base.kind, c.base.components.len()).to_lowercase(),
         );
+    }
+    if let Some(cert) = &model.certificate {
+        outln!(
+            "certificate: {} starts ({} per axis{}) over {:?} ..= {:?}, {} round(s), {:.1} s",
+            cert.starts,
+            cert.per_axis,
+            if cert.halton > 0 { format!(" + {} Halton", cert.halton) } else { String::new() },
+            cert.workspace.lo,
+            cert.workspace.hi,
+            cert.rounds,
+            cert.seconds
+        );
+        outln!(
+            "{:>8} {:>13} {:>9} {:>9} {:>8} {:>7} {:>13} {:>9}",
+            "class",
+            "converged",
+            "critical",
+            "virtual",
+            "r_ROA",
+            "max eig",
+            "∇h≠0 cells",
+            "certified"
+        );
+        for c in &cert.classes {
+            outln!(
+                "{:>8} {:>13} {:>9} {:>9} {:>8.2} {:>7.3} {:>13} {:>9}",
+                c.label,
+                format!("{}/{}", c.converged, c.starts),
+                c.critical_points,
+                c.virtual_constraints,
+                c.r_roa,
+                c.hessian_eigenvalues.last().copied().unwrap_or(f64::NAN),
+                format!("{}/{}", c.cells_proven, cert.cells),
+                if c.certified { "yes" } else { "no" }
+            );
+        }
     }
     for w in &warnings {
         note!("asvm: warning: class '{}': {}", w.class, w.msg);
@@ -473,9 +537,10 @@ fn run(cli: Cli) -> Result<()> {
             asvm_train::stdio::out(&s);
             Ok(())
         }
-        Cmd::Gridsearch { data, sigma, c, folds, output, no_flow } => {
+        Cmd::Gridsearch { data, sigma, c, folds, output, no_flow, no_certify } => {
             let folds = usize::try_from(folds).map_err(|_| TrainError::Parameter("--folds: too large".into()))?;
-            let s = asvm_train::analysis::cli::gridsearch_cmd(&data, &sigma, &c, folds, &output, !no_flow)?;
+            let s =
+                asvm_train::analysis::cli::gridsearch_cmd(&data, &sigma, &c, folds, &output, !no_flow, !no_certify)?;
             asvm_train::stdio::out(&s);
             Ok(())
         }
@@ -557,7 +622,7 @@ fn main() -> ExitCode {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             note!("asvm: error: {e}");
-            ExitCode::from(2)
+            ExitCode::from(e.exit_code())
         }
     }
 }

@@ -28,6 +28,8 @@ pub struct TrainedClass {
     pub checks: FitChecks,
     /// Training points of the class.
     pub points: usize,
+    /// Indices of the α and β candidates that are support vectors (for warm starts).
+    pub support: (Vec<usize>, Vec<usize>),
 }
 
 /// A trained multi-attractor model.
@@ -45,6 +47,8 @@ pub struct TrainedModel {
     pub fade_radius: f64,
     /// Classes.
     pub classes: Vec<TrainedClass>,
+    /// The certificate of the certification search, if it ran.
+    pub certificate: Option<crate::certify::Certificate>,
 }
 
 fn model_err(e: impl std::fmt::Display) -> TrainError {
@@ -94,6 +98,14 @@ fn core_model<T: Scalar, const N: usize>(m: &TrainedModel) -> Result<Box<Standar
             core_base(&c.base)?,
         )
         .map_err(|e| model_err(format!("class '{}': {e}", c.label)))?;
+        // Rounded once and mirrored, so the stored Z is exactly symmetric.
+        for i in 0..N {
+            for j in 0..=i {
+                let z = T::from_f64(h.curvature[i * N + j]);
+                class.curvature[i][j] = z;
+                class.curvature[j][i] = z;
+            }
+        }
         let centres: Vec<Centre<T, N>> = h
             .centres
             .iter()
@@ -164,6 +176,7 @@ impl TrainedModel {
             "C": self.c,
             "epsilon": self.epsilon,
             "fade_radius": self.fade_radius,
+            "certificate": self.certificate,
             "classes": self.classes.iter().map(|c| json!({
                 "label": c.label,
                 "points": c.points,
@@ -239,6 +252,7 @@ fn inspect_n<T: Scalar, const N: usize>(bytes: &[u8], path: &Path) -> Result<Val
                 "alpha": c.centres().iter().filter(|s| s.ay != T::ZERO).map(|s| json!({"x": v(&s.x), "ay": f(s.ay)})).collect::<Vec<_>>(),
                 "beta": c.centres().iter().filter(|s| s.beta != T::ZERO).map(|s| json!({"x": v(&s.x), "v": v(&s.v), "b": f(s.beta)})).collect::<Vec<_>>(),
                 "gamma": v(&c.gamma),
+                "curvature": mt(&c.curvature),
                 "base_ds": {
                     "kind": match c.base.kind { BaseDsKind::Linear => "linear", BaseDsKind::Lpv => "lpv" },
                     "P": mt(&c.base.p),

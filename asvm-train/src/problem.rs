@@ -25,6 +25,20 @@ pub struct Sample {
     pub line: usize,
 }
 
+/// A stability constraint the certification search adds: h of `class` must increase along the
+/// unit direction `dir` (the class's base DS there) at `x` by at least `margin`.
+#[derive(Debug, Clone)]
+pub struct VirtualConstraint {
+    /// Class index.
+    pub class: usize,
+    /// Position.
+    pub x: Vec<f64>,
+    /// Unit direction.
+    pub dir: Vec<f64>,
+    /// The least v̂ᵀ∇h (h units per data unit).
+    pub margin: f64,
+}
+
 /// The preprocessed data set shared by all classes' problems.
 #[derive(Debug, Clone)]
 pub struct TrainingSet {
@@ -40,6 +54,8 @@ pub struct TrainingSet {
     pub duplicates_removed: usize,
     /// Final samples of demos (neither α nor β candidates).
     pub endpoints: usize,
+    /// Stability constraints added by the certification search.
+    pub virtual_constraints: Vec<VirtualConstraint>,
 }
 
 /// The QP data of one class: α candidates with labels y = ±1, β candidates with directions.
@@ -63,6 +79,11 @@ pub struct ClassProblem {
     pub bx: Vec<f64>,
     /// β unit velocities, flattened (B × N).
     pub bv: Vec<f64>,
+    /// The least v̂ᵀ∇h of each β candidate: 0 for demonstrations, the margin for virtual ones.
+    pub bmargin: Vec<f64>,
+    /// The Hessian constraint H(x*) ≼ −δI: `Some(δ)` (absolute, h units per data unit²), or
+    /// `None` for the unconstrained A-SVM of the paper.
+    pub hessian_margin: Option<f64>,
 }
 
 impl ClassProblem {
@@ -172,6 +193,7 @@ impl TrainingSet {
             samples,
             duplicates_removed: dups,
             endpoints: ends,
+            virtual_constraints: vec![],
         };
         for (ci, l) in set.labels.iter().enumerate() {
             if !set.samples.iter().any(|s| s.class == ci && s.dir.is_some()) {
@@ -184,8 +206,9 @@ impl TrainingSet {
         Ok(set)
     }
 
-    /// The QP data of class `class` for kernel width σ and Lyapunov bound C.
-    pub fn class_problem(&self, class: usize, sigma: f64, c_beta: f64) -> ClassProblem {
+    /// The QP data of class `class` for kernel width σ, Lyapunov bound C and Hessian margin δ
+    /// (see [`ClassProblem::hessian_margin`]).
+    pub fn class_problem(&self, class: usize, sigma: f64, c_beta: f64, hessian_margin: Option<f64>) -> ClassProblem {
         let mut p = ClassProblem {
             class,
             dim: self.dim,
@@ -196,6 +219,8 @@ impl TrainingSet {
             ay: vec![],
             bx: vec![],
             bv: vec![],
+            bmargin: vec![],
+            hessian_margin,
         };
         for s in &self.samples {
             p.ax.extend_from_slice(&s.x);
@@ -204,8 +229,14 @@ impl TrainingSet {
                 if let Some(d) = &s.dir {
                     p.bx.extend_from_slice(&s.x);
                     p.bv.extend_from_slice(d);
+                    p.bmargin.push(0.0);
                 }
             }
+        }
+        for v in self.virtual_constraints.iter().filter(|v| v.class == class) {
+            p.bx.extend_from_slice(&v.x);
+            p.bv.extend_from_slice(&v.dir);
+            p.bmargin.push(v.margin);
         }
         p
     }

@@ -1,15 +1,26 @@
 //! The A-SVM dual QP of one class (math §3) restricted to a subset of its variables, built as a
 //! dense upper-triangular matrix and solved with clarabel.
 //!
-//! Variables z = (α over the chosen α candidates, β over the chosen β candidates, γ ∈ R^N):
-//! minimise ½zᵀQz − Σα subject to Σ yα = 0, α ≥ 0, 0 ≤ β ≤ C, γ free. Variables outside the
-//! subset are fixed at 0, so a subset solve is the full problem with those variables removed.
+//! Variables z = (α over the chosen α candidates, β over the chosen β candidates, γ ∈ R^N, and
+//! with the Hessian constraint the upper triangle t of Z ∈ S^N): minimise
+//! ½zᵀQz − Σα − Σ μ_j β_j − δ tr Z subject to Σ yα = 0, α ≥ 0, 0 ≤ β ≤ C, γ free, Z ≽ 0.
+//! Variables outside the subset are fixed at 0, so a subset solve is the full problem with those
+//! variables removed.
+//!
+//! Z is the multiplier of the primal constraint H(x*) = wᵀ∇²φ(x*) ≼ −δI (an LMI: the Hessian of
+//! h at x* is linear in w, like ∇h(x*) is). Stationarity puts −Σ Z_ab ∂²φ(x*)/∂x*_a∂x*_b into w,
+//! so h gains the term −k(x, x*)(4λ² dᵀZd − 2λ tr Z), d = x − x* (`docs/method.md`). Clarabel's
+//! PSD cone holds t = svec Z: the upper triangle column by column, off-diagonals times √2, so
+//! Z_ab = t_k/√2 (a ≠ b) and the basis function of t_k is −c_k ∂²_ab φ(x*), c_k = 1 or √2.
+//! μ_j is a β candidate's margin (0 for demonstrations; > 0 for the certification's virtual
+//! constraints v̂ᵀ∇h(x) ≥ μ).
 
 use std::time::Instant;
 
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
-    DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus, SupportedConeT, ZeroConeT,
+    DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT, PSDTriangleConeT, SolverStatus, SupportedConeT,
+    ZeroConeT,
 };
 
 use crate::error::{Result, TrainError};
@@ -44,7 +55,9 @@ pub struct QpSolution {
     pub beta: Vec<f64>,
     /// γ.
     pub gamma: Vec<f64>,
-    /// ½zᵀQz − Σα at the optimum.
+    /// Z, row-major N × N (all 0 without the Hessian constraint).
+    pub curvature: Vec<f64>,
+    /// The dual objective at the optimum.
     pub objective: f64,
     /// Interior-point iterations.
     pub iterations: u32,
@@ -66,15 +79,85 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(p, q)| p * q).sum()
 }
 
+/// The (row, column) of Z that svec entry k holds: the upper triangle, column by column.
+pub fn svec_pairs(n: usize) -> Vec<(usize, usize)> {
+    (0..n).flat_map(|b| (0..=b).map(move |a| (a, b))).collect()
+}
+
+/// The weight c_k of svec entry (a, b): 1 on the diagonal, √2 off it.
+fn svec_weight(a: usize, b: usize) -> f64 {
+    if a == b {
+        1.0
+    } else {
+        std::f64::consts::SQRT_2
+    }
+}
+
+/// Z (row-major) from t = svec Z.
+pub fn unsvec(n: usize, t: &[f64]) -> Vec<f64> {
+    let mut z = vec![0.0; n * n];
+    for (k, (a, b)) in svec_pairs(n).into_iter().enumerate() {
+        let v = t[k] / svec_weight(a, b);
+        z[a * n + b] = v;
+        z[b * n + a] = v;
+    }
+    z
+}
+
+/// t = svec Z from Z (row-major).
+pub fn svec(n: usize, z: &[f64]) -> Vec<f64> {
+    svec_pairs(n).into_iter().map(|(a, b)| svec_weight(a, b) * z[a * n + b]).collect()
+}
+
 /// The entries of Q, in the notation of math §3.
 pub struct Entries<'a> {
     p: &'a ClassProblem,
+    pairs: Vec<(usize, usize)>,
 }
 
 impl<'a> Entries<'a> {
     /// Entries of `p`'s Q.
     pub fn new(p: &'a ClassProblem) -> Self {
-        Entries { p }
+        Entries { p, pairs: svec_pairs(p.dim) }
+    }
+    /// ∂²k(x, x*)/∂x*_a∂x*_b = k(x, x*)(4λ² d_a d_b − 2λδ_ab), d = x − x*.
+    fn g2(&self, x: &[f64], a: usize, b: usize) -> f64 {
+        let lam = self.p.precision;
+        let att = &self.p.attractor;
+        let (da, db) = (x[a] - att[a], x[b] - att[b]);
+        let eye = if a == b { 1.0 } else { 0.0 };
+        self.k(x, att) * (4.0 * lam * lam * da * db - 2.0 * lam * eye)
+    }
+    /// ⟨B_k, y_i φ(x_i)⟩ = −c_k y_i ∂²_ab k(x_i, x*).
+    pub fn az(&self, i: usize, k: usize) -> f64 {
+        let (a, b) = self.pairs[k];
+        -svec_weight(a, b) * self.p.ay[i] * self.g2(self.p.a_pos(i), a, b)
+    }
+    /// ⟨B_k, ψ_j⟩ = −c_k v̂_jᵀ∇_x ∂²_ab k(x, x*) at x_j.
+    pub fn bz(&self, j: usize, k: usize) -> f64 {
+        let (a, b) = self.pairs[k];
+        let lam = self.p.precision;
+        let (x, v, att) = (self.p.b_pos(j), self.p.b_dir(j), &self.p.attractor);
+        let d: Vec<f64> = x.iter().zip(att).map(|(p, q)| p - q).collect();
+        let dv = dot(&d, v);
+        let eye = if a == b { 1.0 } else { 0.0 };
+        let g = self.k(x, att)
+            * (4.0 * lam * lam * (v[a] * d[b] + v[b] * d[a])
+                - 2.0 * lam * dv * (4.0 * lam * lam * d[a] * d[b] - 2.0 * lam * eye));
+        -svec_weight(a, b) * g
+    }
+    /// ⟨B_k, B_l⟩ = c_k c_l 4λ²(δ_ac δ_bd + δ_ad δ_bc + δ_ab δ_cd), the fourth derivative of k at
+    /// coincident points.
+    pub fn zz(&self, k: usize, l: usize) -> f64 {
+        let ((a, b), (c, d)) = (self.pairs[k], self.pairs[l]);
+        let e = |i: usize, j: usize| if i == j { 1.0 } else { 0.0 };
+        let lam = self.p.precision;
+        svec_weight(a, b)
+            * svec_weight(c, d)
+            * 4.0
+            * lam
+            * lam
+            * (e(a, c) * e(b, d) + e(a, d) * e(b, c) + e(a, b) * e(c, d))
     }
     fn k(&self, a: &[f64], b: &[f64]) -> f64 {
         (-self.p.precision * sqdist(a, b)).exp()
@@ -133,6 +216,8 @@ pub enum Var {
     B(usize),
     /// γ_c.
     G(usize),
+    /// svec entry k of Z.
+    Z(usize),
 }
 
 /// Q between two variables.
@@ -145,6 +230,11 @@ pub fn entry(e: &Entries, r: Var, c: Var) -> f64 {
         (Var::B(j), Var::B(l)) => e.bb(j, l),
         (Var::B(j), Var::G(k)) | (Var::G(k), Var::B(j)) => e.bg(j, k),
         (Var::G(k), Var::G(l)) => e.gg(k, l),
+        (Var::A(i), Var::Z(k)) | (Var::Z(k), Var::A(i)) => e.az(i, k),
+        (Var::B(j), Var::Z(k)) | (Var::Z(k), Var::B(j)) => e.bz(j, k),
+        // A third derivative of k at coincident points.
+        (Var::G(_), Var::Z(_)) | (Var::Z(_), Var::G(_)) => 0.0,
+        (Var::Z(k), Var::Z(l)) => e.zz(k, l),
     }
 }
 
@@ -168,20 +258,38 @@ fn upper_q(e: &Entries, vars: &[Var]) -> CscMatrix<f64> {
     CscMatrix::new(n, n, colptr, rowval, nzval)
 }
 
-/// Solves the QP over the α candidates `ia` and β candidates `ib` (γ always included).
+/// Solves the QP over the α candidates `ia` and β candidates `ib` (γ, and Z with the Hessian
+/// constraint, always included).
 pub fn solve_subset(p: &ClassProblem, ia: &[usize], ib: &[usize], label: &str, s: &QpSettings) -> Result<QpSolution> {
     let t0 = Instant::now();
     let e = Entries::new(p);
     let (na, nb, ng) = (ia.len(), ib.len(), p.dim);
-    let vars: Vec<Var> =
-        ia.iter().map(|&i| Var::A(i)).chain(ib.iter().map(|&j| Var::B(j))).chain((0..ng).map(Var::G)).collect();
+    let nz = if p.hessian_margin.is_some() { ng * (ng + 1) / 2 } else { 0 };
+    let vars: Vec<Var> = ia
+        .iter()
+        .map(|&i| Var::A(i))
+        .chain(ib.iter().map(|&j| Var::B(j)))
+        .chain((0..ng).map(Var::G))
+        .chain((0..nz).map(Var::Z))
+        .collect();
     let n = vars.len();
     let q_mat = upper_q(&e, &vars);
     let mut q = vec![0.0; n];
     q[..na].iter_mut().for_each(|v| *v = -1.0);
+    for (k, &j) in ib.iter().enumerate() {
+        q[na + k] = -p.bmargin[j];
+    }
+    let pairs = svec_pairs(ng);
+    if let Some(delta) = p.hessian_margin {
+        for k in 0..nz {
+            if pairs[k].0 == pairs[k].1 {
+                q[na + nb + ng + k] = -delta;
+            }
+        }
+    }
 
-    // Rows: [Σyα = 0] [−α ≤ 0] [−β ≤ 0] [β ≤ C].
-    let m = 1 + na + 2 * nb;
+    // Rows: [Σyα = 0] [−α ≤ 0] [−β ≤ 0] [β ≤ C] [−t ∈ PSD].
+    let m = 1 + na + 2 * nb + nz;
     let mut colptr = vec![0];
     let mut rowval = Vec::new();
     let mut nzval = Vec::new();
@@ -198,10 +306,18 @@ pub fn solve_subset(p: &ClassProblem, ia: &[usize], ib: &[usize], label: &str, s
     for _ in 0..ng {
         colptr.push(rowval.len());
     }
+    for k in 0..nz {
+        rowval.push(1 + na + 2 * nb + k);
+        nzval.push(-1.0);
+        colptr.push(rowval.len());
+    }
     let a_mat = CscMatrix::new(m, n, colptr, rowval, nzval);
     let mut b = vec![0.0; m];
-    b[1 + na + nb..].iter_mut().for_each(|v| *v = p.c_beta);
-    let cones: [SupportedConeT<f64>; 2] = [ZeroConeT(1), NonnegativeConeT(na + 2 * nb)];
+    b[1 + na + nb..1 + na + 2 * nb].iter_mut().for_each(|v| *v = p.c_beta);
+    let mut cones: Vec<SupportedConeT<f64>> = vec![ZeroConeT(1), NonnegativeConeT(na + 2 * nb)];
+    if nz > 0 {
+        cones.push(PSDTriangleConeT(ng));
+    }
     let build_time = t0.elapsed().as_secs_f64();
 
     let mut last = None;
@@ -234,10 +350,24 @@ fn scatter(p: &ClassProblem, ia: &[usize], ib: &[usize], sol: RawSolution, build
     for (k, &j) in ib.iter().enumerate() {
         beta[j] = sol.x[na + k].clamp(0.0, p.c_beta);
     }
+    let ng = p.dim;
+    let curvature = if sol.x.len() > na + nb + ng {
+        let z = unsvec(ng, &sol.x[na + nb + ng..]);
+        // Z ≽ 0: an interior point leaves it inside the cone; clip rounding below 0.
+        let sym = nalgebra::DMatrix::from_row_slice(ng, ng, &z);
+        let eig = sym.symmetric_eigen();
+        let mut vals = eig.eigenvalues.clone();
+        vals.iter_mut().for_each(|v| *v = v.max(0.0));
+        let r = &eig.eigenvectors * nalgebra::DMatrix::from_diagonal(&vals) * eig.eigenvectors.transpose();
+        (0..ng * ng).map(|k| 0.5 * (r[(k / ng, k % ng)] + r[(k % ng, k / ng)])).collect()
+    } else {
+        vec![0.0; ng * ng]
+    };
     QpSolution {
         alpha,
         beta,
-        gamma: sol.x[na + nb..].to_vec(),
+        gamma: sol.x[na + nb..na + nb + ng].to_vec(),
+        curvature,
         objective: sol.objective,
         iterations: sol.iterations,
         solve_time: sol.solve_time,

@@ -57,6 +57,8 @@ pub struct TrainOptions {
     pub fit: ClassFitOptions,
     /// Fail when x* is not a strict maximum of h or does not win at its own attractor.
     pub strict: bool,
+    /// The certification search after the fit.
+    pub certify: crate::certify::CertifyOptions,
 }
 
 impl Default for TrainOptions {
@@ -70,6 +72,7 @@ impl Default for TrainOptions {
             base_ds: BaseDsChoice::Lpv(None),
             fit: ClassFitOptions::default(),
             strict: false,
+            certify: crate::certify::CertifyOptions::default(),
         }
     }
 }
@@ -106,6 +109,11 @@ impl TrainOptions {
         if let Some(r) = self.fade_radius {
             within("--fade-radius", r, 0.0, PARAM_MAX)?;
         }
+        if let Some(d) = self.fit.hessian_margin {
+            if !(d.is_finite() && (0.0..=1e3).contains(&d)) {
+                return Err(TrainError::Parameter(format!("--hessian-margin must be within 0 ..= 1e3 (got {d})")));
+            }
+        }
         Ok(())
     }
 }
@@ -124,7 +132,9 @@ pub struct Warning {
     pub msg: String,
 }
 
-/// Trains every class of `data`. `progress(class, message)` is called as work proceeds.
+/// Trains every class of `data` and, with [`TrainOptions::certify`] enabled (`asvm fit`'s
+/// default; off in [`TrainOptions::default`]), certifies the model ([`crate::certify`]).
+/// `progress(class, message)` is called as work proceeds.
 pub fn train(
     data: &Dataset,
     path: &Path,
@@ -135,6 +145,38 @@ pub fn train(
     o.fit.check_cancel()?;
     data.validate_for_training(path)?;
     let set = TrainingSet::build(data, &o.attractors, path)?;
+    let mut model = fit_classes(data, &set, o, None, progress)?;
+    if o.certify.enabled {
+        let (m, cert) = crate::certify::certify(data, set, model, o, progress)?;
+        model = m;
+        model.certificate = Some(cert);
+    }
+    let mut warnings = data_warnings(data);
+    warnings.extend(model_warnings(&model));
+    if o.strict {
+        if let Some(c) = model.certificate.as_ref().filter(|c| !c.certified) {
+            return Err(TrainError::NotCertified(c.summary()));
+        }
+        if let Some(w) = warnings.first() {
+            return Err(TrainError::Check { class: w.class.clone(), msg: w.msg.clone() });
+        }
+    }
+    if let Some(c) = model.certificate.as_ref().filter(|c| !c.certified) {
+        warnings.push(Warning { class: "*".into(), msg: c.summary() });
+    }
+    Ok((model, warnings))
+}
+
+/// Fits h (and the base DS) of every class of `set`. With `reuse = Some((model, refit))`, a class
+/// with `refit[m] == false` keeps its h from `model`, and every class keeps its base DS (the base
+/// DS depends only on the demonstrations).
+pub fn fit_classes(
+    data: &Dataset,
+    set: &TrainingSet,
+    o: &TrainOptions,
+    reuse: Option<(&TrainedModel, &[bool])>,
+    progress: &(dyn Fn(&str, String) + Sync),
+) -> Result<TrainedModel> {
     let dim = data.dim;
     let speeds: Vec<f64> = data
         .classes
@@ -155,25 +197,50 @@ pub fn train(
         .into_par_iter()
         .map(|ci| {
             let label = &set.labels[ci];
-            let p = set.class_problem(ci, o.sigma, o.c);
             let report = |m: String| progress(label, m);
-            let fit = fit_class(&p, label, &o.fit, &report)?;
-            o.fit.check_cancel()?;
-            let (x, v) = TrainingSet::class_points(data, ci);
-            report("base DS".into());
-            let bopts = BaseDsOptions {
-                k: match o.base_ds {
-                    BaseDsChoice::Lpv(Some(k)) => KChoice::Fixed(k),
-                    _ => KChoice::Bic { max: asvm_core::profile::MAX_COMPONENTS },
-                },
-                ..BaseDsOptions::default()
-            };
-            let att = &set.attractors[ci];
-            let base = match o.base_ds {
-                BaseDsChoice::Linear => fit_linear(&x, &v, att, &bopts),
-                BaseDsChoice::Lpv(_) => fit_lpv(&x, &v, att, &bopts),
+            let old = reuse.map(|(m, _)| &m.classes[ci]);
+            if let Some((_, refit)) = reuse {
+                if !refit[ci] {
+                    return Ok(old.expect("reuse has a model").clone());
+                }
             }
-            .map_err(|e| TrainError::BaseDs { class: label.clone(), msg: e.to_string() })?;
+            let p = set.class_problem(ci, o.sigma, o.c, o.fit.hessian_margin.map(|r| r / (o.sigma * o.sigma)));
+            let fit = match old {
+                Some(c) => {
+                    let mut fo = o.fit.clone();
+                    // The previous support vectors plus every virtual constraint: the new optimum's
+                    // support is near the old one, so the working set starts small.
+                    let first_virtual = p.bmargin.iter().position(|m| *m > 0.0).unwrap_or(p.n_beta());
+                    let mut wb = c.support.1.clone();
+                    wb.extend(first_virtual..p.n_beta());
+                    wb.sort_unstable();
+                    wb.dedup();
+                    fo.warm_start = Some((c.support.0.clone(), wb));
+                    fit_class(&p, label, &fo, &report)?
+                }
+                None => fit_class(&p, label, &o.fit, &report)?,
+            };
+            o.fit.check_cancel()?;
+            let base = match old {
+                Some(c) => c.base.clone(),
+                None => {
+                    let (x, v) = TrainingSet::class_points(data, ci);
+                    report("base DS".into());
+                    let bopts = BaseDsOptions {
+                        k: match o.base_ds {
+                            BaseDsChoice::Lpv(Some(k)) => KChoice::Fixed(k),
+                            _ => KChoice::Bic { max: asvm_core::profile::MAX_COMPONENTS },
+                        },
+                        ..BaseDsOptions::default()
+                    };
+                    let att = &set.attractors[ci];
+                    match o.base_ds {
+                        BaseDsChoice::Linear => fit_linear(&x, &v, att, &bopts),
+                        BaseDsChoice::Lpv(_) => fit_lpv(&x, &v, att, &bopts),
+                    }
+                    .map_err(|e| TrainError::BaseDs { class: label.clone(), msg: e.to_string() })?
+                }
+            };
             report(format!(
                 "done: {} α-SVs, {} β-SVs, {:.2} s",
                 fit.stats.alpha_svs, fit.stats.beta_svs, fit.stats.seconds
@@ -185,18 +252,11 @@ pub fn train(
                 stats: fit.stats,
                 checks: fit.checks,
                 points: data.classes[ci].len(),
+                support: fit.support,
             })
         })
         .collect::<Result<_>>()?;
-    let model = TrainedModel { dim, sigma: o.sigma, c: o.c, epsilon, fade_radius, classes };
-    let mut warnings = data_warnings(data);
-    warnings.extend(model_warnings(&model));
-    if o.strict {
-        if let Some(w) = warnings.first() {
-            return Err(TrainError::Check { class: w.class.clone(), msg: w.msg.clone() });
-        }
-    }
-    Ok((model, warnings))
+    Ok(TrainedModel { dim, sigma: o.sigma, c: o.c, epsilon, fade_radius, classes, certificate: None })
 }
 
 /// The fraction of a class's samples above which velocities pointing against the demonstrated

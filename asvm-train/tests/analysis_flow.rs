@@ -150,6 +150,7 @@ fn flow_score(sigma: f64, fraction: f64, r_roa: f64, passed: bool) -> asvm_train
         sv_fraction: 0.05,
         passed,
         error: None,
+        certified: None,
     }
 }
 

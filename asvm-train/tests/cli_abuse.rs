@@ -1,7 +1,9 @@
 //! The `asvm` command line under abuse (issue #16): one test per observed defect. No data loss
 //! (an output never replaces an input or another output, multi-file outputs appear together,
 //! keys are never overwritten, no temporaries left behind), no panics or aborts, no silent wrong
-//! answers, and limits checked before any training.
+//! answers, and limits checked before any training. Successful fits run with `--no-certify`:
+//! the file handling is the same with the certification search (`cli_certify.rs` runs it), which
+//! would only add seconds per fit.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
@@ -93,7 +95,7 @@ impl Dir {
     /// `m.asvm` (and its report) from `d.csv`.
     fn model(&self) {
         self.data();
-        self.ok(&["fit", "d.csv", "-o", "m.asvm", "--sigma", "0.5"]);
+        self.ok(&["fit", "--no-certify", "d.csv", "-o", "m.asvm", "--sigma", "0.5"]);
     }
 }
 
@@ -164,7 +166,7 @@ fn the_fit_report_names_its_model_and_a_torn_pair_is_detected() {
     assert_eq!(report["model_file"]["bytes"].as_u64().unwrap() as usize, d.read("m.asvm").len());
     // A pair torn apart: the report of the σ = 0.5 model beside a σ = 0.7 model.
     let old = d.read("m.asvm.report.json");
-    d.ok(&["fit", "d.csv", "-o", "m.asvm", "--sigma", "0.7"]);
+    d.ok(&["fit", "--no-certify", "d.csv", "-o", "m.asvm", "--sigma", "0.7"]);
     std::fs::write(d.p("m.asvm.report.json"), old).unwrap();
     let o = d.ok(&["report", "m.asvm", "d.csv", "-o", "rep"]);
     assert!(stderr(&o).contains("belongs to another model"), "{}", stderr(&o));
@@ -180,7 +182,7 @@ fn concurrent_fits_to_one_path_leave_a_matching_pair() {
             .map(|s| {
                 Command::new(&*ASVM)
                     .current_dir(d.dir.path())
-                    .args(["fit", "d.csv", "-o", "m.asvm", "--sigma", s])
+                    .args(["fit", "--no-certify", "d.csv", "-o", "m.asvm", "--sigma", s])
                     .stdout(Stdio::null())
                     .stderr(Stdio::null())
                     .spawn()
@@ -209,7 +211,7 @@ fn temporaries_of_a_killed_run_are_removed_by_the_next_one() {
     // at most 4194304).
     d.write(".asvm-tmp-99999999-0", "partial model");
     d.write(".asvm-tmp-99999999-1.png", "partial figure");
-    d.ok(&["fit", "d.csv", "-o", "m.asvm", "--sigma", "0.5"]);
+    d.ok(&["fit", "--no-certify", "d.csv", "-o", "m.asvm", "--sigma", "0.5"]);
     assert_eq!(d.names(), ["d.csv", "m.asvm", "m.asvm.report.json"]);
 }
 
@@ -240,7 +242,7 @@ fn a_killed_fit_leaves_whole_files_and_a_detectable_pair() {
         assert_eq!(!matches, stderr(&o).contains("belongs to another model"), "{}", stderr(&o));
     }
     // The next run clears what the killed ones left.
-    d.ok(&["fit", "d.csv", "-o", "m.asvm", "--sigma", "0.5"]);
+    d.ok(&["fit", "--no-certify", "d.csv", "-o", "m.asvm", "--sigma", "0.5"]);
     assert!(d.names().iter().all(|n| !n.starts_with(".asvm-tmp-")), "{:?}", d.names());
 }
 
@@ -384,7 +386,7 @@ fn model_6d(d: &Dir) {
         }
     }
     d.write("d6.csv", &s);
-    d.ok(&["fit", "d6.csv", "-o", "m6.asvm", "--scalar", "f64", "--sigma", "1"]);
+    d.ok(&["fit", "--no-certify", "d6.csv", "-o", "m6.asvm", "--scalar", "f64", "--sigma", "1"]);
     d.write("p6.csv", "0,0,0,0,0,0\n0.5,0.5,0.5,0.5,0.5,0.5\n");
 }
 
@@ -420,6 +422,7 @@ fn columns_are_taken_by_name() {
     assert!(e.contains("extra.csv:1: unknown column 'weight'"), "{e}");
     d.ok(&[
         "fit",
+        "--no-certify",
         "extra.csv",
         "-o",
         "e.asvm",
@@ -436,7 +439,7 @@ fn columns_are_taken_by_name() {
     let hs: Vec<String> = perm.iter().map(|i| h[*i].clone()).collect();
     let rs: Vec<Vec<String>> = rows.iter().map(|r| perm.iter().map(|i| r[*i].clone()).collect()).collect();
     d.write("swap.csv", &join(&hs, &rs));
-    d.ok(&["fit", "swap.csv", "-o", "s.asvm", "--sigma", "0.5"]);
+    d.ok(&["fit", "--no-certify", "swap.csv", "-o", "s.asvm", "--sigma", "0.5"]);
     assert_eq!(d.read("s.asvm"), d.read("m.asvm"));
     // Names that are neither: missing, repeated.
     for (header, says) in [
@@ -472,7 +475,7 @@ fn t_orders_the_rows_of_a_demonstration() {
         i = j;
     }
     d.write("t.csv", &join(&ht, &out));
-    d.ok(&["fit", "t.csv", "-o", "t.asvm", "--sigma", "0.5"]);
+    d.ok(&["fit", "--no-certify", "t.csv", "-o", "t.asvm", "--sigma", "0.5"]);
     assert_eq!(d.read("t.asvm"), d.read("m.asvm"));
     // Two rows at one time are an error naming both lines.
     d.write("tt.csv", "class,demo,t,x0,v0\na,1,0,1,-1\na,1,0,0.5,-1\nb,1,0,-1,1\nb,1,1,-0.5,1\n");
@@ -497,7 +500,7 @@ fn a_quoted_label_is_the_same_label() {
     let (label, rest) = lines[5].split_once(',').unwrap();
     lines[5] = format!("\"{label}\",{rest}");
     d.write("q.csv", &(lines.join("\n") + "\n"));
-    d.ok(&["fit", "q.csv", "-o", "q.asvm", "--sigma", "0.5"]);
+    d.ok(&["fit", "--no-certify", "q.csv", "-o", "q.asvm", "--sigma", "0.5"]);
     assert_eq!(d.read("q.asvm"), d.read("m.asvm"));
 }
 
@@ -517,13 +520,13 @@ fn velocities_against_the_motion_get_a_warning_in_the_fit_report() {
         })
         .collect();
     d.write("opp.csv", &join(&h, &flipped));
-    let o = d.ok(&["fit", "opp.csv", "-o", "o.asvm", "--sigma", "0.5"]);
+    let o = d.ok(&["fit", "--no-certify", "opp.csv", "-o", "o.asvm", "--sigma", "0.5"]);
     assert!(stderr(&o).contains("point against the demonstrated motion"), "{}", stderr(&o));
     let report: serde_json::Value = serde_json::from_slice(&d.read("o.asvm.report.json")).unwrap();
     let w = report["warnings"].as_array().unwrap();
     assert!(w.iter().any(|w| w["msg"].as_str().unwrap().contains("(100%) point against")), "{w:?}");
     // The same data the right way round: no such warning.
-    let o = d.ok(&["fit", "d.csv", "-o", "m.asvm", "--sigma", "0.5"]);
+    let o = d.ok(&["fit", "--no-certify", "d.csv", "-o", "m.asvm", "--sigma", "0.5"]);
     assert!(!stderr(&o).contains("against the demonstrated motion"));
 }
 
@@ -576,7 +579,7 @@ fn report_figure_names_never_collide() {
             })
             .collect();
         d.write("g.csv", &join(&h, &rows2));
-        d.ok(&["fit", "g.csv", "-o", "g.asvm", "--sigma", "0.5"]);
+        d.ok(&["fit", "--no-certify", "g.csv", "-o", "g.asvm", "--sigma", "0.5"]);
         let f = asvm_train::analysis::load_field(&d.p("g.asvm")).unwrap();
         let names = asvm_train::analysis::report::figure_names(f.as_ref());
         let mut unique = names.clone();
@@ -702,7 +705,7 @@ fn slow_but_sane_velocities_still_train() {
         })
         .collect();
     d.write("slow.csv", &join(&h, &slow));
-    d.ok(&["fit", "slow.csv", "-o", "slow.asvm", "--sigma", "0.5"]);
+    d.ok(&["fit", "--no-certify", "slow.csv", "-o", "slow.asvm", "--sigma", "0.5"]);
 }
 
 #[test]
@@ -710,7 +713,7 @@ fn a_long_output_name_works_when_the_file_system_takes_it() {
     let d = Dir::new();
     d.data();
     let name = format!("{}.asvm", "m".repeat(245)); // 250 bytes
-    d.ok(&["fit", "d.csv", "-o", &name, "--report", "r.json", "--sigma", "0.5"]);
+    d.ok(&["fit", "--no-certify", "d.csv", "-o", &name, "--report", "r.json", "--sigma", "0.5"]);
     assert!(d.p(&name).exists());
     // Its default report name would be 262 bytes: refused before training, with the reason.
     let e = d.refused(&["fit", "d.csv", "-o", &format!("x{name}")]);

@@ -10,7 +10,8 @@
 //! - a run that exits non-zero leaves its working folder tree exactly as it was: no new file or
 //!   folder (hidden temporary files included), no file changed or removed; except exit 141
 //!   after its stdout was closed (the command's work is done and its outputs committed when it
-//!   prints), which counts as exit 0 here;
+//!   prints), which counts as exit 0 here, and exit 3 of `gridsearch` (no σ passes, reported
+//!   after its outputs are written);
 //! - a run that exits 0 creates or changes only its named outputs: the values of
 //!   `-o`/`--output`, `--report` and `--trajectories`; for `fit` MODEL.report.json when
 //!   `--report` is absent; for `keygen` KEY and KEY.pub; for `gridsearch` STEM.csv,
@@ -801,6 +802,25 @@ fn gen_case(g: &mut Gen) -> (Vec<OsString>, Sink) {
             if g.r.chance(0.15) {
                 opts.push(opt(g, "--strict", None));
             }
+            // Certification is on by default and costs seconds: mostly off.
+            if g.r.chance(0.6) {
+                opts.push(opt(g, "--no-certify", None));
+            }
+            if g.r.chance(0.15) {
+                let v = g.text(
+                    &["-3,-3:3,3", "-1,-1:1,1", "-3,-3,-3:3,3,3"],
+                    &["1,1:0,0", "a:b", ":", "nan,0:1,1", "0,0:1e11,1", "-1,-1", "-1,-1:1", "0,0:0,0", "-1,-1:1,1:2,2"],
+                );
+                opts.push(opt(g, "--workspace", Some(v)));
+            }
+            if g.r.chance(0.1) {
+                let v = g.text(&["0", "1", "2"], &["101", "-1", "x", "18446744073709551616"]);
+                opts.push(opt(g, "--certify-rounds", Some(v)));
+            }
+            if g.r.chance(0.1) {
+                let v = g.text(&["0", "0.01", "1"], &["nan", "-1", "1e4", "inf"]);
+                opts.push(opt(g, "--hessian-margin", Some(v)));
+            }
             if g.r.chance(0.3) {
                 let v = match g.r.below(10) {
                     0 => os("out.asvm"),
@@ -1021,6 +1041,9 @@ fn gen_case(g: &mut Gen) -> (Vec<OsString>, Sink) {
             // The flow score costs seconds (a fit on all the data and a grid of simulations).
             if g.r.chance(0.92) {
                 opts.push(opt(g, "--no-flow", None));
+            }
+            if g.r.chance(0.5) {
+                opts.push(opt(g, "--no-certify", None));
             }
         }
         "report" => {
@@ -1542,7 +1565,10 @@ fn check_case(seed: u64, fx: &Fixtures, base: &Path, keep: bool) -> CaseResult {
     if !o.timed_out {
         // Exit 141 (stdout closed by its reader) comes after the command's work is done and its
         // outputs are committed: it may leave the same files as exit 0, and no others.
-        let done = code == Some(0) || (code == Some(141) && sink != Sink::Read);
+        // Exit 3 of gridsearch (no σ passes) comes after its outputs are written, like exit 0.
+        let done = code == Some(0)
+            || (code == Some(141) && sink != Sink::Read)
+            || (code == Some(3) && argv.first().is_some_and(|a| a == "gridsearch"));
         let allowed = if done { allowed_outputs(&argv, &root, &w) } else { Allowed::default() };
         let how = if done { exit_text.clone() } else { format!("failed run ({exit_text})") };
         for (rel, e) in &after {

@@ -6,7 +6,20 @@ use asvm_train::problem::ClassProblem;
 use asvm_train::qp::{solve_subset, Entries, QpSettings};
 
 fn problem(ax: Vec<f64>, ay: Vec<f64>, bx: Vec<f64>, bv: Vec<f64>, att: Vec<f64>, lam: f64) -> ClassProblem {
-    ClassProblem { class: 0, dim: att.len(), precision: lam, c_beta: 10.0, attractor: att, ax, ay, bx, bv }
+    let nb = bx.len() / att.len();
+    ClassProblem {
+        class: 0,
+        dim: att.len(),
+        precision: lam,
+        c_beta: 10.0,
+        attractor: att,
+        ax,
+        ay,
+        bx,
+        bv,
+        bmargin: vec![0.0; nb],
+        hessian_margin: None,
+    }
 }
 
 fn k(lam: f64, a: &[f64], b: &[f64]) -> f64 {
@@ -116,4 +129,88 @@ fn two_point_svm_known_answer() {
     let c = check_fit(&p, &h);
     assert!(c.worst_margin.abs() < 1e-9);
     assert!((c.w_norm2 - c.w_norm2_expected).abs() < 1e-9 * c.w_norm2);
+}
+
+/// The Hessian-constraint blocks: ⟨B_k, y_iφ_i⟩ = −c_k y_i ∂²k(x_i, x*)/∂x*_a∂x*_b,
+/// ⟨B_k, ψ_j⟩ = −c_k v̂_jᵀ∇_x ∂²k(x, x*)/∂x*_a∂x*_b at x_j, ⟨B_k, B_l⟩ = c_k c_l ∂⁴k at
+/// coincident points (c_k = 1 on the diagonal, √2 off it). Checked by central differences
+/// (steps 1e-4 and 1e-3: errors of order 1e-6 against entries of order 1–10).
+#[test]
+fn hessian_constraint_entries_are_kernel_derivatives() {
+    use asvm_train::qp::{entry, svec_pairs, Var};
+    let lam = 1.3;
+    let xa = [0.4, -0.25];
+    let xb = [-0.1, 0.35];
+    let vb = [0.28, 0.96];
+    let att = vec![0.05, 0.1];
+    let p = problem(xa.to_vec(), vec![-1.0], xb.to_vec(), vb.to_vec(), att.clone(), lam);
+    let e = Entries::new(&p);
+    let h = 1e-4;
+    let unit = |c: usize| -> Vec<f64> { (0..2).map(|i| if i == c { 1.0 } else { 0.0 }).collect() };
+    let d1 = |f: &dyn Fn(&[f64]) -> f64, at: &[f64], v: &[f64], h: f64| {
+        let plus: Vec<f64> = at.iter().zip(v).map(|(a, d)| a + h * d).collect();
+        let minus: Vec<f64> = at.iter().zip(v).map(|(a, d)| a - h * d).collect();
+        (f(&plus) - f(&minus)) / (2.0 * h)
+    };
+    for (kk, (a, b)) in svec_pairs(2).into_iter().enumerate() {
+        let c = if a == b { 1.0 } else { std::f64::consts::SQRT_2 };
+        // ∂²k(x, s)/∂s_a∂s_b at s = x*.
+        let g2 = |x: &[f64]| d1(&|s| d1(&|t| k(lam, x, t), s, &unit(b), h), &att, &unit(a), h);
+        let want_a = -c * -1.0 * g2(&xa);
+        assert!((entry(&e, Var::A(0), Var::Z(kk)) - want_a).abs() < 1e-5, "α–Z {kk}: {} vs {want_a}", e.az(0, kk));
+        let want_b = -c * d1(&|x| g2(x), &xb, &vb, 1e-3);
+        assert!((entry(&e, Var::Z(kk), Var::B(0)) - want_b).abs() < 1e-4, "β–Z {kk}: {} vs {want_b}", e.bz(0, kk));
+        for c2 in 0..2 {
+            assert_eq!(entry(&e, Var::G(c2), Var::Z(kk)), 0.0);
+        }
+    }
+    // Z–Z: 4λ² c_k c_l (δ_ac δ_bd + δ_ad δ_bc + δ_ab δ_cd): the (0,0)–(0,0) entry is 12λ², the
+    // (0,0)–(1,1) entry 4λ², the off-diagonal's own 2·4λ², and the rest 0.
+    let l2 = 4.0 * lam * lam;
+    assert!((e.zz(0, 0) - 3.0 * l2).abs() < 1e-12);
+    assert!((e.zz(0, 2) - l2).abs() < 1e-12);
+    assert!((e.zz(1, 1) - 2.0 * l2).abs() < 1e-12);
+    assert_eq!(e.zz(0, 1), 0.0);
+}
+
+/// h with a curvature term: ∇h against central differences of h, the Hessian against central
+/// differences of ∇h, and at x* the closed form −4λ²(2Z + tr Z·I) added to the rest.
+#[test]
+fn curvature_term_derivatives() {
+    use asvm_train::hfun::HFunction;
+    let lam = 2.0;
+    let centres = vec![(vec![0.3, -0.1], 0.7, 0.4, vec![0.6, 0.8]), (vec![-0.2, 0.25], -0.5, 0.0, vec![0.0, 0.0])];
+    let att = vec![0.05, 0.02];
+    let plain = HFunction::new(lam, 0.1, centres.clone(), att.clone(), vec![0.2, -0.3]);
+    let z = [0.8, 0.3, 0.3, 0.5];
+    let h = plain.clone().with_curvature(&z);
+    let step = 1e-5;
+    for x in [[0.1, 0.1], [-0.3, 0.2], [0.05, 0.02], [0.6, -0.4]] {
+        let (_, g) = h.value_grad(&x);
+        let hs = h.hessian(&x);
+        for i in 0..2 {
+            let mut p = x.to_vec();
+            let mut m = x.to_vec();
+            p[i] += step;
+            m[i] -= step;
+            let fd = (h.value_grad(&p).0 - h.value_grad(&m).0) / (2.0 * step);
+            assert!((g[i] - fd).abs() < 1e-7, "∂h/∂x{i} at {x:?}: {} vs {fd}", g[i]);
+            let (gp, gm) = (h.value_grad(&p).1, h.value_grad(&m).1);
+            for j in 0..2 {
+                let fd2 = (gp[j] - gm[j]) / (2.0 * step);
+                assert!((hs[j * 2 + i] - fd2).abs() < 1e-6, "H[{j}][{i}] at {x:?}: {} vs {fd2}", hs[j * 2 + i]);
+            }
+        }
+    }
+    let (h0, h1) = (plain.hessian(&att), h.hessian(&att));
+    let tr = z[0] + z[3];
+    for i in 0..2 {
+        for j in 0..2 {
+            let eye = if i == j { 1.0 } else { 0.0 };
+            let want = -4.0 * lam * lam * (2.0 * z[i * 2 + j] + tr * eye);
+            assert!((h1[i * 2 + j] - h0[i * 2 + j] - want).abs() < 1e-12);
+        }
+    }
+    // The curvature term has no gradient at x*.
+    assert!(h.value_grad(&att).1.iter().zip(plain.value_grad(&att).1).all(|(a, b)| (a - b).abs() < 1e-15));
 }

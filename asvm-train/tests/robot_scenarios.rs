@@ -12,9 +12,14 @@
 //! finiteness) is required in every run. The built-in model measures 98–100% per scenario over
 //! seeds 0–49 and 96–100% over seeds 50–149. `ROBOT_DEMOS`, `ROBOT_SAMPLES`, `ROBOT_SIGMA`,
 //! `ROBOT_C`, `ROBOT_EPS`, `ROBOT_BASE` (`linear`, `lpv`, `lpv:K`), `ROBOT_STARTS` (`workspace`,
-//! `sphere`), `ROBOT_CORRECTIONS` and `ROBOT_MAX_ADDED` change the built-in model's generator and
-//! training settings (each setting is trained once and cached):
+//! `sphere`), `ROBOT_CORRECTIONS`, `ROBOT_MAX_ADDED` and `ROBOT_CERTIFY` (`true`: certify each
+//! training) change the built-in model's generator and training settings (each setting is
+//! trained once and cached):
 //! `ROBOT_SEED0=50 cargo test --release -p asvm-train --test robot_scenarios -- --nocapture`.
+//!
+//! The corrective demonstrations are still needed with the Hessian constraint and certification
+//! (issue #15): without them (`ROBOT_CORRECTIONS=0`) seeds 0–49 give 96 / 94 / 100 / 100 / 100 %
+//! per scenario, and certified 98 / 92 / 100 / 100 / 98 %; with both, 100 % in all five (README).
 
 use asvm_train::robot::{load_model, pitcher_model, run_scenario, DemoStarts, PitcherParams, RunConfig, Start};
 use asvm_train::train::BaseDsChoice;
@@ -37,6 +42,7 @@ fn scenarios_reach_a_grasp_point() {
         samples: env("ROBOT_SAMPLES", d.samples),
         corrections: env("ROBOT_CORRECTIONS", d.corrections),
         max_added: env("ROBOT_MAX_ADDED", d.max_added),
+        certify: env("ROBOT_CERTIFY", d.certify),
         sigma: env("ROBOT_SIGMA", d.sigma),
         c: env("ROBOT_C", d.c),
         epsilon: std::env::var("ROBOT_EPS").ok().and_then(|s| s.parse().ok()).or(d.epsilon),

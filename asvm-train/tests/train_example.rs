@@ -58,7 +58,7 @@ fn working_set_matches_the_full_solve() {
     let data = generate(ExampleKind::Curved2d, &ExampleOptions { demos: 4, ..ExampleOptions::default() });
     assert!(data.len() >= 1500);
     let set = TrainingSet::build(&data, &[], Path::new("curved-2d")).unwrap();
-    let p = set.class_problem(1, 0.3, 10.0);
+    let p = set.class_problem(1, 0.3, 10.0, None);
     let full =
         fit_class(&p, "b", &ClassFitOptions { solver: SolverKind::Full, ..Default::default() }, &|_| {}).unwrap();
     let ws = fit_class(

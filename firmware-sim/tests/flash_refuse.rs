@@ -158,14 +158,17 @@ fn truncated_images_are_refused() {
 #[test]
 fn wrong_version_is_refused() {
     big_stack(|| {
-        let mut model = std_model(1, 5, 8);
-        model[4..6].copy_from_slice(&2u16.to_le_bytes());
-        fix_crc(&mut model);
-        let img = sign(&model);
-        refused_honest(&img, FlashReason::UnsupportedVersion); // caught when the header arrives
-        let mut begin = begin_for(&img);
-        begin.format_version = 2;
-        refused(&img, begin, FlashReason::UnsupportedVersion); // caught at the begin
+        // Format version 1 (a model from before the curvature term) and one from the future.
+        for version in [1u16, asvm_core::format::FORMAT_VERSION + 1] {
+            let mut model = std_model(1, 5, 8);
+            model[4..6].copy_from_slice(&version.to_le_bytes());
+            fix_crc(&mut model);
+            let img = sign(&model);
+            refused_honest(&img, FlashReason::UnsupportedVersion); // caught when the header arrives
+            let mut begin = begin_for(&img);
+            begin.format_version = version;
+            refused(&img, begin, FlashReason::UnsupportedVersion); // caught at the begin
+        }
     });
 }
 

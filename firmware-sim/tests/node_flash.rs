@@ -123,7 +123,8 @@ fn corrupted_image_is_refused() {
 
 #[test]
 fn wrong_format_version_is_refused() {
-    assert_refused(&test_image(0.05), Some(2), FlashReason::UnsupportedVersion);
+    // Format version 1 (before the curvature term).
+    assert_refused(&test_image(0.05), Some(1), FlashReason::UnsupportedVersion);
 }
 
 #[test]

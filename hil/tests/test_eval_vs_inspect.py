@@ -1,5 +1,6 @@
 """`asvm eval` (the asvm-core f32 evaluator, the firmware's own code) against an independent f64
-recomputation with numpy from `asvm inspect --json` (the formulas of asvm-math.md §2 and §4).
+recomputation with numpy from `asvm inspect --json` (the formulas of asvm-math.md §2 and §4, and
+the curvature term of docs/model-format.md).
 
 Tolerances: the f32 evaluator agrees with the f64 reference to about 2e-7 of the sum of absolute
 kernel terms (asvm-core's own tests measure this); here 4e-6 of that sum for h and ∇h, and 1e-4
@@ -44,6 +45,13 @@ def h_and_grad(c, x):
     h -= 2 * lam * k * (d @ gam)
     g -= 2 * lam * k * (gam - 2 * lam * d * (d @ gam))
     scale += abs(2 * lam * k * (d @ gam))
+    # curvature Z (model format 2): h -= k (4λ² dᵀZd − 2λ tr Z),
+    # ∇h -= k [8λ² Zd − 2λ d (4λ² dᵀZd − 2λ tr Z)]
+    z = np.array(c["curvature"])
+    inner = 4 * lam**2 * (d @ z @ d) - 2 * lam * np.trace(z)
+    h -= k * inner
+    g -= k * (8 * lam**2 * (z @ d) - 2 * lam * d * inner)
+    scale += abs(k * 4 * lam**2 * (d @ z @ d)) + abs(k * 2 * lam * np.trace(z))
     return h, g, scale
 
 

@@ -82,9 +82,27 @@ fn mat<T: Scalar, const N: usize>(a: &[[f64; N]; N]) -> [[T; N]; N] {
 
 const LABELS: [&str; 8] = ["c0", "c1", "c2", "c3", "c4", "c5", "c6", "c7"];
 
+/// A random symmetric positive semidefinite curvature Z = BBᵀ (B uniform in ±√(0.1/λ), so that
+/// the term is of the size of a centre's), for kernel precision `lam`.
+fn curvature<const N: usize>(rng: &mut Rng, lam: f64) -> [[f64; N]; N] {
+    let s = libm::sqrt(0.1 / lam);
+    let b: [[f64; N]; N] = core::array::from_fn(|_| core::array::from_fn(|_| rng.uniform(-s, s)));
+    let mut z = [[0.0; N]; N];
+    for i in 0..N {
+        for j in 0..=i {
+            let v: f64 = b[i].iter().zip(&b[j]).map(|(p, q)| p * q).sum();
+            z[i][j] = v;
+            z[j][i] = v;
+        }
+    }
+    z
+}
+
 /// A model of `counts.len()` classes (at most `M`), class m with `counts[m]` support vectors
-/// (at most `S`), each class with a linear base DS (K ≥ 1). Every centre is both an α and a β
-/// support vector (the most expensive kind), so no kernel term is skipped for its type.
+/// (at most `S`), each class with a linear base DS (K ≥ 1) and a non-zero curvature Z (so that
+/// the attractor's Hessian term is measured too). Every centre is both an α and a β support
+/// vector (the most expensive kind), so no kernel term is skipped for its type. Z is drawn from
+/// an RNG of its own, so that the rest of the model is what it was before the models had Z.
 pub fn model<T: Scalar, const N: usize, const M: usize, const S: usize, const K: usize>(
     seed: u64,
     counts: &[usize],
@@ -124,6 +142,8 @@ pub fn model<T: Scalar, const N: usize, const M: usize, const S: usize, const K:
                 v.map(T::from_f64),
             ));
         }
+        let mut zr = Rng(rng.0 ^ 0x2C0F_FEE5_C0FF_EE52);
+        class.curvature = mat::<T, N>(&curvature::<N>(&mut zr, precision));
         let _ = m.push_class(class);
     }
     m

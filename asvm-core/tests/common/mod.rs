@@ -1,5 +1,6 @@
 //! Random models and an independent f64 reference of h and ∇h, written from the formulas of
-//! `../shared/design/asvm-math.md` §2 term by term (not through the crate's code path).
+//! `../shared/design/asvm-math.md` §2 and of the curvature term in `docs/model-format.md`, term
+//! by term (not through the crate's code path).
 #![allow(dead_code)]
 
 use asvm_core::{BaseDs, Centre, Class, Component, Model};
@@ -98,6 +99,36 @@ pub fn random_class<const N: usize, const S: usize, const K: usize>(
     c
 }
 
+/// A random symmetric positive semidefinite Z = BBᵀ for kernel precision `lam`, scaled so that
+/// the curvature term is about as large as the others (|Z| ~ 1/λ), rank `rank` (≤ N).
+pub fn random_curvature<const N: usize>(rng: &mut Rng, lam: f64, rank: usize) -> [[f64; N]; N] {
+    let s = (0.5 / lam).sqrt();
+    let b: [[f64; N]; N] =
+        core::array::from_fn(|_| core::array::from_fn(|k| if k < rank { rng.uniform(-s, s) } else { 0.0 }));
+    let mut z = [[0.0; N]; N];
+    for i in 0..N {
+        for j in 0..=i {
+            let v: f64 = (0..N).map(|k| b[i][k] * b[j][k]).sum();
+            z[i][j] = v;
+            z[j][i] = v;
+        }
+    }
+    z
+}
+
+/// Gives every class but the first a random PSD curvature Z (of rank 1 to N), drawn from its own
+/// RNG so that the rest of the model (and models of other tests with the same seed) is unchanged.
+pub fn curve_model<const N: usize, const M: usize, const S: usize, const K: usize>(
+    m: &mut Model<f64, N, M, S, K>,
+    seed: u64,
+) {
+    let mut rng = Rng(seed ^ 0xC0C0_A7A7_5EED_0001);
+    for (i, c) in m.classes.iter_mut().enumerate().skip(1) {
+        let rank = 1 + (i + seed as usize) % N;
+        c.curvature = random_curvature(&mut rng, c.precision(), rank);
+    }
+}
+
 pub fn random_model<const N: usize, const M: usize, const S: usize, const K: usize>(
     seed: u64,
     classes: usize,
@@ -112,7 +143,8 @@ pub fn random_model<const N: usize, const M: usize, const S: usize, const K: usi
     m
 }
 
-/// h(x) and ∇h(x) straight from the formulas, separating α, β and γ terms (f64).
+/// h(x) and ∇h(x) straight from the formulas, separating α, β, γ and Z terms (f64); the third
+/// value is the sum of the absolute values of h's terms.
 pub fn reference_h_grad<const N: usize, const S: usize, const K: usize>(
     c: &Class<f64, N, S, K>,
     x: &[f64; N],
@@ -146,5 +178,16 @@ pub fn reference_h_grad<const N: usize, const S: usize, const K: usize>(
         g[i] -= 2.0 * lam * k * (c.gamma[i] - 2.0 * lam * d[i] * dg);
     }
     scale += (2.0 * lam * k * dg).abs();
+    // Z term: h_Z = −k (4λ² dᵀZd − 2λ tr Z); ∇h_Z = −k [8λ² Zd − 2λ d (4λ² dᵀZd − 2λ tr Z)]
+    let z = &c.curvature;
+    let zd: Vec<f64> = (0..N).map(|i| (0..N).map(|j| z[i][j] * d[j]).sum()).collect();
+    let dzd: f64 = (0..N).map(|i| d[i] * zd[i]).sum();
+    let tr: f64 = (0..N).map(|i| z[i][i]).sum();
+    let inner = 4.0 * lam * lam * dzd - 2.0 * lam * tr;
+    h -= k * inner;
+    for i in 0..N {
+        g[i] -= k * (8.0 * lam * lam * zd[i] - 2.0 * lam * d[i] * inner);
+    }
+    scale += (k * 4.0 * lam * lam * dzd).abs() + (k * 2.0 * lam * tr).abs();
     (h, g, scale)
 }

@@ -129,6 +129,17 @@ def _labels(a: Any, name: str, n: int) -> List[str]:
     return out
 
 
+def _corner(c: Any, name: str) -> List[float]:
+    """A corner of ``workspace`` as a list of floats (the native fit checks its length, that it
+    is finite and below the other corner)."""
+    if np.iscomplexobj(c):
+        raise ValueError(f"workspace {name} is complex; real coordinates are required")
+    arr = np.asarray(c, dtype=np.float64)
+    if arr.ndim != 1:
+        raise ValueError(f"workspace {name} must be a sequence of N numbers, got shape {arr.shape}")
+    return [float(t) for t in arr]
+
+
 def _print_progress(label: str, message: str) -> None:
     print(f"asvm: class '{label}': {message}", file=sys.stderr, flush=True)
 
@@ -198,7 +209,8 @@ class Model:
     def report(self) -> Optional[Dict[str, Any]]:
         """The fit report (what ``asvm fit`` writes to MODEL.report.json): per class the solve
         statistics and checks (margins, Lyapunov violations, ‖∇h(x*)‖, Hessian eigenvalues at
-        x*). None for a model that was loaded rather than fitted."""
+        x*), and ``"certificate"``: what the certification search (``fit(certify=True)``) tried
+        and found, None without it. None for a model that was loaded rather than fitted."""
         return self._m.report
 
     @property
@@ -279,6 +291,9 @@ def fit(
     solver: str = "auto",
     scalar: str = "f32",
     strict: bool = False,
+    certify: bool = False,
+    workspace: Optional[Tuple[Sequence[float], Sequence[float]]] = None,
+    hessian_margin: Optional[float] = None,
     progress: Union[bool, Callable[[str, str], Any]] = False,
 ) -> Model:
     """Trains a model from demonstrations, as ``asvm fit`` does.
@@ -311,9 +326,25 @@ def fit(
         Scalar type of the model (``"f32"``: the target's; ``"f64"``).
     strict : bool
         Raise ``ValueError`` instead of warning when x* is not a strict maximum of its h or lies
-        outside its own region.
+        outside its own region, or (with ``certify=True``) when the model is not certified.
+    certify : bool
+        Run the certification search after the fit, as ``asvm fit`` does by default (False here,
+        as ``asvm fit --no-certify``; pass True for the CLI's default model): the flow of the
+        model as written (in ``scalar``) is simulated from a grid of starts over ``workspace``,
+        and starts that miss their attractor, and other maxima of h, are removed with virtual
+        constraints and a re-solve. The certificate is ``Model.report["certificate"]``
+        (None without certification); a model that is not certified is a warning. It costs
+        about a second to a few tens of seconds more than the fit.
+    workspace : (lo, hi), optional
+        The box the certification searches, its lower and upper corners (N numbers each, finite,
+        lo < hi on every axis), as ``asvm fit --workspace``; only with ``certify=True``. None:
+        the bounding box of the data and the attractors, its half-widths × 1.5.
+    hessian_margin : float, optional
+        δ·σ² of the Hessian constraint H(x*) ≼ −δI that makes every x* a strict maximum of its h,
+        as ``asvm fit --hessian-margin`` (0 ..= 1e3; 0 keeps only H ≼ 0). None: the default, 0.01.
     progress : bool or callable(label, message)
-        True prints progress to stderr; a callable receives each message.
+        True prints progress to stderr; a callable receives each message (the certification's
+        with label ``"certify"``).
 
     Training releases the GIL and stops with ``KeyboardInterrupt`` on Ctrl-C. The fit report is
     ``Model.report``; failed checks are issued as ``ASVMWarning``.
@@ -330,6 +361,11 @@ def fit(
         for k, c in dict(attractors).items():
             coords = np.asarray(c, dtype=np.float64).ravel()
             att.append((str(k), [float(t) for t in coords]))
+    ws = None
+    if workspace is not None:
+        if isinstance(workspace, (str, bytes)) or len(workspace) != 2:
+            raise ValueError("workspace must be a pair (lo, hi) of corners with one coordinate per dimension")
+        ws = tuple(_corner(c, name) for c, name in zip(workspace, ("lo", "hi")))
     if progress is True:
         cb: Optional[Callable[[str, str], Any]] = _print_progress
     elif progress is False or progress is None:
@@ -352,6 +388,9 @@ def fit(
         solver=solver,
         scalar=scalar,
         strict=bool(strict),
+        certify=bool(certify),
+        workspace=ws,
+        hessian_margin=None if hessian_margin is None else float(hessian_margin),
         progress=cb,
     )
     for cls, msg in native.warnings:

@@ -62,6 +62,9 @@ def fit(
     solver: str = "auto",
     scalar: str = "f32",
     strict: bool = False,
+    certify: bool = False,
+    workspace: Optional[Tuple[List[float], List[float]]] = None,
+    hessian_margin: Optional[float] = None,
     progress: Optional[Callable[[str, str], Any]] = None,
 ) -> Model: ...
 def fit_defaults() -> Dict[str, float]: ...

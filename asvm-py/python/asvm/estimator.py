@@ -19,7 +19,7 @@ own ``neg_*`` scorers do.
 
 from __future__ import annotations
 
-from typing import Any, Dict, Mapping, Optional, Sequence
+from typing import Any, Dict, Mapping, Optional, Sequence, Tuple
 
 import numpy as np
 from sklearn.base import BaseEstimator, RegressorMixin
@@ -32,7 +32,8 @@ __all__ = ["ASVMRegressor"]
 class ASVMRegressor(RegressorMixin, BaseEstimator):
     """A-SVM as a scikit-learn regressor of velocity on position.
 
-    The parameters are those of ``asvm.fit`` (None: the trainer's defaults). After ``fit``:
+    The parameters are those of ``asvm.fit`` (None: the trainer's defaults; ``certify=True``
+    certifies every fit, which in a grid search multiplies its cost). After ``fit``:
     ``model_`` (the ``asvm.Model``), ``classes_`` (its labels), ``n_features_in_``.
     """
 
@@ -47,6 +48,9 @@ class ASVMRegressor(RegressorMixin, BaseEstimator):
         solver: str = "auto",
         scalar: str = "f32",
         strict: bool = False,
+        certify: bool = False,
+        workspace: Optional[Tuple[Sequence[float], Sequence[float]]] = None,
+        hessian_margin: Optional[float] = None,
     ) -> None:
         self.sigma = sigma
         self.C = C
@@ -57,6 +61,9 @@ class ASVMRegressor(RegressorMixin, BaseEstimator):
         self.solver = solver
         self.scalar = scalar
         self.strict = strict
+        self.certify = certify
+        self.workspace = workspace
+        self.hessian_margin = hessian_margin
 
     def fit(self, X: Any, y: Any, labels: Optional[Sequence[Any]] = None, demo: Optional[Sequence[Any]] = None) -> "ASVMRegressor":
         """Fits on positions X (n×N) and velocities y (n×N); ``labels`` (required) gives each

@@ -178,7 +178,15 @@ pub fn gridsearch_files(output: &Path, flow: bool) -> Result<Vec<PathBuf>> {
 pub const MAX_GRID: usize = 10_000;
 
 /// `asvm gridsearch`: writes the files of [`gridsearch_files`], all or none; returns a summary.
-pub fn gridsearch_cmd(data: &Path, sigma: &str, c: &str, folds: usize, output: &Path, flow: bool) -> Result<String> {
+pub fn gridsearch_cmd(
+    data: &Path,
+    sigma: &str,
+    c: &str,
+    folds: usize,
+    output: &Path,
+    flow: bool,
+    certify: bool,
+) -> Result<String> {
     let sigmas = parse_range(sigma, "--sigma")?;
     let cs = parse_range(c, "--C")?;
     if sigmas.len().saturating_mul(cs.len()) > MAX_GRID {
@@ -197,14 +205,9 @@ pub fn gridsearch_cmd(data: &Path, sigma: &str, c: &str, folds: usize, output: &
     }
     outs.check()?;
     let ds = Dataset::load(data)?;
-    let go = GridOptions {
-        sigmas,
-        cs,
-        folds,
-        train: TrainOptions::default(),
-        progress: true,
-        flow: flow.then(FlowOptions::default),
-    };
+    let mut train = TrainOptions::default();
+    train.certify.enabled = certify;
+    let go = GridOptions { sigmas, cs, folds, train, progress: true, flow: flow.then(FlowOptions::default) };
     let gs = grid_search(&ds, data, &go)?;
     outs.put(&files[0], gs.summary_csv().as_bytes())?;
     outs.put(&files[1], gs.folds_csv().as_bytes())?;
@@ -220,6 +223,15 @@ pub fn gridsearch_cmd(data: &Path, sigma: &str, c: &str, folds: usize, output: &
         gs.best_sigma, gs.best_c, gs.best_test_em, gs.selection
     );
     s += &format!("wrote {}\n", files.iter().map(|f| f.display().to_string()).collect::<Vec<_>>().join(", "));
+    if !gs.passed() {
+        crate::stdio::out(&s);
+        return Err(TrainError::QualityFailed(format!(
+            "no σ of {sigma} passes the flow criteria (every class ≥ 99 % of its starts, r_ROA > 0.5, SVs < 10 %); \
+             σ = {} came closest (see {}): try other values of --sigma",
+            gs.best_sigma,
+            files[3].display()
+        )));
+    }
     Ok(s)
 }
 
@@ -238,12 +250,19 @@ pub fn demo_cmd(dir: &Path) -> Result<String> {
     let t0 = std::time::Instant::now();
     let mut outs = Outputs::creating_dirs();
     let stage = outs.staging_dir(dir)?;
-    let (files, text) = super::demo::run_demo(&stage, true)?;
+    let (files, text, failed) = super::demo::run_demo(&stage, true)?;
     outs.commit()?;
     let mut s = text;
     for f in &files {
         s += &format!("wrote {}\n", dir.join(f.strip_prefix(&stage).unwrap_or(f)).display());
     }
     s += &format!("demo finished in {:.0} s\n", t0.elapsed().as_secs_f64());
+    if !failed.is_empty() {
+        crate::stdio::out(&s);
+        return Err(TrainError::QualityFailed(format!(
+            "no σ of the search passes the flow criteria for {} (see gridsearch_flow.csv there)",
+            failed.join(", ")
+        )));
+    }
     Ok(s)
 }

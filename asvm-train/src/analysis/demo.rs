@@ -85,8 +85,9 @@ pub fn thin(d: &Dataset, k: usize) -> Dataset {
     }
 }
 
-/// Runs one scenario into `dir/NAME`; returns the files written and a summary.
-pub fn run_scenario(s: &Scenario, dir: &Path, progress: bool) -> Result<(Vec<PathBuf>, String)> {
+/// Runs one scenario into `dir/NAME`; returns the files written, a summary, and whether a σ of
+/// the search passed the flow criteria.
+pub fn run_scenario(s: &Scenario, dir: &Path, progress: bool) -> Result<(Vec<PathBuf>, String, bool)> {
     let out = dir.join(&s.name);
     std::fs::create_dir_all(&out).map_err(|e| crate::error::TrainError::io(&out, e))?;
     let t0 = Instant::now();
@@ -95,11 +96,13 @@ pub fn run_scenario(s: &Scenario, dir: &Path, progress: bool) -> Result<(Vec<Pat
     write_atomic(&data_path, s.data.to_csv().as_bytes())?;
     files.push(data_path.clone());
     let search_data = thin(&s.data, s.thin);
+    let mut certified = TrainOptions::default();
+    certified.certify.enabled = true;
     let go = GridOptions {
         sigmas: s.sigmas.clone(),
         cs: vec![10.0],
         folds: s.folds,
-        train: TrainOptions::default(),
+        train: certified.clone(),
         progress,
         flow: Some(FlowOptions::default()),
     };
@@ -119,7 +122,7 @@ pub fn run_scenario(s: &Scenario, dir: &Path, progress: bool) -> Result<(Vec<Pat
     plot_gridsearch(&gs, &gpng, &format!("{}: e_m vs σ ({}-fold CV over demos)", s.name, s.folds))?;
     files.push(gpng);
     let t_search = t0.elapsed().as_secs_f64();
-    let opts = TrainOptions { sigma: gs.best_sigma, c: gs.best_c, ..TrainOptions::default() };
+    let opts = TrainOptions { sigma: gs.best_sigma, c: gs.best_c, ..certified };
     let quiet = |_: &str, _: String| {};
     let (model, warnings) = train(&s.data, &data_path, &opts, &quiet)?;
     let bytes = model.to_bytes(ScalarKind::F32)?;
@@ -168,15 +171,20 @@ pub fn run_scenario(s: &Scenario, dir: &Path, progress: bool) -> Result<(Vec<Pat
     for w in warnings {
         text += &format!("warning: class '{}': {}\n", w.class, w.msg);
     }
-    Ok((files, text))
+    Ok((files, text, gs.passed()))
 }
 
-/// Runs every scenario of [`scenarios`] into `dir`.
-pub fn run_demo(dir: &Path, progress: bool) -> Result<(Vec<PathBuf>, String)> {
+/// Runs every scenario of [`scenarios`] into `dir`; returns the files, a summary and the
+/// scenarios where no σ passed the flow criteria.
+pub fn run_demo(dir: &Path, progress: bool) -> Result<(Vec<PathBuf>, String, Vec<String>)> {
     let mut files = vec![];
     let mut text = String::new();
+    let mut failed = vec![];
     for s in scenarios() {
-        let (f, t) = run_scenario(&s, dir, progress)?;
+        let (f, t, passed) = run_scenario(&s, dir, progress)?;
+        if !passed {
+            failed.push(s.name.clone());
+        }
         if progress {
             crate::note!("finished scenario {}", s.name);
         }
@@ -209,5 +217,5 @@ pub fn run_demo(dir: &Path, progress: bool) -> Result<(Vec<PathBuf>, String)> {
         files.push(out.join("summary.json"));
         files.push(out.join("path.png"));
     }
-    Ok((files, text))
+    Ok((files, text, failed))
 }

@@ -115,7 +115,9 @@ pub struct GridSearch {
 }
 
 /// Scoring each (σ, C) by its flow: a fit on the whole data set, a grid of simulated starts and
-/// r_ROA (the quantities of `asvm report`, on a coarser grid).
+/// r_ROA (the quantities of `asvm report`, on a coarser grid). A certified fit
+/// ([`crate::certify`], on unless the training options turn it off) is scored by its
+/// certificate's full search instead.
 #[derive(Debug, Clone)]
 pub struct FlowOptions {
     /// Starts per axis over 1.5× the data's bounding box (0: 21 in 2-D, 7 in 3-D, 4 above).
@@ -166,6 +168,8 @@ pub struct FlowScore {
     pub passed: bool,
     /// Training error, if the fit failed.
     pub error: Option<String>,
+    /// The fit's certificate says certified (None: fitted without certification).
+    pub certified: Option<bool>,
 }
 
 impl FlowScore {
@@ -192,11 +196,15 @@ pub fn flow_score(data: &Dataset, path: &Path, train_opts: &TrainOptions, o: &Fl
         sv_fraction: f64::NAN,
         passed: false,
         error: Some(e),
+        certified: None,
     };
-    let field = match train(data, path, train_opts, &quiet).and_then(|(m, _)| field_from_trained(&m, ScalarKind::F32)) {
-        Ok(f) => f,
-        Err(e) => return fail(e.to_string()),
-    };
+    let mut opts = train_opts.clone();
+    opts.strict = false;
+    let (model, field) =
+        match train(data, path, &opts, &quiet).and_then(|(m, _)| Ok((field_from_trained(&m, ScalarKind::F32)?, m))) {
+            Ok((f, m)) => (m, f),
+            Err(e) => return fail(e.to_string()),
+        };
     let f = field.as_ref();
     let n = f.dim();
     let k = if o.grid > 0 {
@@ -208,6 +216,25 @@ pub fn flow_score(data: &Dataset, path: &Path, train_opts: &TrainOptions, o: &Fl
     } else {
         4
     };
+    let svs: usize = (0..f.classes()).map(|m| f.support_vectors(m).len()).sum();
+    let sv_fraction = svs as f64 / data.len().max(1) as f64;
+    // A certified fit is scored by its certificate (the full search of the model as written).
+    if let Some(cert) = &model.certificate {
+        let mut s = FlowScore {
+            sigma: train_opts.sigma,
+            c: train_opts.c,
+            grid_fraction: cert.classes.iter().map(|c| c.fraction).collect(),
+            r_roa: cert.classes.iter().map(|c| c.r_roa).collect(),
+            non_finite: 0,
+            sv_fraction,
+            passed: false,
+            error: None,
+            certified: Some(cert.certified),
+        };
+        s.passed =
+            s.worst_fraction() >= o.min_fraction && s.worst_r_roa() > o.min_r_roa && s.sv_fraction < o.max_sv_fraction;
+        return s;
+    }
     let starts = Region::around(Some(data), f, 1.5).grid(k);
     let (g, _) = grid_convergence(f, &starts, &o.sim, false);
     let ro = RoaOptions {
@@ -221,16 +248,16 @@ pub fn flow_score(data: &Dataset, path: &Path, train_opts: &TrainOptions, o: &Fl
         ..o.roa.clone()
     };
     let r_roa: Vec<f64> = (0..f.classes()).into_par_iter().map(|m| roa(f, m, &ro).r_roa).collect();
-    let svs: usize = (0..f.classes()).map(|m| f.support_vectors(m).len()).sum();
     let mut s = FlowScore {
         sigma: train_opts.sigma,
         c: train_opts.c,
         grid_fraction: g.fraction.clone(),
         r_roa,
         non_finite: g.non_finite,
-        sv_fraction: svs as f64 / data.len().max(1) as f64,
+        sv_fraction,
         passed: false,
         error: None,
+        certified: None,
     };
     s.passed = s.non_finite == 0
         && s.worst_fraction() >= o.min_fraction
@@ -320,7 +347,10 @@ pub fn grid_search_with(
         jobs.par_iter()
             .map(|&(sigma, c, fold)| {
                 let (tr, te) = split(data, fold, folds);
-                let opts = TrainOptions { sigma, c, ..o.train.clone() };
+                // Cross-validation scores the demonstrations' velocities: no certification here
+                // (the flow score below certifies the fit on all the data).
+                let mut opts = TrainOptions { sigma, c, ..o.train.clone() };
+                opts.certify.enabled = false;
                 let out = train(&tr, path, &opts, &quiet).and_then(|(m, _)| {
                     let f = field_from_trained(&m, ScalarKind::F64)?;
                     let svs: Vec<usize> = (0..f.classes()).map(|k| f.support_vectors(k).len()).collect();
@@ -439,6 +469,11 @@ pub fn select(summary: &[Summary], flow: Option<&[FlowScore]>) -> ((f64, f64, f6
 }
 
 impl GridSearch {
+    /// Whether some (σ, C) passes the flow criteria (true without flow scoring).
+    pub fn passed(&self) -> bool {
+        self.flow.is_empty() || self.flow.iter().any(|f| f.passed)
+    }
+
     /// CSV of the means: `sigma,C,class,train_em,test_em,folds`.
     pub fn summary_csv(&self) -> String {
         let mut s = String::from("sigma,C,class,train_em,test_em,folds\n");
@@ -469,11 +504,11 @@ impl GridSearch {
 
     /// CSV of the flow scores: `sigma,C,class,grid_fraction,r_roa,sv_fraction,non_finite,passed`.
     pub fn flow_csv(&self) -> String {
-        let mut s = String::from("sigma,C,class,grid_fraction,r_roa,sv_fraction,non_finite,passed\n");
+        let mut s = String::from("sigma,C,class,grid_fraction,r_roa,sv_fraction,non_finite,passed,certified\n");
         for f in &self.flow {
             for (k, l) in self.labels.iter().enumerate() {
                 s += &format!(
-                    "{},{},{},{:.4},{:.3},{:.4},{},{}\n",
+                    "{},{},{},{:.4},{:.3},{:.4},{},{},{}\n",
                     f.sigma,
                     f.c,
                     l,
@@ -481,7 +516,8 @@ impl GridSearch {
                     f.r_roa.get(k).copied().unwrap_or(f64::NAN),
                     f.sv_fraction,
                     f.non_finite,
-                    f.passed
+                    f.passed,
+                    f.certified.map_or("-".to_string(), |c| c.to_string())
                 );
             }
         }

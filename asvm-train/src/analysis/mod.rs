@@ -51,6 +51,8 @@ pub trait Field: Sync + Send {
     fn eval(&self, x: &[f64]) -> Option<FieldEval>;
     /// h_m(x) and ∇h_m(x) of one class.
     fn class_value_grad(&self, m: usize, x: &[f64]) -> (f64, Vec<f64>);
+    /// The base DS f_m(x) of one class (before modulation).
+    fn base_velocity(&self, m: usize, x: &[f64]) -> Vec<f64>;
     /// The scalar type of the evaluator.
     fn scalar(&self) -> ScalarKind;
 }
@@ -98,6 +100,12 @@ impl<T: Scalar + Sync + Send, const N: usize> Field for CoreField<T, N> {
         let mut g = [T::ZERO; N];
         let h = self.0.classes[m].value_and_gradient(&to_arr::<T, N>(x), &mut g);
         (h.to_f64(), g.iter().map(|v| v.to_f64()).collect())
+    }
+    fn base_velocity(&self, m: usize, x: &[f64]) -> Vec<f64> {
+        let c = &self.0.classes[m];
+        let mut out = [T::ZERO; N];
+        c.base.velocity(&to_arr::<T, N>(x), &c.attractor, &mut out);
+        out.iter().map(|v| v.to_f64()).collect()
     }
     fn scalar(&self) -> ScalarKind {
         T::KIND
@@ -314,7 +322,7 @@ pub fn velocity_error(f: &dyn Field, data: &Dataset) -> Vec<f64> {
 }
 
 /// An axis-aligned box.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct Region {
     /// Lower corner.
     pub lo: Vec<f64>,
@@ -659,8 +667,8 @@ pub fn find_spurious(f: &dyn Field, trajs: &[Trajectory]) -> Vec<Spurious> {
     out
 }
 
-/// Gradient ascent on h_m with backtracking, from x.
-fn ascend(f: &dyn Field, m: usize, x0: &[f64], scale: f64) -> Vec<f64> {
+/// Gradient ascent on h_m with backtracking, from x (at most 500 steps).
+pub fn ascend(f: &dyn Field, m: usize, x0: &[f64], scale: f64) -> Vec<f64> {
     let mut x = x0.to_vec();
     let (mut h, mut g) = f.class_value_grad(m, &x);
     let mut step = 0.01 * scale;

@@ -152,6 +152,8 @@ pub fn report(
         },
         "spurious_attractors": spurious,
         "classes": classes,
+        // The trainer's certificate (MODEL.report.json), when the fit report matches the model.
+        "certificate": fit_report.map_or(Value::Null, |r| r["certificate"].clone()),
     });
     let mut files = vec![];
     let rp = dir.join("report.json");
@@ -312,6 +314,34 @@ pub fn summary(json: &Value) -> String {
             format!("{}/{}", c["grid_converged_own"], c["grid_starts_won"]),
             c["spurious_attractors"].as_array().map_or(0, |a| a.len()),
         );
+    }
+    let cert = &json["certificate"];
+    if cert.is_object() {
+        s += &format!(
+            "certificate (fit report): {} starts ({} per axis), {} round(s), {}\n",
+            cert["starts"],
+            cert["per_axis"],
+            cert["rounds"],
+            if cert["certified"].as_bool() == Some(true) { "certified" } else { "NOT certified" }
+        );
+        for c in cert["classes"].as_array().into_iter().flatten() {
+            s += &format!(
+                "{:>8} converged {}/{}, {} critical point(s), {} virtual constraint(s), r_ROA {}, no critical point \
+                 proven in {}/{} cells, {}\n",
+                c["label"].as_str().unwrap_or(""),
+                c["converged"],
+                c["starts"],
+                c["critical_points"],
+                c["virtual_constraints"],
+                c["r_roa"],
+                c["cells_proven"],
+                cert["cells"],
+                if c["certified"].as_bool() == Some(true) { "certified" } else { "not certified" }
+            );
+        }
+        s += &format!("scope: {}\n", cert["scope"].as_str().unwrap_or(""));
+    } else {
+        s += "certificate: none (the fit report is missing, does not match, or the fit was not certified)\n";
     }
     s
 }

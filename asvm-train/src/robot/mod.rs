@@ -57,6 +57,9 @@ pub struct PitcherParams {
     pub probes: usize,
     /// Corrective demonstrations added per round, at most.
     pub max_added: usize,
+    /// Certify each training over the demonstrations' workspace box ([`crate::certify`];
+    /// default false: the corrective rounds probe the robot's own start distribution instead).
+    pub certify: bool,
 }
 
 /// Where the built-in demonstrations start.
@@ -84,6 +87,7 @@ impl Default for PitcherParams {
             corrections: 3,
             probes: 400,
             max_added: 6,
+            certify: false,
         }
     }
 }
@@ -228,7 +232,7 @@ static TRAIN_LOCK: Mutex<()> = Mutex::new(());
 /// 37, 16 and then 6 of 400 probe starts).
 pub fn pitcher_model(p: &PitcherParams) -> Result<(Vec<u8>, PathBuf)> {
     let _guard = TRAIN_LOCK.lock().unwrap_or_else(|e| e.into_inner());
-    let key = fnv(&format!("pitcher-v5 {p:?} {:?}", pitcher_grasps()));
+    let key = fnv(&format!("pitcher-v6 {p:?} {:?}", pitcher_grasps()));
     let dir = cache_dir();
     let path = dir.join(format!("pitcher-{key:016x}.asvm"));
     if let Ok((bytes, _)) = read_model(&path) {
@@ -237,8 +241,9 @@ pub fn pitcher_model(p: &PitcherParams) -> Result<(Vec<u8>, PathBuf)> {
         }
     }
     let mut ds = pitcher_dataset(p);
-    let opts =
+    let mut opts =
         TrainOptions { sigma: p.sigma, c: p.c, epsilon: p.epsilon, base_ds: p.base_ds, ..TrainOptions::default() };
+    opts.certify.enabled = p.certify;
     let mut probe_rng = SplitMix(p.seed ^ 0xc0ee_c7ed);
     let mut round = 0;
     let (bytes, warnings) = loop {

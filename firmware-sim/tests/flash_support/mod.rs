@@ -121,7 +121,7 @@ pub fn begin_for(image: &[u8]) -> FlashBeginRepr {
         image_crc: Crc32::of(image),
         slot: None,
         resume: false,
-        format_version: 1,
+        format_version: asvm_core::format::FORMAT_VERSION,
     }
 }
 
