@@ -9,9 +9,9 @@
 //!
 //! Z is the multiplier of the primal constraint H(x*) = wᵀ∇²φ(x*) ≼ −δI (an LMI: the Hessian of
 //! h at x* is linear in w, like ∇h(x*) is). Stationarity puts −Σ Z_ab ∂²φ(x*)/∂x*_a∂x*_b into w,
-//! so h gains the term −k(x, x*)(4λ² dᵀZd − 2λ tr Z), d = x − x* (`docs/method.md`). Clarabel's
-//! PSD cone holds t = svec Z: the upper triangle column by column, off-diagonals times √2, so
-//! Z_ab = t_k/√2 (a ≠ b) and the basis function of t_k is −c_k ∂²_ab φ(x*), c_k = 1 or √2.
+//! so h gains the term −k(x, x*)(4λ² dᵀZd − 2λ tr Z), d = x − x* (`docs/certification.md`).
+//! Clarabel's PSD cone holds t = svec Z: the upper triangle column by column, off-diagonals times
+//! √2, so Z_ab = t_k/√2 (a ≠ b) and the basis function of t_k is −c_k ∂²_ab φ(x*), c_k = 1 or √2.
 //! μ_j is a β candidate's margin (0 for demonstrations; > 0 for the certification's virtual
 //! constraints v̂ᵀ∇h(x) ≥ μ).
 

@@ -24,7 +24,8 @@ use crate::train::{train, TrainOptions};
 /// The most values one `LO:HI:N` range or list gives.
 pub const MAX_RANGE: usize = 1000;
 
-/// Parses `LO:HI:N` (N values evenly spaced from LO to HI) or a comma-separated list.
+/// Parses `LO:HI:N` (N values evenly spaced from LO to HI, to 13 significant digits) or a
+/// comma-separated list.
 pub fn parse_range(s: &str, name: &str) -> Result<Vec<f64>> {
     let bad = || {
         TrainError::Parameter(format!("{name} '{s}': expected LO:HI:N or a comma-separated list of positive numbers"))
@@ -40,7 +41,9 @@ pub fn parse_range(s: &str, name: &str) -> Result<Vec<f64>> {
         if n > MAX_RANGE {
             return Err(TrainError::Parameter(format!("{name} '{s}': {n} values; at most {MAX_RANGE}")));
         }
-        (0..n).map(|i| if n == 1 { lo } else { lo + (hi - lo) * i as f64 / (n - 1) as f64 }).collect()
+        // Rounded to 13 significant digits, so that 0.3:1.2:4 gives 0.9, not 0.8999999999999999.
+        let tidy = |x: f64| format!("{x:.12e}").parse::<f64>().unwrap_or(x);
+        (0..n).map(|i| if n == 1 { lo } else { tidy(lo + (hi - lo) * i as f64 / (n - 1) as f64) }).collect()
     } else if parts.len() == 1 {
         s.split(',').map(|p| p.trim().parse::<f64>()).collect::<std::result::Result<_, _>>().map_err(|_| bad())?
     } else {
@@ -527,5 +530,19 @@ impl GridSearch {
     /// The means at (σ, C) per class.
     pub fn at(&self, sigma: f64, c: f64) -> Vec<&Summary> {
         self.summary.iter().filter(|r| r.sigma == sigma && r.c == c).collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::parse_range;
+
+    #[test]
+    fn ranges_are_the_decimal_values_they_name() {
+        assert_eq!(parse_range("0.3:1.2:4", "--sigma").unwrap(), [0.3, 0.6, 0.9, 1.2]);
+        assert_eq!(parse_range("0.1:1:10", "--sigma").unwrap(), [0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0]);
+        assert_eq!(parse_range("0.5:0.5:1", "--sigma").unwrap(), [0.5]);
+        assert_eq!(parse_range("0.25,0.4", "--sigma").unwrap(), [0.25, 0.4]);
+        assert!(parse_range("1:0.1:2", "--sigma").is_err());
     }
 }
