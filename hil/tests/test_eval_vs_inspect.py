@@ -92,7 +92,9 @@ def modulated(model, x):
 
 def test_eval_matches_numpy_recomputation(tmp_path, hil_metric):
     run("example", "curved-2d", "--demos", "2", "--samples", "30", "-o", "d.csv", cwd=tmp_path)
-    run("fit", "d.csv", "-o", "m.asvm", "--sigma", "0.4", "--base-ds", "lpv:2", cwd=tmp_path)
+    # Without the certification search: inside the VM it costs minutes, and its virtual
+    # constraints are β support vectors like the others (the Hessian constraint's Z is there).
+    run("fit", "d.csv", "-o", "m.asvm", "--sigma", "0.4", "--base-ds", "lpv:2", "--no-certify", cwd=tmp_path)
     model = json.loads(run("inspect", "m.asvm", "--json", cwd=tmp_path))
     assert model["scalar"] == "f32" and model["dim"] == 2
     rng = np.random.default_rng(3)
