@@ -222,6 +222,8 @@ pub fn parse_workspace(s: &str) -> Result<Region> {
 
 /// What the search of one model found.
 struct Search {
+    /// The class winning at each start (None where h is not finite).
+    winner: Vec<Option<usize>>,
     starts: Vec<usize>,
     converged: Vec<usize>,
     /// (start, class winning at the start, what happened).
@@ -301,8 +303,10 @@ fn search(f: &dyn Field, pts: &[Vec<f64>], sim: &SimOptions) -> Search {
             (Some(m), outcome.is_none(), outcome, crit)
         })
         .collect();
-    let mut out = Search { starts: vec![0; mc], converged: vec![0; mc], failures: vec![], critical: vec![] };
+    let mut out =
+        Search { winner: vec![], starts: vec![0; mc], converged: vec![0; mc], failures: vec![], critical: vec![] };
     for (s, (m, ok, outcome, crit)) in pts.iter().zip(results) {
+        out.winner.push(m);
         let m = m.unwrap_or(0);
         out.starts[m] += 1;
         if ok {
@@ -318,6 +322,19 @@ fn search(f: &dyn Field, pts: &[Vec<f64>], sim: &SimOptions) -> Search {
         }
     }
     out
+}
+
+impl Search {
+    /// The progress line of a search.
+    fn line(&self, round: usize, kind: &str, t0: Instant) -> String {
+        format!(
+            "round {round}: {kind} {} starts, {} fail, {} critical point(s) ({:.1} s)",
+            self.winner.len(),
+            self.failures.len(),
+            self.critical.len(),
+            t0.elapsed().as_secs_f64()
+        )
+    }
 }
 
 /// The last point of the flow from `s` at which class `m` still wins (None if the flow never
@@ -480,16 +497,7 @@ pub fn certify(
             let f = field.as_ref();
             let found = search(f, &coarse_pts, &coarse);
             let sc = score(f, &found);
-            progress(
-                "certify",
-                format!(
-                    "round {rounds}: {} coarse starts, {} fail, {} critical point(s) ({:.1} s)",
-                    coarse_pts.len(),
-                    found.failures.len(),
-                    found.critical.len(),
-                    t0.elapsed().as_secs_f64()
-                ),
-            );
+            progress("certify", found.line(rounds, "coarse", t0));
             match coarse_best {
                 Some(b) if !better(sc, b) => stale += 1,
                 _ => {
@@ -521,16 +529,7 @@ pub fn certify(
         let found = search(field.as_ref(), &pts, &co.sim);
         full_searches += 1;
         let sc = score(field.as_ref(), &found);
-        progress(
-            "certify",
-            format!(
-                "round {rounds}: full search, {} starts, {} fail, {} critical point(s) ({:.1} s)",
-                pts.len(),
-                found.failures.len(),
-                found.critical.len(),
-                t0.elapsed().as_secs_f64()
-            ),
-        );
+        progress("certify", found.line(rounds, "full search,", t0));
         let improved = best.as_ref().is_none_or(|b| better(sc, b.0));
         let go_on = stopped.is_none() && rounds < co.max_rounds && full_searches < co.max_full_searches;
         let added = if sc.1 > 0 && go_on && improved {
@@ -570,10 +569,11 @@ pub fn certify(
     let half: Vec<f64> = spacing.iter().map(|s| 0.5 * s).collect();
     let rho = norm(&half);
     let depth = proof_depth(n);
-    let nodes = ws.grid(k);
-    let node_winner: Vec<Option<usize>> = nodes.par_iter().map(|p| f.eval(p).map(|e| e.winner)).collect();
+    // The grid is the first k^N of the search's starts, and the search kept their winners.
+    let cells = k.pow(n as u32);
+    let (nodes, node_winner) = (&pts[..cells], &found.winner[..cells]);
     let proofs: Vec<(usize, usize)> =
-        (0..mc).map(|m| proven_cells(&model.classes[m].h, &nodes, &node_winner, m, &half, depth)).collect();
+        (0..mc).map(|m| proven_cells(&model.classes[m].h, nodes, node_winner, m, &half, depth)).collect();
     let ro = RoaOptions { levels: 10, rays: 24, ..RoaOptions::default() };
     let classes: Vec<ClassCertificate> = (0..mc)
         .into_par_iter()
@@ -600,14 +600,11 @@ pub fn certify(
         .collect();
     let certified = classes.iter().all(|c| c.certified);
     let cert = Certificate {
-        scalar: match co.scalar {
-            ScalarKind::F32 => "f32".into(),
-            ScalarKind::F64 => "f64".into(),
-        },
+        scalar: scalar_name(co.scalar).into(),
         per_axis: k,
         halton,
         starts: pts.len(),
-        cells: nodes.len(),
+        cells,
         cell_radius: rho,
         proof_depth: depth,
         scope: scope(co.scalar, pts.len(), &spacing, depth),
@@ -688,12 +685,16 @@ fn proven_cells(
     (all, own)
 }
 
-/// What the search proves and what it does not, in words (the certificate's `scope`).
-fn scope(scalar: ScalarKind, starts: usize, spacing: &[f64], depth: usize) -> String {
-    let s = match scalar {
+fn scalar_name(s: ScalarKind) -> &'static str {
+    match s {
         ScalarKind::F32 => "f32",
         ScalarKind::F64 => "f64",
-    };
+    }
+}
+
+/// What the search proves and what it does not, in words (the certificate's `scope`).
+fn scope(scalar: ScalarKind, starts: usize, spacing: &[f64], depth: usize) -> String {
+    let s = scalar_name(scalar);
     let spacing: Vec<String> = spacing.iter().map(|v| format!("{v:.4}")).collect();
     format!(
         "sampled: the flow of the model as written ({s}) from each of the {starts} starts reaches the attractor of \
