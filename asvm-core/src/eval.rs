@@ -472,6 +472,93 @@ impl<T: Scalar, const N: usize, const S: usize, const K: usize> Class<T, N, S, K
         let mut g = [T::ZERO; N];
         self.value_and_gradient(x, &mut g)
     }
+
+    /// The Hessian of h at `x` (written to `out`, symmetric), in `T` with the evaluator's kernel
+    /// ([`kernel`]: the same scale, unit and dropping rule as [`Class::value_and_gradient`]).
+    ///
+    /// The control loop never forms it: it is for checks of a stored model (the trainer's fit
+    /// report: is x* a strict maximum of h as stored, in its own scalar type). Every term is
+    /// k·f(d) with k = exp(−λ‖d‖²) and f = ay + dᵀq for a centre, f = 2λ·tr Z + dᵀq_γ − eᵀZe
+    /// (e = 2λd, q_γ = −2λγ) for the attractor, so that
+    /// ∇²(kf) = k·[∇²f − 2λ(d∇fᵀ + ∇f dᵀ) + f·(4λ²ddᵀ − 2λI)], with ∇f = q (centres) or
+    /// q_γ − 2·2λ·Ze (attractor), and ∇²f = 0 or −4λ²·2Z. Summed one centre after another.
+    /// `x` must be finite and within ±[`COORD_LIMIT`].
+    pub fn hessian(&self, x: &[T; N], out: &mut [[T; N]; N]) {
+        let scale = kernel_scale(self.precision);
+        let two_lam = self.precision + self.precision;
+        let mut acc = [[T::ZERO; N]; N];
+        let term = |d: &[T; N], k: T, f: T, gf: &[T; N], acc: &mut [[T; N]; N]| {
+            for i in 0..N {
+                for j in 0..N {
+                    let mut v = f * (two_lam * two_lam * d[i] * d[j]) - two_lam * (d[i] * gf[j] + gf[i] * d[j]);
+                    if i == j {
+                        v -= f * two_lam;
+                    }
+                    acc[i][j] += k * v;
+                }
+            }
+        };
+        for c in self.centres.iter() {
+            let mut d = [T::ZERO; N];
+            let mut r2 = T::ZERO;
+            for i in 0..N {
+                d[i] = x[i] - c.x[i];
+                r2 += d[i] * d[i];
+            }
+            let Some(k) = kernel(scale, r2) else { continue };
+            let mut f = c.ay;
+            for i in 0..N {
+                f += d[i] * c.q[i];
+            }
+            term(&d, k, f, &c.q, &mut acc);
+        }
+        let mut d = [T::ZERO; N];
+        let mut r2 = T::ZERO;
+        for i in 0..N {
+            d[i] = x[i] - self.attractor[i];
+            r2 += d[i] * d[i];
+        }
+        if let Some(k) = kernel(scale, r2) {
+            let z = &self.curvature;
+            let mut e = [T::ZERO; N];
+            for i in 0..N {
+                e[i] = two_lam * d[i];
+            }
+            let mut f = T::ZERO;
+            for (i, zi) in z.iter().enumerate() {
+                f += zi[i];
+            }
+            f = two_lam * f;
+            let four_lam = two_lam + two_lam;
+            let mut gf = [T::ZERO; N];
+            for i in 0..N {
+                gf[i] = -(two_lam * self.gamma[i]);
+                f += d[i] * gf[i];
+            }
+            for i in 0..N {
+                let mut u = T::ZERO;
+                for j in 0..N {
+                    u += z[i][j] * e[j];
+                }
+                f -= e[i] * u;
+                gf[i] -= four_lam * u;
+            }
+            term(&d, k, f, &gf, &mut acc);
+            for i in 0..N {
+                for j in 0..N {
+                    // ∇²f = −8λ²Z.
+                    acc[i][j] -= k * (two_lam * four_lam * z[i][j]);
+                }
+            }
+        }
+        let unit = kernel_unit::<T>();
+        for i in 0..N {
+            for j in 0..N {
+                let s = (acc[i][j] + acc[j][i]) * T::from_f64(0.5);
+                out[i][j] = unit * s;
+            }
+        }
+    }
 }
 
 impl<T: Scalar, const N: usize, const K: usize> BaseDs<T, N, K> {

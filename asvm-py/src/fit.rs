@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 use asvm_train::analysis::Region;
 use asvm_train::data::Dataset;
 use asvm_train::error::TrainError;
-use asvm_train::examples::{generate, ExampleKind, ExampleOptions};
+use asvm_train::examples::{generate, generate_recorded, ExampleKind, ExampleOptions, RecordedOptions, RECORDED};
 use asvm_train::fit::SolverKind;
 use asvm_train::model_io::parse_scalar;
 use asvm_train::train::{train, BaseDsChoice, TrainOptions};
@@ -147,27 +147,53 @@ fn arrays<'py>(py: Python<'py>, ds: &Dataset) -> Arrays<'py> {
     (a(x), a(v), labels, demos)
 }
 
-/// The names of the built-in example sets.
+/// The names of the built-in example sets (`recorded` last, as `asvm example` lists them).
 #[pyfunction]
 pub fn example_names() -> Vec<&'static str> {
-    ExampleKind::ALL.iter().map(|(n, _)| *n).collect()
+    let mut names: Vec<&'static str> = ExampleKind::ALL.iter().map(|(n, _)| *n).collect();
+    names.push(RECORDED);
+    names
 }
 
 /// A built-in demonstration set (what `asvm example NAME` writes), as (X, V, labels, demo).
+/// `demos`, `samples` and `noise` left at None take the set's defaults (5, 100, 0; recorded: 7,
+/// 1000 and a variation of 1, which `noise` scales); `points` subsamples the recorded set only.
 #[pyfunction]
-#[pyo3(signature = (name, demos=5, samples=100, noise=0.0, seed=1))]
+#[pyo3(signature = (name, demos=None, samples=None, noise=None, seed=1, points=None))]
 pub fn example<'py>(
     py: Python<'py>,
     name: &str,
-    demos: usize,
-    samples: usize,
-    noise: f64,
+    demos: Option<usize>,
+    samples: Option<usize>,
+    noise: Option<f64>,
     seed: u64,
+    points: Option<usize>,
 ) -> PyResult<Arrays<'py>> {
+    if name == RECORDED {
+        let d = RecordedOptions::default();
+        let o = RecordedOptions {
+            demos: demos.unwrap_or(d.demos),
+            samples: samples.unwrap_or(d.samples),
+            variation: noise.unwrap_or(d.variation),
+            seed,
+            points,
+        };
+        o.validate().py_err()?;
+        return Ok(arrays(py, &generate_recorded(&o)));
+    }
     let kind = ExampleKind::parse(name).ok_or_else(|| {
         value_error(format!("unknown example '{name}': expected one of {}", example_names().join(", ")))
     })?;
-    let o = ExampleOptions { demos, samples, noise, seed };
+    if points.is_some() {
+        return Err(value_error(format!("points: only the recorded example subsamples (not {name})")));
+    }
+    let d = ExampleOptions::default();
+    let o = ExampleOptions {
+        demos: demos.unwrap_or(d.demos),
+        samples: samples.unwrap_or(d.samples),
+        noise: noise.unwrap_or(d.noise),
+        seed,
+    };
     o.validate(kind).py_err()?;
     let ds = generate(kind, &o);
     Ok(arrays(py, &ds))

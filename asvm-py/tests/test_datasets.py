@@ -90,7 +90,7 @@ def test_load_lasa_errors(tmp):
 
 
 def test_examples():
-    assert asvm.datasets.example_names() == ["curved-2d", "straight-2d", "curved-3d", "straight-3d"]
+    assert asvm.datasets.example_names() == ["curved-2d", "straight-2d", "curved-3d", "straight-3d", "recorded"]
     X, V, labels, demo = asvm.datasets.example("curved-3d", demos=2, samples=10)
     assert X.shape == (3 * 2 * 10, 3) and X.dtype == np.float64 and X.flags.c_contiguous
     assert labels[:10] == ["a"] * 10 and demo[0] != demo[10]

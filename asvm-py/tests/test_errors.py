@@ -58,7 +58,7 @@ def test_ragged_input_is_a_value_error():
         (dict(C=0.0), r"--C must be a positive number"),
         (dict(C=1e11), r"--C must be within"),
         (dict(epsilon=-0.1), r"--epsilon must be ≥ 0"),
-        (dict(solver="fast"), r"--solver 'fast': expected full, working-set or auto"),
+        (dict(solver="fast"), r"--solver 'fast': expected smo, full, working-set or auto"),
         (dict(scalar="f16"), r"--scalar 'f16': expected f32 or f64"),
         (dict(base_ds="lpv:99"), r"--base-ds 'lpv:99'"),
         (dict(progress=3), r"progress must be"),

@@ -191,10 +191,17 @@ impl ClassData {
         self.len() == 0
     }
 
-    /// The mean of the demos' last points: the default attractor.
+    /// The mean of the demos' last points: the default attractor. When every demo ends at the
+    /// same point (recorded demonstrations at rest on their target), that point exactly: a mean
+    /// rounded one ulp away would put the attractor beside the samples resting on it.
     pub fn mean_endpoint(&self, dim: usize) -> Vec<f64> {
         let mut a = vec![0.0; dim];
         let ends: Vec<&Vec<f64>> = self.demos.iter().filter_map(|d| d.positions.last()).collect();
+        if let Some(first) = ends.first() {
+            if first.len() == dim && ends.iter().all(|e| e == first) {
+                return first.to_vec();
+            }
+        }
         for e in &ends {
             for i in 0..dim {
                 a[i] += e[i] / ends.len() as f64;

@@ -233,3 +233,343 @@ pub fn generate(kind: ExampleKind, o: &ExampleOptions) -> Dataset {
         .collect();
     Dataset { dim: kind.dim(), classes }
 }
+
+// ---------------------------------------------------------------------------------------------
+// The recorded-like set: as hard as tablet handwriting.
+
+/// The CLI name of the recorded-like set (`asvm example recorded`).
+pub const RECORDED: &str = "recorded";
+
+/// Settings of the recorded-like generator ([`generate_recorded`]), with defaults.
+#[derive(Debug, Clone)]
+pub struct RecordedOptions {
+    /// Demonstrations per shape (default 7).
+    pub demos: usize,
+    /// Samples per demonstration, at [`RECORDED_RATE_HZ`] (default 1000).
+    pub samples: usize,
+    /// Scale of the per-demo variation (start offset, rotation, scale, wobble); 1 is the default,
+    /// 0 gives 7 identical demonstrations per shape (before quantisation).
+    pub variation: f64,
+    /// Seed (default 1).
+    pub seed: u64,
+    /// Keep this many points in all (`--points`): every demonstration keeps about the same number
+    /// of evenly spaced samples, its first and last always among them [default: all].
+    pub points: Option<usize>,
+}
+
+impl Default for RecordedOptions {
+    fn default() -> Self {
+        RecordedOptions { demos: 7, samples: 1000, variation: 1.0, seed: 1, points: None }
+    }
+}
+
+/// The sample rate of the recorded-like set: 200 Hz, so 1000 samples are 5 s.
+pub const RECORDED_RATE_HZ: f64 = 200.0;
+/// The tablet's position resolution before scaling to metres: 0.01 mm.
+pub const RECORDED_QUANTUM_MM: f64 = 0.01;
+/// The distance between neighbouring attractors: 0.12 m (a square of side 120 mm).
+pub const RECORDED_SPACING_M: f64 = 0.12;
+
+/// One handwriting-like shape: waypoints in mm in a frame where the stroke ends at the origin and
+/// starts on the +y side (rotated outward from the scene centre when placed).
+struct Shape {
+    label: &'static str,
+    way: &'static [[f64; 2]],
+}
+
+const SHAPES: [Shape; 4] = [
+    // An S written from the top: two bends of opposite curvature.
+    Shape {
+        label: "Sshape",
+        way: &[
+            [16.0, 50.0],
+            [2.0, 54.0],
+            [-14.0, 48.0],
+            [-16.0, 36.0],
+            [-4.0, 28.0],
+            [10.0, 22.0],
+            [15.0, 10.0],
+            [8.0, 2.0],
+            [0.0, 0.0],
+        ],
+    },
+    // A W: down, up, down, up, then into the attractor.
+    Shape {
+        label: "Wshape",
+        way: &[
+            [-30.0, 46.0],
+            [-26.0, 24.0],
+            [-20.0, 8.0],
+            [-13.0, 28.0],
+            [-6.0, 34.0],
+            [0.0, 18.0],
+            [4.0, 6.0],
+            [0.0, 0.0],
+        ],
+    },
+    // An angle: a long straight stroke, a tight corner, a short stroke.
+    Shape {
+        label: "Angle",
+        way: &[[-22.0, 50.0], [-21.0, 34.0], [-20.0, 16.0], [-18.0, 4.0], [-12.0, 1.0], [-5.0, 0.5], [0.0, 0.0]],
+    },
+    // A loop that crosses its own path before coming down to the attractor.
+    Shape {
+        label: "Loop",
+        way: &[
+            [20.0, 48.0],
+            [4.0, 44.0],
+            [-12.0, 34.0],
+            [-10.0, 18.0],
+            [4.0, 16.0],
+            [10.0, 26.0],
+            [2.0, 34.0],
+            [-6.0, 26.0],
+            [-5.0, 12.0],
+            [-2.0, 4.0],
+            [0.0, 0.0],
+        ],
+    },
+];
+
+/// The attractors of the recorded-like set in mm: the corners of a 120 mm square.
+pub const RECORDED_ATTRACTORS_MM: [[f64; 2]; 4] = [[0.0, 0.0], [120.0, 0.0], [120.0, 120.0], [0.0, 120.0]];
+
+/// The class labels of the recorded-like set, in order.
+pub fn recorded_labels() -> Vec<&'static str> {
+    SHAPES.iter().map(|s| s.label).collect()
+}
+
+/// A point of the centripetal-free (uniform) Catmull–Rom spline through `w` at u ∈ [0, 1].
+fn catmull_rom(w: &[[f64; 2]], u: f64) -> [f64; 2] {
+    let segs = w.len() - 1;
+    let t = (u.clamp(0.0, 1.0) * segs as f64).min(segs as f64 - 1e-12);
+    let i = t.floor() as usize;
+    let f = t - i as f64;
+    let p = |k: isize| -> [f64; 2] {
+        let k = k.clamp(0, segs as isize) as usize;
+        w[k]
+    };
+    let (p0, p1, p2, p3) = (p(i as isize - 1), p(i as isize), p(i as isize + 1), p(i as isize + 2));
+    let mut out = [0.0; 2];
+    for d in 0..2 {
+        out[d] = 0.5
+            * (2.0 * p1[d]
+                + (-p0[d] + p2[d]) * f
+                + (2.0 * p0[d] - 5.0 * p1[d] + 4.0 * p2[d] - p3[d]) * f * f
+                + (-p0[d] + 3.0 * p1[d] - 3.0 * p2[d] + p3[d]) * f * f * f);
+    }
+    out
+}
+
+/// The spline sampled by arc length: `table[j]` is the point at arc-length fraction j/(len−1).
+fn arc_table(w: &[[f64; 2]], len: usize) -> Vec<[f64; 2]> {
+    let fine = 20 * len;
+    let pts: Vec<[f64; 2]> = (0..=fine).map(|k| catmull_rom(w, k as f64 / fine as f64)).collect();
+    let mut cum = vec![0.0];
+    for k in 1..pts.len() {
+        let d = ((pts[k][0] - pts[k - 1][0]).powi(2) + (pts[k][1] - pts[k - 1][1]).powi(2)).sqrt();
+        cum.push(cum[k - 1] + d);
+    }
+    let total = *cum.last().unwrap_or(&0.0);
+    let mut out = Vec::with_capacity(len);
+    let mut k = 0;
+    for j in 0..len {
+        let s = total * j as f64 / (len - 1) as f64;
+        while k + 1 < cum.len() - 1 && cum[k + 1] < s {
+            k += 1;
+        }
+        let seg = cum[k + 1] - cum[k];
+        let f = if seg > 0.0 { ((s - cum[k]) / seg).clamp(0.0, 1.0) } else { 0.0 };
+        out.push([pts[k][0] + f * (pts[k + 1][0] - pts[k][0]), pts[k][1] + f * (pts[k + 1][1] - pts[k][1])]);
+    }
+    out[len - 1] = *w.last().unwrap_or(&[0.0, 0.0]);
+    out
+}
+
+fn lookup(table: &[[f64; 2]], s: f64) -> [f64; 2] {
+    let t = s.clamp(0.0, 1.0) * (table.len() - 1) as f64;
+    let i = (t.floor() as usize).min(table.len() - 2);
+    let f = t - i as f64;
+    [table[i][0] + f * (table[i + 1][0] - table[i][0]), table[i][1] + f * (table[i + 1][1] - table[i][1])]
+}
+
+/// The minimum-jerk progress 10τ³ − 15τ⁴ + 6τ⁵: at rest at both ends.
+fn min_jerk(t: f64) -> f64 {
+    let t = t.clamp(0.0, 1.0);
+    t * t * t * (10.0 - 15.0 * t + 6.0 * t * t)
+}
+
+/// The velocity smoothing of [`generate_recorded`]: a Gaussian of 2 samples' deviation cut at
+/// ±5 samples (weights normalised), as a recording pipeline's filter would be.
+fn smoothing_weights() -> Vec<f64> {
+    let w: Vec<f64> = (-5i32..=5).map(|k| (-(k * k) as f64 / 8.0).exp()).collect();
+    let s: f64 = w.iter().sum();
+    w.iter().map(|v| v / s).collect()
+}
+
+impl RecordedOptions {
+    /// Checks the options: at least one demonstration of at least 20 samples, a finite
+    /// non-negative variation of at most 3, at most [`MAX_EXAMPLE_POINTS`] points, and a
+    /// `points` target with at least 2 samples per demonstration and at most all of them.
+    pub fn validate(&self) -> crate::error::Result<()> {
+        use crate::error::TrainError;
+        if self.demos == 0
+            || self.samples < 20
+            || !(self.variation.is_finite() && (0.0..=3.0).contains(&self.variation))
+        {
+            return Err(TrainError::Parameter(
+                "recorded: --demos ≥ 1, --samples ≥ 20 and 0 ≤ --noise ≤ 3 (the per-demo variation) are required"
+                    .into(),
+            ));
+        }
+        let total = self.demos.saturating_mul(self.samples).saturating_mul(SHAPES.len());
+        if total > MAX_EXAMPLE_POINTS {
+            return Err(TrainError::Parameter(format!(
+                "{} demos × {} samples × {} classes is more than {MAX_EXAMPLE_POINTS} points",
+                self.demos,
+                self.samples,
+                SHAPES.len()
+            )));
+        }
+        if let Some(p) = self.points {
+            let demos = self.demos * SHAPES.len();
+            if p < 2 * demos || p > total {
+                return Err(TrainError::Parameter(format!(
+                    "--points {p}: between {} (2 per demonstration) and {total} (all) for {demos} demonstrations of {} samples",
+                    2 * demos,
+                    self.samples
+                )));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Generates the recorded-like set (call [`RecordedOptions::validate`] first): 4 handwriting-like
+/// shapes (S, W, an angle, a loop), `demos` demonstrations each of `samples` samples at
+/// [`RECORDED_RATE_HZ`], written in mm and stored in m, the attractors the corners of a square of
+/// side [`RECORDED_SPACING_M`].
+///
+/// Each demonstration: a start offset (±6 mm per axis, fading along the stroke), a rotation
+/// (±8°) and a scale (±10 %) of its shape about the attractor, a smooth wobble (≤ 0.4 mm,
+/// vanishing at the end) and a time warp (the minimum-jerk progress of a power-warped time, the
+/// stroke taking 88–96 % of the recording, at rest on the attractor for the rest). Positions are
+/// quantised to [`RECORDED_QUANTUM_MM`] as a tablet reports them, so slow parts repeat positions
+/// exactly and every demonstration ends with tens of samples exactly on its attractor.
+/// Velocities are central differences of the quantised positions, smoothed by a Gaussian of 2
+/// samples cut at ±5: exactly zero where the positions rest (the end, and stalls in slow parts),
+/// down to about 1e-5 m/s where one quantum step enters the filter's tail.
+pub fn generate_recorded(o: &RecordedOptions) -> Dataset {
+    let n = o.samples.max(20);
+    let dt = 1.0 / RECORDED_RATE_HZ;
+    let q = RECORDED_QUANTUM_MM;
+    let centre = [60.0, 60.0];
+    let weights = smoothing_weights();
+    let mut rng = SplitMix(o.seed ^ 0x7265_636f_7264_6564);
+    let var = o.variation;
+    let mut classes: Vec<ClassData> = SHAPES
+        .iter()
+        .zip(RECORDED_ATTRACTORS_MM.iter())
+        .map(|(shape, att)| {
+            let table = arc_table(shape.way, 2000);
+            // The outward direction from the scene centre, as the shape's +y axis.
+            let out = [att[0] - centre[0], att[1] - centre[1]];
+            let on = (out[0] * out[0] + out[1] * out[1]).sqrt();
+            let base_angle = (out[1] / on).atan2(out[0] / on) - std::f64::consts::FRAC_PI_2;
+            let demos = (0..o.demos)
+                .map(|k| {
+                    let rot = base_angle + var * 8f64.to_radians() * (2.0 * rng.uniform() - 1.0);
+                    let scale = 1.0 + var * 0.1 * (2.0 * rng.uniform() - 1.0);
+                    let off = [var * 6.0 * (2.0 * rng.uniform() - 1.0), var * 6.0 * (2.0 * rng.uniform() - 1.0)];
+                    let warp = (var * 0.25 * (2.0 * rng.uniform() - 1.0)).exp();
+                    let stroke = 0.88 + 0.08 * rng.uniform();
+                    // Wobble: three slow sinusoids per axis.
+                    let wob: Vec<(f64, f64, f64)> = (0..6)
+                        .map(|_| (var * 0.4 / 3.0 * rng.normal(), 1.0 + 4.0 * rng.uniform(), 6.3 * rng.uniform()))
+                        .collect();
+                    let (c, s) = (rot.cos(), rot.sin());
+                    let mut pos_mm: Vec<[f64; 2]> = Vec::with_capacity(n);
+                    for i in 0..n {
+                        let tau = (i as f64 / ((n - 1) as f64 * stroke)).min(1.0);
+                        let prog = min_jerk(tau.powf(warp));
+                        let p = lookup(&table, prog);
+                        let fade = (1.0 - prog) * (1.0 - prog);
+                        let mut l = [scale * p[0] + off[0] * fade, scale * p[1] + off[1] * fade];
+                        for (a, (amp, f, ph)) in wob.iter().enumerate() {
+                            l[a / 3] += amp * (1.0 - prog) * (f * std::f64::consts::TAU * prog + ph).sin();
+                        }
+                        let g = [att[0] + c * l[0] - s * l[1], att[1] + s * l[0] + c * l[1]];
+                        // The tablet's resolution (the attractors lie on its grid).
+                        pos_mm.push([(g[0] / q).round() * q, (g[1] / q).round() * q]);
+                    }
+                    // Central differences (one-sided at the ends), then the smoothing filter.
+                    let fd: Vec<[f64; 2]> = (0..n)
+                        .map(|i| {
+                            let (a, b) = (i.saturating_sub(1), (i + 1).min(n - 1));
+                            let h = (b - a) as f64 * dt;
+                            [(pos_mm[b][0] - pos_mm[a][0]) / h, (pos_mm[b][1] - pos_mm[a][1]) / h]
+                        })
+                        .collect();
+                    let vel_mm: Vec<[f64; 2]> = (0..n)
+                        .map(|i| {
+                            let mut v = [0.0; 2];
+                            for (j, w) in weights.iter().enumerate() {
+                                let idx = (i as isize + j as isize - 5).clamp(0, n as isize - 1) as usize;
+                                for d in 0..2 {
+                                    v[d] += w * fd[idx][d];
+                                }
+                            }
+                            // A window of zero differences gives exactly zero, not rounding dust.
+                            if (0..weights.len()).all(|j| {
+                                let idx = (i as isize + j as isize - 5).clamp(0, n as isize - 1) as usize;
+                                fd[idx] == [0.0, 0.0]
+                            }) {
+                                v = [0.0, 0.0];
+                            }
+                            v
+                        })
+                        .collect();
+                    Demo {
+                        name: format!("{}{k}", shape.label),
+                        positions: pos_mm.iter().map(|p| vec![p[0] / 1000.0, p[1] / 1000.0]).collect(),
+                        velocities: vel_mm.iter().map(|v| vec![v[0] / 1000.0, v[1] / 1000.0]).collect(),
+                        lines: vec![],
+                    }
+                })
+                .collect();
+            ClassData { label: shape.label.to_string(), demos }
+        })
+        .collect();
+    if let Some(p) = o.points {
+        subsample(&mut classes, p);
+    }
+    Dataset { dim: 2, classes }
+}
+
+/// Keeps `points` samples in all: demonstration d (in order) keeps m_d evenly spaced samples
+/// (indices round(j (n − 1)/(m_d − 1))), the first and the last among them, the m_d as equal as
+/// the total allows (the earlier demonstrations take the remainder).
+pub fn subsample(classes: &mut [ClassData], points: usize) {
+    let demos: usize = classes.iter().map(|c| c.demos.len()).sum();
+    if demos == 0 {
+        return;
+    }
+    let (each, extra) = (points / demos, points % demos);
+    let mut d_index = 0;
+    for c in classes.iter_mut() {
+        for d in c.demos.iter_mut() {
+            let n = d.positions.len();
+            let m = (each + usize::from(d_index < extra)).clamp(2.min(n), n);
+            d_index += 1;
+            if m >= n {
+                continue;
+            }
+            let idx: Vec<usize> = (0..m).map(|j| ((j * (n - 1)) as f64 / (m - 1) as f64).round() as usize).collect();
+            d.positions = idx.iter().map(|&i| d.positions[i].clone()).collect();
+            d.velocities = idx.iter().map(|&i| d.velocities[i].clone()).collect();
+            if !d.lines.is_empty() {
+                d.lines = idx.iter().map(|&i| d.lines[i]).collect();
+            }
+        }
+    }
+}

@@ -14,6 +14,8 @@ use std::time::Instant;
 
 use rayon::prelude::*;
 
+use asvm_core::ScalarKind;
+
 use crate::error::{Result, TrainError};
 use crate::hfun::HFunction;
 use crate::problem::ClassProblem;
@@ -24,20 +26,25 @@ use crate::qp::{entry, solve_subset, svec, Entries, QpSettings, QpSolution, Var}
 pub enum SolverKind {
     /// The whole QP in one clarabel solve.
     Full,
-    /// The working-set method.
+    /// The working-set method (clarabel on growing subsets).
     WorkingSet,
-    /// Full up to [`FULL_LIMIT`] variables, working set beyond (the dense full solve costs O(n³) per interior-point iteration; the working set stays near the support-vector count).
+    /// The decomposition solver of [`crate::smo`]; if it stops unconverged (its iteration or
+    /// time limit) or the KKT check of its point on the whole data set fails, the working-set
+    /// method continues from its support vectors.
+    Smo,
+    /// [`SolverKind::Smo`] (the default).
     Auto,
 }
 
 impl SolverKind {
-    /// Parses `full`, `working-set` or `auto` (the `--solver` values).
+    /// Parses `smo`, `full`, `working-set` or `auto` (the `--solver` values).
     pub fn parse(s: &str) -> Result<Self> {
         match s {
             "full" => Ok(SolverKind::Full),
             "working-set" => Ok(SolverKind::WorkingSet),
+            "smo" => Ok(SolverKind::Smo),
             "auto" => Ok(SolverKind::Auto),
-            _ => Err(TrainError::Parameter(format!("--solver '{s}': expected full, working-set or auto"))),
+            _ => Err(TrainError::Parameter(format!("--solver '{s}': expected smo, full, working-set or auto"))),
         }
     }
 }
@@ -55,6 +62,8 @@ pub struct ClassFitOptions {
     pub solver: SolverKind,
     /// Clarabel settings.
     pub qp: QpSettings,
+    /// Decomposition solver settings.
+    pub smo: crate::smo::SmoSettings,
     /// Working set: initial size (default 600 variables).
     pub initial: usize,
     /// Working set: most variables added per round (default 600).
@@ -76,6 +85,9 @@ pub struct ClassFitOptions {
     /// support vectors of a previous solve of a problem with more constraints added
     /// (certification's re-solves; default none).
     pub warm_start: Option<(Vec<usize>, Vec<usize>)>,
+    /// [`SolverKind::Smo`]: start from this point (α, β, Z; e.g. the optimum of the same data with
+    /// other margins). β beyond its length start at 0 (default none: from 0).
+    pub warm_values: Option<Box<QpSolution>>,
     /// Set to true (from another thread) to stop training with [`TrainError::Cancelled`] at the
     /// next check: before each QP solve and between the steps of a class (default: none).
     pub cancel: Option<Arc<AtomicBool>>,
@@ -96,6 +108,7 @@ impl Default for ClassFitOptions {
         ClassFitOptions {
             solver: SolverKind::Auto,
             qp: QpSettings::default(),
+            smo: crate::smo::SmoSettings::default(),
             initial: 600,
             chunk: 600,
             kkt_tol: 1e-8,
@@ -103,6 +116,7 @@ impl Default for ClassFitOptions {
             sv_threshold: 1e-8,
             hessian_margin: Some(DEFAULT_HESSIAN_MARGIN),
             warm_start: None,
+            warm_values: None,
             cancel: None,
         }
     }
@@ -143,6 +157,24 @@ pub struct FitChecks {
     pub w_norm2: f64,
     /// What ‖w‖² must equal at the optimum: Σα + C Σ_{β=C} v̂ᵀ∇h.
     pub w_norm2_expected: f64,
+    /// What computed the figures above from `worst_margin` to `strict_maximum`: `"f32"` or
+    /// `"f64"`, the model as stored in that type evaluated by the asvm-core evaluator (the fit
+    /// report's checks, [`fit_class_stored`]), or `"trainer-f64"`, the trainer's own f64 h (the
+    /// QP solution before it is stored; [`check_fit`]). The rest (Σαy, Σα, ‖w‖², curvature_active)
+    /// are always the QP solution's.
+    pub evaluator: String,
+    /// Why the stored model could not be checked (e.g. the class exceeds the evaluator's
+    /// capacity, so no model file can hold it), if so; the figures are then the trainer's.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub stored_unavailable: Option<String>,
+    /// The safety margins the QP was solved with so that rounding to the stored type cannot break
+    /// a constraint ([`SafetyMargins`]).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub safety: Option<SafetyMargins>,
+    /// The same checks of the trainer's f64 h (the exact QP solution, against the margins of the
+    /// QP it solved, including the safety margins).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub trainer_f64: Option<Box<FitChecks>>,
 }
 
 /// Statistics of the solve.
@@ -252,7 +284,7 @@ pub fn h_from_solution(p: &ClassProblem, sol: &QpSolution, sv_threshold: f64) ->
         .filter(|(_, a)| **a > BIAS_SV_FRACTION * amax_kept)
         .map(|(i, _)| {
             let mut g = vec![0.0; n];
-            p.ay[i] - h.value_grad_no_bias(p.a_pos(i), &mut g)
+            p.ay[i] * p.amargin - h.value_grad_no_bias(p.a_pos(i), &mut g)
         })
         .collect();
     h.bias = if free.is_empty() { 0.0 } else { free.iter().sum::<f64>() / free.len() as f64 };
@@ -266,7 +298,7 @@ fn kkt_values(p: &ClassProblem, h: &HFunction) -> (Vec<f64>, Vec<f64>, f64) {
         .into_par_iter()
         .map(|i| {
             let (v, g) = h.value_grad(p.a_pos(i));
-            (p.ay[i] * v - 1.0, dot(&g, &g).sqrt())
+            (p.ay[i] * v - p.amargin, dot(&g, &g).sqrt())
         })
         .collect();
     let lyap: Vec<(f64, f64)> = (0..p.n_beta())
@@ -300,7 +332,7 @@ pub fn solve_class(
     let full = match o.solver {
         SolverKind::Full => true,
         SolverKind::WorkingSet => false,
-        SolverKind::Auto => total <= FULL_LIMIT,
+        SolverKind::Smo | SolverKind::Auto => return solve_smo(p, label, o, progress),
     };
     if full {
         let ia: Vec<usize> = (0..p.n_alpha()).collect();
@@ -377,6 +409,118 @@ pub fn solve_class(
         iterations: iters,
         detail: format!("KKT violators remain after {} rounds", o.max_rounds),
     })
+}
+
+/// [`SolverKind::Smo`]: the decomposition solver, its point checked on the whole data set like a
+/// working-set round; the working-set method continues from its support vectors if it stopped
+/// unconverged or the check finds violators.
+fn solve_smo(
+    p: &ClassProblem,
+    label: &str,
+    o: &ClassFitOptions,
+    progress: &(dyn Fn(String) + Sync),
+) -> Result<(QpSolution, usize, u32, f64)> {
+    let total = p.n_alpha() + p.n_beta() + p.dim;
+    let mut o = std::borrow::Cow::Borrowed(o);
+    if o.warm_values.is_none() && total > crate::smo::THIN_MIN_VARIABLES {
+        // A dense problem: first the optimum of a thinned copy, lifted as the start.
+        let (thin, map_a, map_b) = crate::smo::thin(p, crate::smo::THIN_CELL_FRACTION / (2.0 * p.precision).sqrt());
+        let thin_total = thin.n_alpha() + thin.n_beta() + p.dim;
+        if thin_total < total * 3 / 4 {
+            progress(format!("SMO on a thinned copy: {thin_total} of {total} variables"));
+            let (ts, _, _, _) = solve_smo(&thin, label, &o, progress)?;
+            let mut lifted = QpSolution { alpha: vec![0.0; p.n_alpha()], beta: vec![0.0; p.n_beta()], ..ts.clone() };
+            map_a.iter().enumerate().for_each(|(i, &k)| lifted.alpha[k] = ts.alpha[i]);
+            map_b.iter().enumerate().for_each(|(j, &k)| lifted.beta[k] = ts.beta[j]);
+            let (polished, ok) = polish(p, &lifted, &o);
+            if ok {
+                progress("the thinned copy's optimum, polished on the whole data set, is exact".into());
+                return Ok((polished, 1, ts.iterations, ts.solve_time));
+            }
+            o.to_mut().warm_values = Some(Box::new(lifted));
+        }
+    }
+    let o: &ClassFitOptions = &o;
+    progress(format!("SMO, {total} variables"));
+    // From `warm_values` if given, else from 0 (a warm start by indices has no values). It runs in stages of falling
+    // tolerance (from `polish_tol` by decades down to `tol`), each from the last one's point; after
+    // each the active-set polish is tried, and the first exact polish is the optimum (the active
+    // set settles long before the multipliers converge: SMO's tail is slow on dense data).
+    let mut stages = vec![];
+    let mut t = o.smo.polish_tol.max(o.smo.tol);
+    while t > o.smo.tol * 1.0001 {
+        stages.push(t);
+        t /= 10.0;
+    }
+    stages.push(o.smo.tol);
+    let (mut total_it, mut total_cols, mut total_secs) = (0u64, 0u64, 0.0);
+    let mut point: Option<QpSolution> = o.warm_values.as_deref().filter(|w| w.alpha.len() == p.n_alpha()).cloned();
+    let mut last = None;
+    for (k, &tol) in stages.iter().enumerate() {
+        let st = crate::smo::SmoSettings { tol, ..o.smo.clone() };
+        let out = crate::smo::solve(p, label, &st, point.as_ref(), &|| o.check_cancel(), progress)?;
+        total_it += out.iterations;
+        total_cols += out.columns;
+        total_secs += out.seconds;
+        if !out.converged {
+            last = Some(out);
+            break;
+        }
+        // A failed polish costs a few evaluations of h over the data: on large problems only the
+        // last stage's point is tried.
+        if k + 1 == stages.len() || total <= 5000 {
+            let (polished, ok) = polish(p, &out.sol, o);
+            if ok {
+                progress(format!(
+                    "SMO: {total_it} iterations to {tol:.0e}, {total_secs:.2} s, {total_cols} columns; the active-set polish of that point is exact"
+                ));
+                let it = total_it.min(u32::MAX as u64) as u32;
+                return Ok((polished, 1, it, total_secs));
+            }
+        }
+        point = Some(out.sol.clone());
+        last = Some(out);
+    }
+    let mut out = last.expect("at least one stage");
+    out.iterations = total_it;
+    out.columns = total_cols;
+    out.seconds = total_secs;
+    let sol = out.sol;
+    let iterations = out.iterations.min(u32::MAX as u64) as u32;
+    let h = h_from_solution(p, &sol, 0.0);
+    let (margins, lyap, gmax) = kkt_values(p, &h);
+    let at_c = |j: usize| sol.beta[j] >= p.c_beta * (1.0 - 1e-12);
+    let bad_a = (0..p.n_alpha()).filter(|&i| sol.alpha[i] == 0.0 && margins[i] < -o.kkt_tol).count();
+    let bad_b =
+        (0..p.n_beta()).filter(|&j| !at_c(j) && sol.beta[j] == 0.0 && lyap[j] < -o.kkt_tol * gmax.max(1e-300)).count();
+    progress(format!(
+        "SMO: {} after {} iterations, {:.2} s, {} columns; α violation {:.2e}, β violation {:.2e}; {} KKT violators on the data set",
+        if out.converged { "converged" } else { "stopped" },
+        out.iterations,
+        out.seconds,
+        out.columns,
+        out.alpha_violation,
+        out.beta_violation,
+        bad_a + bad_b
+    ));
+    // An unpolished SMO point is the answer only when SMO ran to the working set's own tolerance.
+    if out.converged && bad_a + bad_b == 0 && o.smo.tol <= o.kkt_tol {
+        return Ok((sol, 1, iterations, out.seconds));
+    }
+    let mut o2 = o.clone();
+    o2.solver = SolverKind::WorkingSet;
+    let amax = sol.alpha.iter().cloned().fold(0.0, f64::max);
+    let mut wa: Vec<usize> = (0..p.n_alpha()).filter(|&i| sol.alpha[i] > o.sv_threshold * amax.max(1e-300)).collect();
+    let mut wb: Vec<usize> = (0..p.n_beta()).filter(|&j| sol.beta[j] > 0.0).collect();
+    wa.extend((0..p.n_alpha()).filter(|&i| sol.alpha[i] == 0.0 && margins[i] < o.kkt_tol.max(1e-6)));
+    wb.extend((0..p.n_beta()).filter(|&j| sol.beta[j] == 0.0 && lyap[j] < 1e-6 * gmax.max(1e-300)));
+    wa.sort_unstable();
+    wa.dedup();
+    wb.sort_unstable();
+    wb.dedup();
+    o2.warm_start = Some((wa, wb));
+    let (s2, rounds, it2, secs) = solve_class(p, label, &o2, progress)?;
+    Ok((s2, rounds + 1, iterations.saturating_add(it2), out.seconds + secs))
 }
 
 /// Polishes an interior-point optimum: with the active set it identifies (α support vectors,
@@ -499,7 +643,7 @@ fn solve_active_set(
         rhs[r] = -fixed;
         match rv {
             Var::A(i) => {
-                rhs[r] += 1.0;
+                rhs[r] += p.amargin;
                 m[(r, n - 1)] = p.ay[i];
                 m[(n - 1, r)] = p.ay[i];
             }
@@ -562,7 +706,7 @@ fn objective(p: &ClassProblem, sol: &QpSolution) -> f64 {
     let w2 = w_norm2(&h);
     let margins: f64 = sol.beta.iter().zip(&p.bmargin).map(|(b, m)| b * m).sum();
     let tr: f64 = (0..p.dim).map(|i| sol.curvature[i * p.dim + i]).sum();
-    0.5 * w2 - sol.alpha.iter().sum::<f64>() - margins - p.hessian_margin.unwrap_or(0.0) * tr
+    0.5 * w2 - p.amargin * sol.alpha.iter().sum::<f64>() - margins - p.hessian_margin.unwrap_or(0.0) * tr
 }
 
 /// ‖w‖² = Σα y (h(x_i) − b) + Σ β v̂ᵀ∇h − tr(Z H(x*)) from h (the γ terms vanish as ∇h(x*) = 0).
@@ -604,14 +748,51 @@ fn diagnose_lmi(p: &ClassProblem, label: &str, o: &ClassFitOptions, e: TrainErro
     }
 }
 
-/// Fits h of one class and checks it.
+/// Fits h of one class and checks it with the trainer's f64 h ([`check_fit`]), without safety
+/// margins: [`fit_class_stored`] with no stored type.
 pub fn fit_class(
     p: &ClassProblem,
     label: &str,
     o: &ClassFitOptions,
     progress: &(dyn Fn(String) + Sync),
 ) -> Result<ClassFit> {
-    let t0 = Instant::now();
+    fit_class_stored(p, label, o, None, progress)
+}
+
+/// One solve of a class's QP and its polish.
+struct Solved {
+    sol: QpSolution,
+    polished: bool,
+    rounds: usize,
+    iterations: u32,
+    solver_seconds: f64,
+}
+
+impl Solved {
+    fn threshold(&self, o: &ClassFitOptions) -> f64 {
+        if self.polished {
+            0.0
+        } else {
+            o.sv_threshold
+        }
+    }
+
+    fn support(&self, p: &ClassProblem, o: &ClassFitOptions) -> (Vec<usize>, Vec<usize>) {
+        let t = self.threshold(o);
+        let amax = self.sol.alpha.iter().cloned().fold(0.0, f64::max);
+        (
+            (0..p.n_alpha()).filter(|&i| self.sol.alpha[i] > t * amax.max(1e-300)).collect(),
+            (0..p.n_beta()).filter(|&j| self.sol.beta[j] > t * p.c_beta).collect(),
+        )
+    }
+}
+
+fn solve_and_polish(
+    p: &ClassProblem,
+    label: &str,
+    o: &ClassFitOptions,
+    progress: &(dyn Fn(String) + Sync),
+) -> Result<Solved> {
     let (sol, rounds, iterations, solver_seconds) = match solve_class(p, label, o, progress) {
         Err(e @ TrainError::Solver { .. }) if p.hessian_margin.is_some() => return Err(diagnose_lmi(p, label, o, e)),
         r => r?,
@@ -622,14 +803,340 @@ pub fn fit_class(
         sol.objective = objective(p, &sol);
     }
     progress(format!("polish {}", if polished { "accepted" } else { "rejected: kept the solver's point" }));
-    let threshold = if polished { 0.0 } else { o.sv_threshold };
-    let h = h_from_solution(p, &sol, threshold);
-    let checks = check_fit(p, &h);
-    let amax = sol.alpha.iter().cloned().fold(0.0, f64::max);
-    let support = (
-        (0..p.n_alpha()).filter(|&i| sol.alpha[i] > threshold * amax.max(1e-300)).collect(),
-        (0..p.n_beta()).filter(|&j| sol.beta[j] > threshold * p.c_beta).collect(),
-    );
+    Ok(Solved { sol, polished, rounds, iterations, solver_seconds })
+}
+
+/// The optimum of `q` (the same data as the problem `prev` solved, other margins): first the
+/// polish of `prev`'s point with `q`'s margins (the active-set linear system; exact if the
+/// active set is unchanged, and accepted only if it satisfies every KKT condition on the whole
+/// data set), else a new solve warm-started from `prev`'s support vectors.
+fn resolve(
+    q: &ClassProblem,
+    prev: &Solved,
+    label: &str,
+    o: &ClassFitOptions,
+    progress: &(dyn Fn(String) + Sync),
+) -> Result<Solved> {
+    o.check_cancel()?;
+    let (mut sol, ok) = polish(q, &prev.sol, o);
+    if ok {
+        sol.objective = objective(q, &sol);
+        progress("safety margins: the active set's system solved again".into());
+        return Ok(Solved { sol, polished: true, rounds: 0, iterations: 0, solver_seconds: 0.0 });
+    }
+    let mut fo = o.clone();
+    fo.warm_start = Some(prev.support(q, o));
+    fo.warm_values = Some(Box::new(prev.sol.clone()));
+    progress("safety margins: re-solving".into());
+    solve_and_polish(q, label, &fo, progress)
+}
+
+/// The safety factor κ of [`SafetyMargins`]: the margins are κ times the rounding estimate
+/// ([`rounding_estimate`]). The estimate bounds each term's error by the first-order effects
+/// of rounding every stored number and every operation, so it is already a worst case for any
+/// one term; κ = 2 covers the sums' own rounding and the change of the optimum the margins
+/// themselves cause. (On the dense test set of `tests/stored_checks.rs`, 240 points at offset
+/// 20 with σ = 0.05, the largest error of h seen in the f32 file was 1/40 of the α margin.)
+pub const ROUNDING_KAPPA: f64 = 2.0;
+
+/// The safety margins a class's QP was solved with so that the model as stored, in its own
+/// scalar type, meets the constraints the QP imposes (see docs/certification.md, "The model as
+/// stored"). With ε the scalar's machine epsilon and, at a point x, E_h(x) and E_∇(x) the
+/// estimates of how far rounding can move h and v̂ᵀ∇h ([`rounding_estimate`], in units of ε):
+/// α: y h ≥ 1 + κε·max_i E_h(x_i); β: v̂ᵀ∇h ≥ μ_j + κε·E_∇(x_j); Hessian:
+/// H(x*) ≼ −(δ + κε·E_H(x*))I.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct SafetyMargins {
+    /// The stored scalar type (`f32` or `f64`).
+    pub scalar: String,
+    /// Its machine epsilon ε.
+    pub epsilon: f64,
+    /// The factor κ of the last solve ([`ROUNDING_KAPPA`], raised ×4 for a retry).
+    pub kappa: f64,
+    /// The α margin of the QP solved (the target is 1).
+    pub alpha_margin: f64,
+    /// The largest amount added to a β candidate's margin (h units per data unit).
+    pub beta_margin_max: f64,
+    /// The Hessian margin δ of the QP solved (the target is the checks' `hessian_margin`).
+    pub hessian_margin: Option<f64>,
+    /// Solves with margins (1; 2 when the first still left a violation in the stored model).
+    pub solves: usize,
+    /// The stored model still violates a constraint after the last solve (it is then reported
+    /// in the checks, and by a warning).
+    pub violated: bool,
+}
+
+/// Machine epsilon of a scalar type.
+pub fn scalar_epsilon(s: ScalarKind) -> f64 {
+    match s {
+        ScalarKind::F32 => f32::EPSILON as f64,
+        ScalarKind::F64 => f64::EPSILON,
+    }
+}
+
+fn scalar_name(s: ScalarKind) -> &'static str {
+    match s {
+        ScalarKind::F32 => "f32",
+        ScalarKind::F64 => "f64",
+    }
+}
+
+/// Rounding estimates at x, in units of the stored type's ε: how far h, v̂ᵀ∇h (any unit v̂:
+/// Σ_i of the components' bounds) and an entry of the Hessian can move when every number of h
+/// is rounded to the stored type and h is evaluated in it (kernel polynomial and all).
+///
+/// Each term k·f (k = exp(−λ‖d‖²), d = x − c, f = ay + 2λdᵀw for a centre with w = βv̂, the γ
+/// and Z terms for the attractor) is bounded to first order: rounding x and c moves each d_i by
+/// up to ε(|x_i| + |c_i| + |d_i|), which moves λ‖d‖² by 2λΣ|d_i|(|x_i| + |c_i| + |d_i|)·ε
+/// (the dominant effect where the coordinates are large against σ: the kernel's slope is 2λ‖d‖,
+/// and a coordinate rounds relative to its own magnitude, not to ‖d‖); the products and sums of
+/// the kernel's argument add (N + 2)·λ‖d‖²·ε, the f32 kernel's polynomial and the term's own
+/// products a few ε (taken as 8ε). So k·f moves by k·(|f|·ρ + 2λΣ|w_i|s_i)·ε with
+/// ρ = 8 + (N + 2)λ‖d‖² + 2λΣ|d_i|s_i, s_i = |x_i| + |c_i| + |d_i|, and |f| bounded by
+/// |ay| + 2λΣ|d_i w_i|; the gradient terms 2λk(w − f·d) likewise. The bias adds |b|.
+pub fn rounding_estimate(h: &HFunction, x: &[f64]) -> (f64, f64, f64) {
+    let n = h.dim;
+    let lam = h.precision;
+    let (mut eh, mut eg, mut ehs) = (h.bias.abs(), 0.0, 0.0);
+    let mut d = vec![0.0; n];
+    let mut s = vec![0.0; n];
+    let mut add = |c: &[f64], a: f64, w: &[f64], zpart: Option<&[f64]>| {
+        let mut r2 = 0.0;
+        let mut sd = 0.0;
+        for i in 0..n {
+            d[i] = x[i] - c[i];
+            s[i] = x[i].abs() + c[i].abs() + d[i].abs();
+            r2 += d[i] * d[i];
+            sd += d[i].abs() * s[i];
+        }
+        let t = lam * r2;
+        let k = (-t).exp();
+        if k == 0.0 {
+            return;
+        }
+        let rho = 8.0 + (n as f64 + 2.0) * t + 2.0 * lam * sd;
+        let mut fabs = a.abs() + 2.0 * lam * (0..n).map(|i| (d[i] * w[i]).abs()).sum::<f64>();
+        let mut qs = 2.0 * lam * (0..n).map(|i| w[i].abs() * s[i]).sum::<f64>();
+        let mut wabs: Vec<f64> = w.iter().map(|v| 2.0 * lam * v.abs()).collect();
+        let mut zmax = 0.0;
+        if let Some(z) = zpart {
+            // f gains 2λ tr Z − 4λ² dᵀZd, ∇f gains −8λ² Zd.
+            let zd: Vec<f64> = (0..n).map(|i| (0..n).map(|j| (z[i * n + j] * d[j]).abs()).sum()).collect();
+            let zs: Vec<f64> = (0..n).map(|i| (0..n).map(|j| (z[i * n + j] * s[j]).abs()).sum()).collect();
+            fabs += 2.0 * lam * (0..n).map(|i| z[i * n + i].abs()).sum::<f64>()
+                + 4.0 * lam * lam * (0..n).map(|i| d[i].abs() * zd[i]).sum::<f64>();
+            qs += 8.0 * lam * lam * (0..n).map(|i| d[i].abs() * zs[i]).sum::<f64>();
+            for i in 0..n {
+                wabs[i] += 8.0 * lam * lam * zd[i];
+            }
+            zmax = 8.0 * lam * lam * z.iter().fold(0.0, |m: f64, v| m.max(v.abs()));
+        }
+        eh += k * (fabs * rho + qs);
+        let wsum: f64 = wabs.iter().sum();
+        for i in 0..n {
+            // ∇ of k·f: k(∇f − 2λ f d).
+            let mag = k * (wabs[i] + 2.0 * lam * d[i].abs() * fabs);
+            eg += mag * rho + k * 2.0 * lam * (fabs * s[i] + d[i].abs() * qs);
+        }
+        // ∇²(kf) = k[∇²f − 2λ(d∇fᵀ + ∇f dᵀ) + f(4λ²ddᵀ − 2λI)], entry-wise.
+        let dmax = d.iter().fold(0.0, |m: f64, v| m.max(v.abs()));
+        let hmag = k * (zmax + 4.0 * lam * dmax * wsum + fabs * (4.0 * lam * lam * dmax * dmax + 2.0 * lam));
+        ehs += hmag * rho + k * qs * (4.0 * lam * lam * dmax * dmax + 2.0 * lam);
+    };
+    for (c, ay, b, v) in &h.centres {
+        let w: Vec<f64> = v.iter().map(|vi| b * vi).collect();
+        add(c, *ay, &w, None);
+    }
+    let wg: Vec<f64> = h.gamma.iter().map(|g| -g).collect();
+    let z = h.has_curvature().then_some(h.curvature.as_slice());
+    add(&h.attractor, 0.0, &wg, z);
+    (eh, eg, ehs)
+}
+
+/// `p` with its margins raised by `kappa`·ε times the rounding estimates of `h`, or by `floor`
+/// (per α, per β: a measured error to cover), whichever is larger.
+fn with_margins(
+    p: &ClassProblem,
+    h: &HFunction,
+    eps: f64,
+    kappa: f64,
+    floor: Option<(&[f64], &[f64])>,
+) -> ClassProblem {
+    let ea: Vec<f64> = (0..p.n_alpha()).into_par_iter().map(|i| rounding_estimate(h, p.a_pos(i)).0).collect();
+    let eb: Vec<f64> = (0..p.n_beta()).into_par_iter().map(|j| rounding_estimate(h, p.b_pos(j)).1).collect();
+    let mut q = p.clone();
+    let mut add_a = kappa * eps * ea.iter().cloned().fold(0.0, f64::max);
+    if let Some((fa, _)) = floor {
+        add_a = add_a.max(fa.iter().cloned().fold(0.0, f64::max));
+    }
+    q.amargin = p.amargin + add_a;
+    for j in 0..p.n_beta() {
+        let f = floor.map_or(0.0, |(_, fb)| fb[j]);
+        q.bmargin[j] = p.bmargin[j] + (kappa * eps * eb[j]).max(f);
+    }
+    if let Some(delta) = p.hessian_margin {
+        q.hessian_margin = Some(delta + kappa * eps * rounding_estimate(h, &p.attractor).2);
+    }
+    q
+}
+
+/// What the stored model gives at the training points: per α candidate y·h − target, per β
+/// candidate v̂ᵀ∇h − target, and the checks of the stored model.
+struct StoredCheck {
+    checks: FitChecks,
+    /// Per α: |y·h_stored − y·h_f64|.
+    err_a: Vec<f64>,
+    /// Per β: |v̂ᵀ(∇h_stored − ∇h_f64)|.
+    err_b: Vec<f64>,
+    /// Some constraint is broken: a margin below 1, a Lyapunov value below its target at a β
+    /// below C, or x* not a maximum by δ.
+    violated: bool,
+}
+
+/// The checks of `h` as stored in `scalar` against the targets of `target` (the problem before
+/// safety margins), with the QP certificates (Σαy, ‖w‖²…) of `trainer` (the f64 checks of the
+/// problem solved).
+fn stored_checks(
+    target: &ClassProblem,
+    label: &str,
+    h: &HFunction,
+    trainer: &FitChecks,
+    scalar: ScalarKind,
+) -> Result<StoredCheck> {
+    let pts: Vec<&[f64]> =
+        (0..target.n_alpha()).map(|i| target.a_pos(i)).chain((0..target.n_beta()).map(|j| target.b_pos(j))).collect();
+    let se = crate::model_io::stored_eval(label, h, scalar, &pts)?;
+    let na = target.n_alpha();
+    let f64v: Vec<(f64, Vec<f64>)> = pts.par_iter().map(|x| h.value_grad(x)).collect();
+    let margins: Vec<f64> = (0..na).map(|i| target.ay[i] * se.values[i].0 - target.amargin).collect();
+    let err_a: Vec<f64> = (0..na).map(|i| (se.values[i].0 - f64v[i].0).abs()).collect();
+    let lyap: Vec<f64> =
+        (0..target.n_beta()).map(|j| dot(target.b_dir(j), &se.values[na + j].1) - target.bmargin[j]).collect();
+    let err_b: Vec<f64> = (0..target.n_beta())
+        .map(|j| {
+            let (gs, gf) = (&se.values[na + j].1, &f64v[na + j].1);
+            target.b_dir(j).iter().enumerate().map(|(i, v)| v * (gs[i] - gf[i])).sum::<f64>().abs()
+        })
+        .collect();
+    let max_grad = se.values.iter().map(|(_, g)| dot(g, g).sqrt()).fold(0.0, f64::max);
+    let key = |x: &[f64]| x.iter().map(|v| v.to_bits()).collect::<Vec<u64>>();
+    let at_c: std::collections::HashSet<Vec<u64>> =
+        h.centres.iter().filter(|c| c.2 >= target.c_beta * (1.0 - 1e-6)).map(|c| key(&c.0)).collect();
+    // No tolerance: the safety margins are there so that the stored values meet the targets.
+    let viol: Vec<usize> = (0..lyap.len()).filter(|&j| lyap[j] < 0.0).collect();
+    let below_c = viol.iter().filter(|&&j| !at_c.contains(&key(target.b_pos(j)))).count();
+    let n = target.dim;
+    let hs = nalgebra::DMatrix::from_row_slice(n, n, &se.hessian_at_attractor);
+    let mut eig: Vec<f64> = ((&hs + hs.transpose()) * 0.5).symmetric_eigenvalues().iter().cloned().collect();
+    eig.sort_by(f64::total_cmp);
+    let worst_margin = margins.iter().cloned().fold(f64::INFINITY, f64::min);
+    let top = eig.last().copied().unwrap_or(f64::NAN);
+    let hessian_ok = match target.hessian_margin {
+        Some(delta) => top <= -delta,
+        None => top < 0.0,
+    };
+    let checks = FitChecks {
+        worst_margin,
+        lyapunov_violations: viol.len(),
+        lyapunov_violations_below_c: below_c,
+        worst_lyapunov: lyap.iter().cloned().fold(0.0, f64::min),
+        grad_at_attractor: dot(&se.grad_at_attractor, &se.grad_at_attractor).sqrt(),
+        max_grad,
+        strict_maximum: eig.iter().all(|e| *e < 0.0),
+        hessian_eigenvalues: eig,
+        hessian_margin: target.hessian_margin,
+        curvature_active: trainer.curvature_active,
+        virtual_constraints: trainer.virtual_constraints,
+        virtual_violations: viol.iter().filter(|&&j| target.bmargin[j] > 0.0).count(),
+        sum_alpha_y: trainer.sum_alpha_y,
+        sum_alpha: trainer.sum_alpha,
+        w_norm2: trainer.w_norm2,
+        w_norm2_expected: trainer.w_norm2_expected,
+        evaluator: scalar_name(scalar).into(),
+        stored_unavailable: None,
+        safety: None,
+        trainer_f64: None,
+    };
+    let violated = !(worst_margin >= 0.0) || below_c > 0 || !hessian_ok;
+    Ok(StoredCheck { checks, err_a, err_b, violated })
+}
+
+/// Fits h of one class and checks it. With `stored = Some(type)` (what [`crate::train`] does,
+/// with the type the model is written in), the model is made to meet its constraints as
+/// stored in that type, and checked so:
+///
+/// 1. the QP with the problem's own margins is solved (and polished);
+/// 2. the margins are raised by the rounding estimates of that solution ([`SafetyMargins`],
+///    [`with_margins`]) and the QP solved again ([`resolve`]: usually just the polish's linear
+///    system with the new right-hand side);
+/// 3. h is rounded to the stored type and evaluated by the asvm-core evaluator at every training
+///    point and at x* ([`crate::model_io::stored_eval`]); these are the checks. If a margin is
+///    below 1, a Lyapunov value below its target at a β below C, or the Hessian above −δ, the
+///    QP is solved once more with κ ×4 and at least twice each measured rounding error as margin.
+///
+/// The trainer's f64 checks of the last solve are kept in [`FitChecks::trainer_f64`]. A class
+/// too large for the evaluator's capacity (no file can hold it) keeps the margins of step 2 and
+/// the trainer's checks, with the reason in [`FitChecks::stored_unavailable`].
+pub fn fit_class_stored(
+    p: &ClassProblem,
+    label: &str,
+    o: &ClassFitOptions,
+    stored: Option<ScalarKind>,
+    progress: &(dyn Fn(String) + Sync),
+) -> Result<ClassFit> {
+    let t0 = Instant::now();
+    let mut cur = solve_and_polish(p, label, o, progress)?;
+    let mut q = p.clone();
+    let mut total = (cur.rounds, cur.iterations, cur.solver_seconds);
+    let mut h = h_from_solution(&q, &cur.sol, cur.threshold(o));
+    let mut checks = check_fit(&q, &h);
+    if let Some(scalar) = stored {
+        let eps = scalar_epsilon(scalar);
+        let mut kappa = ROUNDING_KAPPA;
+        let mut floor: Option<(Vec<f64>, Vec<f64>)> = None;
+        let mut solves = 0;
+        loop {
+            o.check_cancel()?;
+            q = with_margins(p, &h, eps, kappa, floor.as_ref().map(|(a, b)| (a.as_slice(), b.as_slice())));
+            cur = resolve(&q, &cur, label, o, progress)?;
+            solves += 1;
+            total = (total.0 + cur.rounds, total.1 + cur.iterations, total.2 + cur.solver_seconds);
+            h = h_from_solution(&q, &cur.sol, cur.threshold(o));
+            let trainer = check_fit(&q, &h);
+            let safety = |violated: bool| SafetyMargins {
+                scalar: scalar_name(scalar).into(),
+                epsilon: eps,
+                kappa,
+                alpha_margin: q.amargin,
+                beta_margin_max: q.bmargin.iter().zip(&p.bmargin).map(|(a, b)| a - b).fold(0.0, f64::max),
+                hessian_margin: q.hessian_margin,
+                solves,
+                violated,
+            };
+            match stored_checks(p, label, &h, &trainer, scalar) {
+                Ok(sc) if sc.violated && solves < 2 => {
+                    progress("the stored model still violates a constraint: larger safety margins".into());
+                    kappa *= 4.0;
+                    floor =
+                        Some((sc.err_a.iter().map(|e| 2.0 * e).collect(), sc.err_b.iter().map(|e| 2.0 * e).collect()));
+                }
+                Ok(sc) => {
+                    checks = sc.checks;
+                    checks.safety = Some(safety(sc.violated));
+                    checks.trainer_f64 = Some(Box::new(trainer));
+                    break;
+                }
+                Err(e) => {
+                    checks = trainer.clone();
+                    checks.stored_unavailable = Some(e.to_string());
+                    checks.safety = Some(safety(false));
+                    checks.trainer_f64 = Some(Box::new(trainer));
+                    break;
+                }
+            }
+        }
+    }
+    let support = cur.support(&q, o);
     let alpha_svs = h.centres.iter().filter(|c| c.1 != 0.0).count();
     let beta_svs = h.centres.iter().filter(|c| c.2 > 0.0).count();
     let beta_at_c = h.centres.iter().filter(|c| c.2 >= p.c_beta * (1.0 - 1e-6)).count();
@@ -639,13 +1146,13 @@ pub fn fit_class(
         alpha_svs,
         beta_svs,
         beta_at_c,
-        objective: sol.objective,
+        objective: cur.sol.objective,
         seconds: t0.elapsed().as_secs_f64(),
-        solver_seconds,
-        rounds,
-        variables: sol.n,
-        polished,
-        iterations,
+        solver_seconds: total.2,
+        rounds: total.0,
+        variables: cur.sol.n,
+        polished: cur.polished,
+        iterations: total.1,
     };
     Ok(ClassFit { h, stats, checks, support })
 }
@@ -671,9 +1178,10 @@ pub fn check_fit(p: &ClassProblem, h: &HFunction) -> FitChecks {
     eig.sort_by(f64::total_cmp);
     let sum_alpha_y: f64 = h.centres.iter().map(|c| c.1).sum();
     let sum_alpha: f64 = h.centres.iter().map(|c| c.1.abs()).sum();
-    // At the optimum, by complementarity: ‖w‖² = Σα + Σ_{0<β<C} βμ + C Σ_{β=C} v̂ᵀ∇h + δ tr Z.
+    // At the optimum, by complementarity: ‖w‖² = a·Σα + Σ_{0<β<C} βμ + C Σ_{β=C} v̂ᵀ∇h + δ tr Z
+    // (a the α margin, 1 but for the safety margin).
     let w2 = w_norm2(h);
-    let mut expected = sum_alpha;
+    let mut expected = p.amargin * sum_alpha;
     for (x, _, b, v) in &h.centres {
         if *b > 0.0 {
             let (_, g) = h.value_grad(x);
@@ -706,5 +1214,9 @@ pub fn check_fit(p: &ClassProblem, h: &HFunction) -> FitChecks {
         sum_alpha,
         w_norm2: w2,
         w_norm2_expected: expected,
+        evaluator: "trainer-f64".into(),
+        stored_unavailable: None,
+        safety: None,
+        trainer_f64: None,
     }
 }

@@ -3,8 +3,9 @@
 //! The host-side trainer of Augmented-SVM multi-attractor dynamical systems (Shukla & Billard,
 //! NIPS 2012): from demonstrations (CSV) to a verified model file that `asvm-core` evaluates on
 //! the target. Each class's modulation function solves the dual QP of
-//! `../shared/design/asvm-math.md` §3 exactly with clarabel, directly or by a working-set method
-//! for large data sets, and every fit is checked (margins, Lyapunov, ∇h(x*) = 0, Hessian at x*).
+//! `docs/method.md` (math §3) with a decomposition solver made for its shape ([`smo`]) followed
+//! by an exact active-set polish, or with clarabel (directly or by a working-set method), and
+//! every fit is checked (margins, Lyapunov, ∇h(x*) = 0, Hessian at x*).
 pub mod analysis;
 pub mod base_ds;
 pub mod certify;
@@ -20,5 +21,6 @@ pub mod problem;
 pub mod qp;
 pub mod robot;
 pub mod sign;
+pub mod smo;
 pub mod stdio;
 pub mod train;

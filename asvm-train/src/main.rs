@@ -103,7 +103,7 @@ enum Cmd {
         /// Base dynamics per class: linear, lpv (K by BIC) or lpv:K.
         #[arg(long, default_value = "lpv")]
         base_ds: String,
-        /// QP method: full, working-set, or auto (full up to 800 variables).
+        /// QP method: smo (default: decomposition, then the exact polish or clarabel's working set from its point), working-set, full, or auto (= smo).
         #[arg(long, default_value = "auto")]
         solver: String,
         /// Scalar type of the model file (the target uses f32).
@@ -149,25 +149,32 @@ enum Cmd {
         /// The points.
         points: PathBuf,
     },
-    /// Write a built-in demonstration set: curved-2d, straight-2d, curved-3d, straight-3d.
+    /// Write a built-in demonstration set: curved-2d, straight-2d, curved-3d, straight-3d, or
+    /// recorded (tablet-like handwriting: 4 shapes in m, 1000 samples per demonstration at 200 Hz,
+    /// quantised to 0.01 mm, at rest on the attractors; docs/data-format.md).
     Example {
         /// Which set.
         name: String,
         /// Output CSV [default: standard output].
         #[arg(short, long)]
         output: Option<PathBuf>,
-        /// Demonstrations per class.
-        #[arg(long, default_value_t = 5)]
-        demos: usize,
-        /// Samples per demonstration.
-        #[arg(long, default_value_t = 100)]
-        samples: usize,
-        /// Noise (relative standard deviation, at most 10).
-        #[arg(long, default_value_t = 0.0, allow_hyphen_values = true, value_parser = ranged(0.0, 10.0, false))]
-        noise: f64,
+        /// Demonstrations per class [default: 5; recorded: 7].
+        #[arg(long)]
+        demos: Option<usize>,
+        /// Samples per demonstration [default: 100; recorded: 1000].
+        #[arg(long)]
+        samples: Option<usize>,
+        /// Noise (relative standard deviation, at most 10) [default: 0]; for recorded, the scale
+        /// of the per-demonstration variation, at most 3 [default: 1].
+        #[arg(long, allow_hyphen_values = true, value_parser = ranged(0.0, 10.0, false))]
+        noise: Option<f64>,
         /// Seed.
         #[arg(long, default_value_t = 1)]
         seed: u64,
+        /// recorded only: keep this many points in all, evenly spaced samples of every
+        /// demonstration, its first and last always kept (e.g. 1372 = 49 per demonstration).
+        #[arg(long)]
+        points: Option<usize>,
     },
     /// Simulate the 10-DOF robot reaching for a grasp point at 1 kHz (lock step, faster than real
     /// time): writes DIR/summary.json, DIR/trajectory.csv and DIR/path.png.
@@ -378,6 +385,9 @@ fn fit_cmd(cmd: Cmd) -> Result<()> {
         model.epsilon,
         model.fade_radius
     );
+    if let Some(p) = &model.preprocessing {
+        outln!("pre-processing: {}", p.summary());
+    }
     outln!(
         "{:>8} {:>6} {:>6} {:>6} {:>5} {:>8} {:>11} {:>10} {:>10} {:>10} {:>8}",
         "class",
@@ -552,19 +562,44 @@ fn run(cli: Cli) -> Result<()> {
             asvm_train::stdio::out(&asvm_train::analysis::cli::demo_cmd(&output)?);
             Ok(())
         }
-        Cmd::Example { name, output, demos, samples, noise, seed } => {
-            let kind = ExampleKind::parse(&name).ok_or_else(|| {
-                let names: Vec<&str> = ExampleKind::ALL.iter().map(|(n, _)| *n).collect();
-                TrainError::Parameter(format!("unknown example '{name}': expected one of {}", names.join(", ")))
-            })?;
-            let o = ExampleOptions { demos, samples, noise, seed };
-            o.validate(kind)?;
+        Cmd::Example { name, output, demos, samples, noise, seed, points } => {
             let mut outs = Outputs::new();
             if let Some(p) = &output {
                 outs.output(p, "--output");
                 outs.check()?;
             }
-            let ds = generate(kind, &o);
+            let ds = if name == asvm_train::examples::RECORDED {
+                let d = asvm_train::examples::RecordedOptions::default();
+                let o = asvm_train::examples::RecordedOptions {
+                    demos: demos.unwrap_or(d.demos),
+                    samples: samples.unwrap_or(d.samples),
+                    variation: noise.unwrap_or(d.variation),
+                    seed,
+                    points,
+                };
+                o.validate()?;
+                asvm_train::examples::generate_recorded(&o)
+            } else {
+                let kind = ExampleKind::parse(&name).ok_or_else(|| {
+                    let mut names: Vec<&str> = ExampleKind::ALL.iter().map(|(n, _)| *n).collect();
+                    names.push(asvm_train::examples::RECORDED);
+                    TrainError::Parameter(format!("unknown example '{name}': expected one of {}", names.join(", ")))
+                })?;
+                if points.is_some() {
+                    return Err(TrainError::Parameter(format!(
+                        "--points: only the recorded example subsamples (not {name})"
+                    )));
+                }
+                let d = ExampleOptions::default();
+                let o = ExampleOptions {
+                    demos: demos.unwrap_or(d.demos),
+                    samples: samples.unwrap_or(d.samples),
+                    noise: noise.unwrap_or(d.noise),
+                    seed,
+                };
+                o.validate(kind)?;
+                generate(kind, &o)
+            };
             match output {
                 Some(p) => {
                     outs.put(&p, ds.to_csv().as_bytes())?;

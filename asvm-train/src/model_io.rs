@@ -49,6 +49,9 @@ pub struct TrainedModel {
     pub classes: Vec<TrainedClass>,
     /// The certificate of the certification search, if it ran.
     pub certificate: Option<crate::certify::Certificate>,
+    /// What pre-processing did to the samples ([`crate::problem::Preprocessing`];
+    /// docs/preprocessing.md); None for a model not made from a training set.
+    pub preprocessing: Option<crate::problem::Preprocessing>,
 }
 
 fn model_err(e: impl std::fmt::Display) -> TrainError {
@@ -85,48 +88,6 @@ pub fn core_base<T: Scalar, const N: usize, const K: usize>(b: &BaseDsFit) -> Re
     }
 }
 
-fn core_model<T: Scalar, const N: usize>(m: &TrainedModel) -> Result<Box<Standard<T, N>>> {
-    let mut out: Box<Standard<T, N>> = Box::new(Standard::new(T::from_f64(m.epsilon), T::from_f64(m.fade_radius)));
-    for c in &m.classes {
-        let h = &c.h;
-        let mut class = Class::new(
-            &c.label,
-            arr(&h.attractor),
-            T::from_f64(h.precision),
-            T::from_f64(h.bias),
-            arr(&h.gamma),
-            core_base(&c.base)?,
-        )
-        .map_err(|e| model_err(format!("class '{}': {e}", c.label)))?;
-        // Rounded once and mirrored, so the stored Z is exactly symmetric.
-        for i in 0..N {
-            for j in 0..=i {
-                let z = T::from_f64(h.curvature[i * N + j]);
-                class.curvature[i][j] = z;
-                class.curvature[j][i] = z;
-            }
-        }
-        let centres: Vec<Centre<T, N>> = h
-            .centres
-            .iter()
-            .map(|(x, ay, b, v)| Centre::new(arr(x), T::from_f64(*ay), T::from_f64(*b), arr(v)))
-            .collect();
-        class
-            .set_centres(&centres)
-            .map_err(|e| model_err(format!("class '{}' exceeds the evaluator's capacity: {e}", c.label)))?;
-        out.push_class(class).map_err(|e| model_err(format!("exceeds the evaluator's capacity: {e}")))?;
-    }
-    Ok(out)
-}
-
-fn encode_n<T: Scalar, const N: usize>(m: &TrainedModel) -> Result<Vec<u8>> {
-    let core = core_model::<T, N>(m)?;
-    let mut buf = vec![0u8; Standard::<T, N>::MAX_BYTES];
-    let n = core.to_bytes(&mut buf).map_err(|e| model_err(format!("{e}")))?;
-    buf.truncate(n);
-    Ok(buf)
-}
-
 macro_rules! dispatch_dim {
     ($dim:expr, $f:ident, $t:ty, ($($arg:expr),*)) => {
         match $dim {
@@ -139,6 +100,101 @@ macro_rules! dispatch_dim {
             n => Err(TrainError::Parameter(format!("dimension {n} is not supported (the tools are built for {:?})", DIMS))),
         }
     };
+}
+
+/// The core class of `h` with base DS `base`: exactly the numbers a model file stores for it
+/// (every number rounded once to `T`, Z mirrored so that it is exactly symmetric). The model
+/// file ([`TrainedModel::to_bytes`]) and the fit checks of the stored class
+/// ([`stored_eval`]) both go through here.
+fn core_class<T: Scalar, const N: usize, const S: usize, const K: usize>(
+    label: &str,
+    h: &HFunction,
+    base: BaseDs<T, N, K>,
+) -> Result<Class<T, N, S, K>> {
+    let mut class =
+        Class::new(label, arr(&h.attractor), T::from_f64(h.precision), T::from_f64(h.bias), arr(&h.gamma), base)
+            .map_err(|e| model_err(format!("class '{label}': {e}")))?;
+    // Rounded once and mirrored, so the stored Z is exactly symmetric.
+    for i in 0..N {
+        for j in 0..=i {
+            let z = T::from_f64(h.curvature[i * N + j]);
+            class.curvature[i][j] = z;
+            class.curvature[j][i] = z;
+        }
+    }
+    let centres: Vec<Centre<T, N>> =
+        h.centres.iter().map(|(x, ay, b, v)| Centre::new(arr(x), T::from_f64(*ay), T::from_f64(*b), arr(v))).collect();
+    class
+        .set_centres(&centres)
+        .map_err(|e| model_err(format!("class '{label}' exceeds the evaluator's capacity: {e}")))?;
+    Ok(class)
+}
+
+fn core_model<T: Scalar, const N: usize>(m: &TrainedModel) -> Result<Box<Standard<T, N>>> {
+    let mut out: Box<Standard<T, N>> = Box::new(Standard::new(T::from_f64(m.epsilon), T::from_f64(m.fade_radius)));
+    for c in &m.classes {
+        let class = core_class(&c.label, &c.h, core_base(&c.base)?)?;
+        out.push_class(class).map_err(|e| model_err(format!("exceeds the evaluator's capacity: {e}")))?;
+    }
+    Ok(out)
+}
+
+/// h of one class as stored, evaluated by the asvm-core evaluator in the stored scalar type
+/// ([`stored_eval`]).
+#[derive(Debug, Clone)]
+pub struct StoredEval {
+    /// h(x) and ∇h(x) at each point asked for (the point rounded to the scalar type first, as
+    /// the firmware receives it).
+    pub values: Vec<(f64, Vec<f64>)>,
+    /// ∇h(x*) at the stored attractor.
+    pub grad_at_attractor: Vec<f64>,
+    /// The Hessian of h at the stored attractor (row-major), [`asvm_core::Class::hessian`].
+    pub hessian_at_attractor: Vec<f64>,
+}
+
+fn stored_eval_n<T: Scalar + Send + Sync, const N: usize>(
+    label: &str,
+    h: &HFunction,
+    points: &[&[f64]],
+) -> Result<StoredEval> {
+    use rayon::prelude::*;
+    let eye: [[T; N]; N] = core::array::from_fn(|i| core::array::from_fn(|j| if i == j { T::ONE } else { T::ZERO }));
+    let minus_eye = eye.map(|r| r.map(|v| -v));
+    // The base DS does not enter h; a class needs one.
+    let base = BaseDs::<T, N, 1>::linear(minus_eye, eye).map_err(model_err)?;
+    let class: Box<Class<T, N, { asvm_core::profile::MAX_CENTRES }, 1>> = Box::new(core_class(label, h, base)?);
+    let eval = |x: &[T; N]| {
+        let mut g = [T::ZERO; N];
+        let v = class.value_and_gradient(x, &mut g);
+        (v.to_f64(), g.iter().map(|a| a.to_f64()).collect::<Vec<f64>>())
+    };
+    let values = points.par_iter().map(|p| eval(&arr(p))).collect();
+    let (_, grad_at_attractor) = eval(&class.attractor);
+    let mut hs = [[T::ZERO; N]; N];
+    class.hessian(&class.attractor, &mut hs);
+    Ok(StoredEval {
+        values,
+        grad_at_attractor,
+        hessian_at_attractor: hs.iter().flat_map(|r| r.iter().map(|v| v.to_f64())).collect(),
+    })
+}
+
+/// Evaluates h of one class as the model file stores it in `scalar` (the numbers of
+/// [`TrainedModel::to_bytes`], by the asvm-core evaluator the firmware runs, in that type) at
+/// `points` and at its attractor. An error if the class does not fit the evaluator's capacity.
+pub fn stored_eval(label: &str, h: &HFunction, scalar: ScalarKind, points: &[&[f64]]) -> Result<StoredEval> {
+    match scalar {
+        ScalarKind::F32 => dispatch_dim!(h.dim, stored_eval_n, f32, (label, h, points)),
+        ScalarKind::F64 => dispatch_dim!(h.dim, stored_eval_n, f64, (label, h, points)),
+    }
+}
+
+fn encode_n<T: Scalar, const N: usize>(m: &TrainedModel) -> Result<Vec<u8>> {
+    let core = core_model::<T, N>(m)?;
+    let mut buf = vec![0u8; Standard::<T, N>::MAX_BYTES];
+    let n = core.to_bytes(&mut buf).map_err(|e| model_err(format!("{e}")))?;
+    buf.truncate(n);
+    Ok(buf)
 }
 
 impl TrainedModel {
@@ -168,7 +224,7 @@ impl TrainedModel {
         v
     }
 
-    /// The fit report (stats and checks per class) as JSON.
+    /// The fit report (pre-processing counts, stats and checks per class) as JSON.
     pub fn report_json(&self) -> Value {
         json!({
             "dim": self.dim,
@@ -176,6 +232,7 @@ impl TrainedModel {
             "C": self.c,
             "epsilon": self.epsilon,
             "fade_radius": self.fade_radius,
+            "preprocessing": self.preprocessing.as_ref().map(|p| p.to_json()),
             "certificate": self.certificate,
             "classes": self.classes.iter().map(|c| json!({
                 "label": c.label,

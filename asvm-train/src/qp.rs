@@ -34,6 +34,10 @@ pub struct QpSettings {
     /// orders below the support vectors', so the support set is unambiguous and margins come
     /// out within ~1e-8 of 1; 1e-10 is the fallback for harder problems).
     pub tolerances: Vec<f64>,
+    /// Whether `AlmostSolved` at the loosest tolerance is accepted (default true): the caller's
+    /// KKT check on the whole data set (the working set's, the polish's) then judges the point,
+    /// so a reduced-accuracy subproblem costs a round instead of failing the fit.
+    pub accept_almost_solved: bool,
     /// Interior-point iteration limit (default 200, clarabel's own).
     pub max_iter: u32,
     /// Threads for the factorisation (default 1: classes already train in parallel).
@@ -42,7 +46,7 @@ pub struct QpSettings {
 
 impl Default for QpSettings {
     fn default() -> Self {
-        QpSettings { tolerances: vec![1e-12, 1e-10], max_iter: 200, threads: 1 }
+        QpSettings { tolerances: vec![1e-12, 1e-10], accept_almost_solved: true, max_iter: 200, threads: 1 }
     }
 }
 
@@ -273,9 +277,17 @@ pub fn solve_subset(p: &ClassProblem, ia: &[usize], ib: &[usize], label: &str, s
         .chain((0..nz).map(Var::Z))
         .collect();
     let n = vars.len();
-    let q_mat = upper_q(&e, &vars);
+    // Variables scaled to unit curvature: Q's α block is O(1), its β and γ blocks O(2λ) and its
+    // Z block O(4λ²); with σ = 0.01 the spread is 10⁸, and clarabel stalls on it.
+    let scale: Vec<f64> = vars.iter().map(|v| variable_scale(p, *v)).collect();
+    let mut q_mat = upper_q(&e, &vars);
+    for col in 0..n {
+        for k in q_mat.colptr[col]..q_mat.colptr[col + 1] {
+            q_mat.nzval[k] *= scale[q_mat.rowval[k]] * scale[col];
+        }
+    }
     let mut q = vec![0.0; n];
-    q[..na].iter_mut().for_each(|v| *v = -1.0);
+    q[..na].iter_mut().for_each(|v| *v = -p.amargin);
     for (k, &j) in ib.iter().enumerate() {
         q[na + k] = -p.bmargin[j];
     }
@@ -312,8 +324,11 @@ pub fn solve_subset(p: &ClassProblem, ia: &[usize], ib: &[usize], label: &str, s
         colptr.push(rowval.len());
     }
     let a_mat = CscMatrix::new(m, n, colptr, rowval, nzval);
+    q.iter_mut().zip(&scale).for_each(|(q, s)| *q *= s);
     let mut b = vec![0.0; m];
-    b[1 + na + nb..1 + na + 2 * nb].iter_mut().for_each(|v| *v = p.c_beta);
+    for k in 0..nb {
+        b[1 + na + nb + k] = p.c_beta / scale[na + k];
+    }
     let mut cones: Vec<SupportedConeT<f64>> = vec![ZeroConeT(1), NonnegativeConeT(na + 2 * nb)];
     if nz > 0 {
         cones.push(PSDTriangleConeT(ng));
@@ -321,15 +336,28 @@ pub fn solve_subset(p: &ClassProblem, ia: &[usize], ib: &[usize], label: &str, s
     let build_time = t0.elapsed().as_secs_f64();
 
     let mut last = None;
-    for &tol in &s.tolerances {
-        match solve_built(&q_mat, &q, &a_mat, &b, &cones, tol, s, label) {
-            Ok(sol) => {
+    for (k, &tol) in s.tolerances.iter().enumerate() {
+        let loosest = k + 1 == s.tolerances.len();
+        match solve_built(&q_mat, &q, &a_mat, &b, &cones, tol, s, label, loosest && s.accept_almost_solved) {
+            Ok(mut sol) => {
+                sol.x.iter_mut().zip(&scale).for_each(|(x, s)| *x *= s);
                 return Ok(scatter(p, ia, ib, sol, build_time, n));
             }
             Err(e) => last = Some(e),
         }
     }
     Err(last.unwrap_or_else(|| TrainError::Parameter("QpSettings.tolerances is empty".into())))
+}
+
+/// The factor a variable is scaled by in the solve (solved for x, the variable is scale·x): 1
+/// for α, 1/√(2λ) for β and γ, 1/(2λ) for Z.
+fn variable_scale(p: &ClassProblem, v: Var) -> f64 {
+    let two_lam = 2.0 * p.precision;
+    match v {
+        Var::A(_) => 1.0,
+        Var::B(_) | Var::G(_) => 1.0 / two_lam.sqrt(),
+        Var::Z(_) => 1.0 / two_lam,
+    }
 }
 
 struct RawSolution {
@@ -386,6 +414,7 @@ fn solve_built(
     tolerance: f64,
     s: &QpSettings,
     label: &str,
+    accept_almost: bool,
 ) -> Result<RawSolution> {
     let settings = DefaultSettingsBuilder::default()
         .verbose(false)
@@ -402,7 +431,7 @@ fn solve_built(
         .map_err(|e| TrainError::Parameter(format!("class '{label}': QP data rejected by clarabel: {e:?}")))?;
     solver.solve();
     let sol = &solver.solution;
-    if sol.status != SolverStatus::Solved {
+    if sol.status != SolverStatus::Solved && !(accept_almost && sol.status == SolverStatus::AlmostSolved) {
         let detail = match sol.status {
             SolverStatus::DualInfeasible | SolverStatus::AlmostDualInfeasible => {
                 "the dual is unbounded: the classes cannot be separated with this kernel width (overlapping points?)"

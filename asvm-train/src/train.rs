@@ -8,9 +8,9 @@ use rayon::prelude::*;
 use crate::base_ds::{fit_linear, fit_lpv, BaseDsOptions, KChoice};
 use crate::data::Dataset;
 use crate::error::{Result, TrainError};
-use crate::fit::{fit_class, ClassFitOptions};
+use crate::fit::{fit_class_stored, ClassFitOptions};
 use crate::model_io::{TrainedClass, TrainedModel};
-use crate::problem::TrainingSet;
+use crate::problem::{Preprocess, TrainingSet};
 
 /// Which base DS each class gets.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -59,6 +59,13 @@ pub struct TrainOptions {
     pub strict: bool,
     /// The certification search after the fit.
     pub certify: crate::certify::CertifyOptions,
+    /// Make and check the model as stored (default true): every class's QP gets safety margins
+    /// sized from the precision of the type the model is written in (`certify.scalar`, f32 by
+    /// default; `asvm fit --scalar` sets it), so that rounding to it cannot break a constraint,
+    /// and the fit checks are those of the stored model, evaluated by the asvm-core evaluator in
+    /// that type ([`crate::fit::fit_class_stored`]). False: the paper's margins and the
+    /// trainer's f64 checks.
+    pub stored_checks: bool,
 }
 
 impl Default for TrainOptions {
@@ -73,6 +80,7 @@ impl Default for TrainOptions {
             fit: ClassFitOptions::default(),
             strict: false,
             certify: crate::certify::CertifyOptions::default(),
+            stored_checks: true,
         }
     }
 }
@@ -144,7 +152,8 @@ pub fn train(
     o.validate()?;
     o.fit.check_cancel()?;
     data.validate_for_training(path)?;
-    let set = TrainingSet::build(data, &o.attractors, path)?;
+    // Samples of one class within 1e-5 σ are one sample (docs/preprocessing.md).
+    let set = TrainingSet::build_with(data, &o.attractors, path, &Preprocess::for_sigma(o.sigma))?;
     let mut model = fit_classes(data, &set, o, None, progress)?;
     if o.certify.enabled {
         let (m, cert) = crate::certify::certify(data, set, model, o, progress)?;
@@ -152,7 +161,7 @@ pub fn train(
         model.certificate = Some(cert);
     }
     let mut warnings = data_warnings(data);
-    warnings.extend(model_warnings(&model));
+    warnings.extend(model_warnings(&model, o.stored_checks.then_some(o.certify.scalar)));
     if o.strict {
         if let Some(c) = model.certificate.as_ref().filter(|c| !c.certified) {
             return Err(TrainError::NotCertified(c.summary()));
@@ -193,6 +202,9 @@ pub fn fit_classes(
     let epsilon = o.epsilon.unwrap_or(0.05 * median(speeds));
     let fade_radius = o.fade_radius.unwrap_or_else(|| (0.1 * median(dists)).max(1e-9));
 
+    // The type the model is written in: the QPs get safety margins for it, and the checks
+    // evaluate the stored model in it.
+    let stored = o.stored_checks.then_some(o.certify.scalar);
     let classes: Vec<TrainedClass> = (0..set.labels.len())
         .into_par_iter()
         .map(|ci| {
@@ -216,9 +228,9 @@ pub fn fit_classes(
                     wb.sort_unstable();
                     wb.dedup();
                     fo.warm_start = Some((c.support.0.clone(), wb));
-                    fit_class(&p, label, &fo, &report)?
+                    fit_class_stored(&p, label, &fo, stored, &report)?
                 }
-                None => fit_class(&p, label, &o.fit, &report)?,
+                None => fit_class_stored(&p, label, &o.fit, stored, &report)?,
             };
             o.fit.check_cancel()?;
             let base = match old {
@@ -256,7 +268,16 @@ pub fn fit_classes(
             })
         })
         .collect::<Result<_>>()?;
-    Ok(TrainedModel { dim, sigma: o.sigma, c: o.c, epsilon, fade_radius, classes, certificate: None })
+    Ok(TrainedModel {
+        dim,
+        sigma: o.sigma,
+        c: o.c,
+        epsilon,
+        fade_radius,
+        classes,
+        certificate: None,
+        preprocessing: Some(set.preprocessing.clone()),
+    })
 }
 
 /// The fraction of a class's samples above which velocities pointing against the demonstrated
@@ -309,9 +330,17 @@ pub fn data_warnings(data: &Dataset) -> Vec<Warning> {
     w
 }
 
-/// What the checks say is wrong with a model (x* not a strict maximum, x* not won by its class).
-pub fn model_warnings(m: &TrainedModel) -> Vec<Warning> {
+/// What the checks say is wrong with a model: x* not a strict maximum, x* not won by its class,
+/// and (for the model as stored) a constraint the safety margins did not keep. With
+/// `stored = Some(type)`, "won by its class" is decided by the stored model in that type (as
+/// the firmware decides it); `None`, or a model too large to store, by the trainer's h.
+pub fn model_warnings(m: &TrainedModel, stored: Option<asvm_core::ScalarKind>) -> Vec<Warning> {
     let mut w = Vec::new();
+    let field = stored.and_then(|s| crate::analysis::field_from_trained(m, s).ok());
+    let h_at = |j: usize, x: &[f64]| match &field {
+        Some(f) => f.class_value_grad(j, x).0,
+        None => m.classes[j].h.value_grad(x).0,
+    };
     for (i, c) in m.classes.iter().enumerate() {
         if !c.checks.strict_maximum {
             w.push(Warning {
@@ -322,9 +351,21 @@ pub fn model_warnings(m: &TrainedModel) -> Vec<Warning> {
                 ),
             });
         }
-        let own = c.h.value_grad(&c.h.attractor).0;
+        if c.checks.safety.as_ref().is_some_and(|s| s.violated) {
+            w.push(Warning {
+                class: c.label.clone(),
+                msg: format!(
+                    "the model as stored in {} breaks a constraint the QP imposes despite the safety margins (worst margin {:.3e}, {} Lyapunov violation(s) below C, Hessian eigenvalues {:?})",
+                    c.checks.evaluator,
+                    c.checks.worst_margin,
+                    c.checks.lyapunov_violations_below_c,
+                    c.checks.hessian_eigenvalues
+                ),
+            });
+        }
+        let own = h_at(i, &c.h.attractor);
         for (j, o) in m.classes.iter().enumerate() {
-            if j != i && o.h.value_grad(&c.h.attractor).0 >= own {
+            if j != i && h_at(j, &c.h.attractor) >= own {
                 w.push(Warning {
                     class: c.label.clone(),
                     msg: format!("class '{}' has a higher h at this class's attractor: the attractor lies outside its own region", o.label),

@@ -91,10 +91,11 @@ fn a_set_cancel_flag_stops_training() {
 fn solver_and_scalar_names() {
     assert_eq!(SolverKind::parse("full").unwrap(), SolverKind::Full);
     assert_eq!(SolverKind::parse("working-set").unwrap(), SolverKind::WorkingSet);
+    assert_eq!(SolverKind::parse("smo").unwrap(), SolverKind::Smo);
     assert_eq!(SolverKind::parse("auto").unwrap(), SolverKind::Auto);
     assert_eq!(
         SolverKind::parse("fast").unwrap_err().to_string(),
-        "--solver 'fast': expected full, working-set or auto"
+        "--solver 'fast': expected smo, full, working-set or auto"
     );
     assert_eq!(parse_scalar("f32").unwrap(), asvm_core::ScalarKind::F32);
     assert_eq!(parse_scalar("f64").unwrap(), asvm_core::ScalarKind::F64);

@@ -66,10 +66,15 @@ fn planted_saddle_becomes_a_strict_maximum() {
             c.label,
             c.checks.hessian_eigenvalues
         );
-        // The other constraints still hold exactly: margins 1, no Lyapunov violation, ∇h(x*) = 0.
-        assert!(c.checks.worst_margin >= -1e-9, "{}: margin {}", c.label, c.checks.worst_margin);
+        // The model as stored (f32) meets the margins and has no Lyapunov violation.
+        assert!(c.checks.worst_margin >= 0.0, "{}: margin {}", c.label, c.checks.worst_margin);
         assert_eq!(c.checks.lyapunov_violations, 0);
-        assert!(c.checks.grad_at_attractor < 1e-9);
+        // The QP's own optimum (the trainer's f64 h, against the margins it solved, which include
+        // the f32 safety margins) holds them exactly: margins 1, no violation, ∇h(x*) = 0.
+        let t = c.checks.trainer_f64.as_ref().expect("the trainer's checks");
+        assert!(t.worst_margin >= -1e-9, "{}: margin {}", c.label, t.worst_margin);
+        assert_eq!(t.lyapunov_violations, 0);
+        assert!(t.grad_at_attractor < 1e-9);
         // ‖w‖² = Σα + δ tr Z at the optimum (complementarity of the LMI).
         let rel = (c.checks.w_norm2 - c.checks.w_norm2_expected).abs() / c.checks.w_norm2;
         assert!(rel < 1e-7, "{}: ‖w‖² {} vs {}", c.label, c.checks.w_norm2, c.checks.w_norm2_expected);
@@ -80,7 +85,13 @@ fn planted_saddle_becomes_a_strict_maximum() {
     let a = &m.classes[0];
     assert!(a.checks.curvature_active && a.h.has_curvature());
     assert!(a.stats.objective < a0.stats.objective - 1e-3, "{} vs {}", a.stats.objective, a0.stats.objective);
-    assert!((a.checks.hessian_eigenvalues.last().unwrap() + delta).abs() < 1e-6 * delta);
+    // The QP's δ is δ plus the f32 safety margin (checks.safety.hessian_margin); the trainer's h
+    // meets it exactly, the stored model at least δ.
+    let solved = a.checks.safety.as_ref().and_then(|s| s.hessian_margin).expect("the δ solved");
+    assert!(solved >= delta && solved < 1.01 * delta, "{solved} vs {delta}");
+    let t = a.checks.trainer_f64.as_ref().expect("the trainer's checks");
+    assert!((t.hessian_eigenvalues.last().unwrap() + solved).abs() < 1e-6 * solved, "{:?}", t.hessian_eigenvalues);
+    assert!(*a.checks.hessian_eigenvalues.last().unwrap() <= -delta, "{:?}", a.checks.hessian_eigenvalues);
     assert!(!warnings.iter().any(|w| w.msg.contains("NOT a strict maximum")));
     // The model as written (f32, the core evaluator's curvature term): still a strict maximum,
     // and the trainer's h agrees with the f64 file's evaluator.

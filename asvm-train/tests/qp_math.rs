@@ -18,6 +18,7 @@ fn problem(ax: Vec<f64>, ay: Vec<f64>, bx: Vec<f64>, bv: Vec<f64>, att: Vec<f64>
         bx,
         bv,
         bmargin: vec![0.0; nb],
+        amargin: 1.0,
         hessian_margin: None,
     }
 }

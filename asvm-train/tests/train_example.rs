@@ -31,7 +31,17 @@ fn four_class_example_meets_the_optimality_checks() {
             k.lyapunov_violations_below_c, k.hessian_eigenvalues, k.w_norm2, k.w_norm2_expected
         );
         assert!(k.worst_margin >= -1e-6, "class {} margin {}", c.label, k.worst_margin);
-        assert!(k.grad_at_attractor <= 1e-6 * k.max_grad, "class {}", c.label);
+        // The headline checks are the f32 file's: ∇h(x*) = 0 to f32 rounding there, exactly in
+        // the trainer's f64 solution.
+        let f64c = k.trainer_f64.as_deref().expect("the trainer's own checks");
+        assert!(f64c.grad_at_attractor <= 1e-6 * f64c.max_grad, "class {}: {:e}", c.label, f64c.grad_at_attractor);
+        assert!(
+            k.grad_at_attractor <= 1e-4 * k.max_grad,
+            "class {}: f32 {:e} of {:e}",
+            c.label,
+            k.grad_at_attractor,
+            k.max_grad
+        );
         assert!(k.sum_alpha_y.abs() <= 1e-9 * k.sum_alpha, "class {}: Σαy {}", c.label, k.sum_alpha_y);
         assert_eq!(k.lyapunov_violations_below_c, 0, "class {}", c.label);
         assert!(k.strict_maximum, "class {}: {:?}", c.label, k.hessian_eigenvalues);

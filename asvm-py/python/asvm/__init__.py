@@ -209,8 +209,10 @@ class Model:
     def report(self) -> Optional[Dict[str, Any]]:
         """The fit report (what ``asvm fit`` writes to MODEL.report.json): per class the solve
         statistics and checks (margins, Lyapunov violations, ‖∇h(x*)‖, Hessian eigenvalues at
-        x*), and ``"certificate"``: what the certification search (``fit(certify=True)``) tried
-        and found, None without it. None for a model that was loaded rather than fitted."""
+        x*), ``"preprocessing"``: what pre-processing did to the samples (counts of demo ends,
+        samples at rest on them, duplicates, merged, kept; docs/preprocessing.md), and
+        ``"certificate"``: what the certification search (``fit(certify=True)``) tried and found,
+        None without it. None for a model that was loaded rather than fitted."""
         return self._m.report
 
     @property
@@ -321,7 +323,8 @@ def fit(
     base_ds : str
         ``"linear"``, ``"lpv"`` (K by BIC) or ``"lpv:K"``.
     solver : str
-        ``"full"``, ``"working-set"`` or ``"auto"``.
+        ``"auto"`` (= ``"smo"``: the decomposition solver, then the exact polish or
+        clarabel's working set from its point), ``"working-set"`` or ``"full"`` (clarabel).
     scalar : str
         Scalar type of the model (``"f32"``: the target's; ``"f64"``).
     strict : bool

@@ -39,14 +39,33 @@ def example_names() -> List[str]:
     return list(_asvm.example_names())
 
 
-def example(name: str, demos: int = 5, samples: int = 100, noise: float = 0.0, seed: int = 1) -> Demonstrations:
+def example(
+    name: str,
+    demos: Optional[int] = None,
+    samples: Optional[int] = None,
+    noise: Optional[float] = None,
+    seed: int = 1,
+    *,
+    points: Optional[int] = None,
+) -> Demonstrations:
     """A built-in demonstration set: ``curved-2d`` (4 attractors), ``straight-2d``,
-    ``curved-3d`` (3 attractors) or ``straight-3d``; the same rows as ``asvm example NAME`` with
-    the same options."""
-    for n, v in (("demos", demos), ("samples", samples), ("seed", seed)):
+    ``curved-3d`` (3 attractors), ``straight-3d`` or ``recorded`` (tablet-like handwriting: 4
+    shapes in m, 1000 samples per demonstration at 200 Hz, quantised to 0.01 mm, at rest on the
+    attractors); the same rows as ``asvm example NAME`` with the same options.
+
+    ``demos``, ``samples`` and ``noise`` default to the set's defaults (5, 100, 0; recorded: 7,
+    1000, and a per-demonstration variation of 1, which ``noise`` scales, at most 3).
+    ``points`` (recorded only, ``--points``) keeps that many points in all, evenly spaced samples
+    of every demonstration with its first and last (e.g. 1372 = 49 per demonstration).
+    """
+    for n, v in (("demos", demos), ("samples", samples), ("seed", seed), ("points", points)):
+        if v is None and n != "seed":
+            continue
         if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
             raise ValueError(f"{n} must be a non-negative integer (got {v!r})")
-    return Demonstrations(*_asvm.example(str(name), int(demos), int(samples), float(noise), int(seed)))
+    demos, samples, points = (None if v is None else int(v) for v in (demos, samples, points))
+    noise = None if noise is None else float(noise)
+    return Demonstrations(*_asvm.example(str(name), demos, samples, noise, int(seed), points))
 
 
 def read_csv(path: PathLike) -> Demonstrations:

@@ -207,6 +207,7 @@ pub fn gridsearch_cmd(
     let ds = Dataset::load(data)?;
     let mut train = TrainOptions::default();
     train.certify.enabled = certify;
+    let gs_sigmas = sigmas.clone();
     let go = GridOptions { sigmas, cs, folds, train, progress: true, flow: flow.then(FlowOptions::default) };
     let gs = grid_search(&ds, data, &go)?;
     outs.put(&files[0], gs.summary_csv().as_bytes())?;
@@ -218,6 +219,7 @@ pub fn gridsearch_cmd(
         s += &gs.flow_csv();
     }
     outs.commit()?;
+    s += &preprocessing_lines(&ds, data, &gs_sigmas);
     s += &format!(
         "best sigma = {} (C = {}, mean test e_m {:.3}%; {})\n",
         gs.best_sigma, gs.best_c, gs.best_test_em, gs.selection
@@ -233,6 +235,29 @@ pub fn gridsearch_cmd(
         )));
     }
     Ok(s)
+}
+
+/// The pre-processing of all of `ds` (what [`crate::train::train`] does before a fit at σ): one
+/// line per σ of `sigmas` whose counts differ from the previous σ's (the merge distance grows
+/// with σ), usually one line in all. Empty if the data do not pre-process (the grid search has
+/// failed on them already).
+fn preprocessing_lines(ds: &Dataset, path: &Path, sigmas: &[f64]) -> String {
+    let mut s = String::new();
+    let mut last: Option<crate::problem::Preprocessing> = None;
+    for &sigma in sigmas {
+        let pre = crate::problem::Preprocess::for_sigma(sigma);
+        let Ok(set) = crate::problem::TrainingSet::build_with(ds, &[], path, &pre) else { return s };
+        let p = set.preprocessing;
+        let same = last.as_ref().is_some_and(|l| {
+            (l.input, l.endpoints, l.at_rest_end, l.duplicates, l.merged, l.kept, l.at_rest, l.moving)
+                == (p.input, p.endpoints, p.at_rest_end, p.duplicates, p.merged, p.kept, p.at_rest, p.moving)
+        });
+        if !same {
+            s += &format!("pre-processing (all data, σ = {sigma}): {}\n", p.summary());
+        }
+        last = Some(p);
+    }
+    s
 }
 
 /// `asvm report`.
