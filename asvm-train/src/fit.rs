@@ -194,7 +194,7 @@ pub struct SolveStats {
     pub objective: f64,
     /// Wall time of the whole class fit (QP and checks), seconds.
     pub seconds: f64,
-    /// Seconds in clarabel.
+    /// Seconds in the solvers (SMO and clarabel).
     pub solver_seconds: f64,
     /// Working-set rounds (1 for a full solve).
     pub rounds: usize,
@@ -202,7 +202,7 @@ pub struct SolveStats {
     pub variables: usize,
     /// Whether the active-set polish was accepted.
     pub polished: bool,
-    /// Interior-point iterations, summed over rounds.
+    /// Solver iterations: SMO iterations plus clarabel's interior-point iterations, summed over rounds.
     pub iterations: u32,
 }
 
