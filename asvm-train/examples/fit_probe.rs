@@ -18,13 +18,18 @@ fn main() {
         &asvm_train::problem::Preprocess::for_sigma(sigma),
     )
     .unwrap();
-    let p = set.class_problem(class, sigma, c, Some(0.01 / (sigma * sigma)));
+    let hm = if std::env::var_os("NO_HESS").is_some() { None } else { Some(0.01 / (sigma * sigma)) };
+    let p = set.class_problem(class, sigma, c, hm);
     eprintln!("{}: {} α, {} β", set.labels[class], p.n_alpha(), p.n_beta());
     let t0 = Instant::now();
     let o = asvm_train::fit::ClassFitOptions::default();
-    let fit = asvm_train::fit::fit_class_stored(&p, "probe", &o, Some(asvm_core::ScalarKind::F32), &|m| {
-        eprintln!("{:8.3} s  {m}", t0.elapsed().as_secs_f64())
-    })
+    let fit = asvm_train::fit::fit_class_stored(
+        &p,
+        "probe",
+        &o,
+        Some(if std::env::var_os("F64").is_some() { asvm_core::ScalarKind::F64 } else { asvm_core::ScalarKind::F32 }),
+        &|m| eprintln!("{:8.3} s  {m}", t0.elapsed().as_secs_f64()),
+    )
     .unwrap();
     eprintln!("{:8.3} s  done: {:?}", t0.elapsed().as_secs_f64(), fit.stats);
 }

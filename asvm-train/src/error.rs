@@ -69,6 +69,27 @@ pub enum TrainError {
         /// What is wrong.
         msg: String,
     },
+    /// The trained model cannot be stored in the requested scalar type: its rounding there would
+    /// move h or v̂ᵀ∇h by a sizeable fraction of the margins the QP imposes (large C on dense,
+    /// conflicting demonstrations gives terms that cancel to far smaller sums).
+    #[error(
+        "class '{class}': the model cannot be stored as {scalar}: rounding could move {what} by up to {error:.3e}, \
+         {fraction:.0}% of its scale {scale:.3e}; store it as f64 (--scalar f64), or lower --C"
+    )]
+    Unstorable {
+        /// The class.
+        class: String,
+        /// The scalar type asked for.
+        scalar: String,
+        /// `h` or `v̂ᵀ∇h`.
+        what: String,
+        /// The estimated rounding error (κ·ε·estimate).
+        error: f64,
+        /// The scale it is compared with (the α margin 1, or max |v̂ᵀ∇h|).
+        scale: f64,
+        /// error / scale in percent.
+        fraction: f64,
+    },
     /// Training was cancelled by the caller ([`crate::fit::ClassFitOptions::cancel`]).
     #[error("training cancelled")]
     Cancelled,

@@ -18,6 +18,7 @@ use asvm_core::ScalarKind;
 
 use crate::error::{Result, TrainError};
 use crate::hfun::HFunction;
+use crate::kkt::KktCertificate;
 use crate::problem::ClassProblem;
 use crate::qp::{entry, solve_subset, svec, Entries, QpSettings, QpSolution, Var};
 
@@ -64,6 +65,8 @@ pub struct ClassFitOptions {
     pub qp: QpSettings,
     /// Decomposition solver settings.
     pub smo: crate::smo::SmoSettings,
+    /// The exact finish after SMO.
+    pub newton: crate::newton::NewtonSettings,
     /// Working set: initial size (default 600 variables).
     pub initial: usize,
     /// Working set: most variables added per round (default 600).
@@ -109,6 +112,7 @@ impl Default for ClassFitOptions {
             solver: SolverKind::Auto,
             qp: QpSettings::default(),
             smo: crate::smo::SmoSettings::default(),
+            newton: crate::newton::NewtonSettings::default(),
             initial: 600,
             chunk: 600,
             kkt_tol: 1e-8,
@@ -157,6 +161,12 @@ pub struct FitChecks {
     pub w_norm2: f64,
     /// What ‖w‖² must equal at the optimum: Σα + C Σ_{β=C} v̂ᵀ∇h.
     pub w_norm2_expected: f64,
+    /// The KKT certificate of the QP solution (f64) against the QP it solved (with the safety
+    /// margins, like Σαy and ‖w‖²): its dual objective D, the primal objective P of the model's
+    /// h, the relative duality gap |P + D| / max(1, |P|, |D|), the largest relative KKT
+    /// violation, and `certified` when both are at most [`crate::kkt::KKT_CERT_TOL`] (1e-6). See
+    /// [`crate::kkt`].
+    pub kkt: KktCertificate,
     /// What computed the figures above from `worst_margin` to `strict_maximum`: `"f32"` or
     /// `"f64"`, the model as stored in that type evaluated by the asvm-core evaluator (the fit
     /// report's checks, [`fit_class_stored`]), or `"trainer-f64"`, the trainer's own f64 h (the
@@ -293,7 +303,7 @@ pub fn h_from_solution(p: &ClassProblem, sol: &QpSolution, sv_threshold: f64) ->
 
 /// Margins y_i h(x_i) − 1 of every α candidate and Lyapunov slacks v̂_jᵀ∇h(x_j) − μ_j of every β
 /// candidate, plus max ‖∇h‖ over both.
-fn kkt_values(p: &ClassProblem, h: &HFunction) -> (Vec<f64>, Vec<f64>, f64) {
+pub(crate) fn kkt_values(p: &ClassProblem, h: &HFunction) -> (Vec<f64>, Vec<f64>, f64) {
     let margins: Vec<(f64, f64)> = (0..p.n_alpha())
         .into_par_iter()
         .map(|i| {
@@ -422,22 +432,43 @@ fn solve_smo(
 ) -> Result<(QpSolution, usize, u32, f64)> {
     let total = p.n_alpha() + p.n_beta() + p.dim;
     let mut o = std::borrow::Cow::Borrowed(o);
-    if o.warm_values.is_none() && total > crate::smo::THIN_MIN_VARIABLES {
-        // A dense problem: first the optimum of a thinned copy, lifted as the start.
-        let (thin, map_a, map_b) = crate::smo::thin(p, crate::smo::THIN_CELL_FRACTION / (2.0 * p.precision).sqrt());
-        let thin_total = thin.n_alpha() + thin.n_beta() + p.dim;
-        if thin_total < total * 3 / 4 {
-            progress(format!("SMO on a thinned copy: {thin_total} of {total} variables"));
-            let (ts, _, _, _) = solve_smo(&thin, label, &o, progress)?;
-            let mut lifted = QpSolution { alpha: vec![0.0; p.n_alpha()], beta: vec![0.0; p.n_beta()], ..ts.clone() };
-            map_a.iter().enumerate().for_each(|(i, &k)| lifted.alpha[k] = ts.alpha[i]);
-            map_b.iter().enumerate().for_each(|(j, &k)| lifted.beta[k] = ts.beta[j]);
-            let (polished, ok) = polish(p, &lifted, &o);
-            if ok {
-                progress("the thinned copy's optimum, polished on the whole data set, is exact".into());
-                return Ok((polished, 1, ts.iterations, ts.solve_time));
+    if total > crate::smo::THIN_MIN_VARIABLES {
+        // A dense problem: from the given point, else from the optimum of a thinned copy, the
+        // exact finish on the whole problem; SMO from that point only if it gives up.
+        let start = match o.warm_values.as_deref().filter(|w| w.alpha.len() == p.n_alpha()) {
+            Some(w) => Some(w.clone()),
+            None => {
+                let (thin, map_a, map_b) =
+                    crate::smo::thin(p, crate::smo::THIN_CELL_FRACTION / (2.0 * p.precision).sqrt());
+                let thin_total = thin.n_alpha() + thin.n_beta() + p.dim;
+                if thin_total < total * 3 / 4 {
+                    progress(format!("SMO on a thinned copy: {thin_total} of {total} variables"));
+                    let (ts, _, _, _) = solve_smo(&thin, label, &o, progress)?;
+                    let mut lifted =
+                        QpSolution { alpha: vec![0.0; p.n_alpha()], beta: vec![0.0; p.n_beta()], ..ts.clone() };
+                    map_a.iter().enumerate().for_each(|(i, &k)| lifted.alpha[k] = ts.alpha[i]);
+                    map_b.iter().enumerate().for_each(|(j, &k)| lifted.beta[k] = ts.beta[j]);
+                    Some(lifted)
+                } else {
+                    None
+                }
             }
-            o.to_mut().warm_values = Some(Box::new(lifted));
+        };
+        if let Some(start) = start {
+            let nw = crate::newton::finish(p, &start, &o.newton, &|| o.check_cancel(), progress)?;
+            progress(format!(
+                "Newton finish on the whole problem: {} after {} steps, {} checks, {:.2} s; KKT violation {:.2e}",
+                if nw.converged { "exact" } else { "stopped" },
+                nw.steps,
+                nw.checks,
+                nw.sol.solve_time,
+                nw.residual,
+            ));
+            if nw.converged {
+                let secs = nw.sol.solve_time;
+                return Ok((nw.sol, 1, nw.steps.min(u32::MAX as usize) as u32, secs));
+            }
+            o.to_mut().warm_values = Some(Box::new(start));
         }
     }
     let o: &ClassFitOptions = &o;
@@ -507,6 +538,20 @@ fn solve_smo(
     if out.converged && bad_a + bad_b == 0 && o.smo.tol <= o.kkt_tol {
         return Ok((sol, 1, iterations, out.seconds));
     }
+    let nw = crate::newton::finish(p, &sol, &o.newton, &|| o.check_cancel(), progress)?;
+    progress(format!(
+        "Newton finish: {} after {} steps, {} checks, {:.2} s; KKT violation {:.2e}, {} free",
+        if nw.converged { "exact" } else { "stopped" },
+        nw.steps,
+        nw.checks,
+        nw.sol.solve_time,
+        nw.residual,
+        nw.free
+    ));
+    if nw.converged {
+        let secs = out.seconds + nw.sol.solve_time;
+        return Ok((nw.sol, 1, iterations.saturating_add(nw.steps as u32), secs));
+    }
     let mut o2 = o.clone();
     o2.solver = SolverKind::WorkingSet;
     let amax = sol.alpha.iter().cloned().fold(0.0, f64::max);
@@ -548,12 +593,24 @@ pub fn polish(p: &ClassProblem, sol: &QpSolution, o: &ClassFitOptions) -> (QpSol
     tries.push(sol.curvature.clone());
     for z in tries {
         let (out, ok) = polish_with(p, sol, o, &z);
-        if ok && hessian_holds(p, &out) {
+        if ok && hessian_holds(p, &out) && polish_exact(p, &out) {
             return (out, true);
         }
     }
     (sol.clone(), false)
 }
+
+/// Whether a polished point is the KKT point it claims: its own linear system solved (the SVD's
+/// cutoff on a nearly singular active set can leave margins off by 1e-5) and Z complementary to
+/// the Hessian constraint (Z is held at the point it came from, whose δ may differ). Judged by
+/// the KKT certificate's residual, at 1e-8.
+fn polish_exact(p: &ClassProblem, sol: &QpSolution) -> bool {
+    let h = h_from_solution(p, sol, 0.0);
+    crate::kkt::certificate(p, sol, &h).residual_relative <= POLISH_RESIDUAL
+}
+
+/// The largest KKT residual a polished point may have ([`polish_exact`]).
+const POLISH_RESIDUAL: f64 = 1e-8;
 
 /// Whether a solution meets the Hessian constraint (to 1e-6 relative).
 fn hessian_holds(p: &ClassProblem, sol: &QpSolution) -> bool {
@@ -653,6 +710,7 @@ fn solve_active_set(
     }
     let sv = m.svd(true, true).solve(&rhs, 1e-13).ok()?;
     let mut out = sol.clone();
+    out.exact_zeros = true;
     out.curvature = z.to_vec();
     out.alpha.iter_mut().for_each(|a| *a = 0.0);
     out.beta.iter_mut().for_each(|b| *b = 0.0);
@@ -770,7 +828,7 @@ struct Solved {
 
 impl Solved {
     fn threshold(&self, o: &ClassFitOptions) -> f64 {
-        if self.polished {
+        if self.polished || self.sol.exact_zeros {
             0.0
         } else {
             o.sv_threshold
@@ -838,6 +896,15 @@ fn resolve(
 /// themselves cause. (On the dense test set of `tests/stored_checks.rs`, 240 points at offset
 /// 20 with σ = 0.05, the largest error of h seen in the f32 file was 1/40 of the α margin.)
 pub const ROUNDING_KAPPA: f64 = 2.0;
+
+/// Safety margins above this fraction of their constraint's scale (the α margin 1; max |v̂ᵀ∇h|)
+/// mean the model cannot be stored in that scalar type: the QP with them would be a different
+/// problem, and [`TrainError::Unstorable`] says so (0.1).
+pub const UNSTORABLE_FRACTION: f64 = 0.1;
+
+/// Safety margins below this fraction of their constraint's scale are not re-solved for
+/// (1e-6, the KKT certificate's tolerance).
+pub const NEGLIGIBLE_MARGIN: f64 = 1e-6;
 
 /// The safety margins a class's QP was solved with so that the model as stored, in its own
 /// scalar type, meets the constraints the QP imposes (see docs/certification.md, "The model as
@@ -1052,6 +1119,7 @@ fn stored_checks(
         sum_alpha: trainer.sum_alpha,
         w_norm2: trainer.w_norm2,
         w_norm2_expected: trainer.w_norm2_expected,
+        kkt: trainer.kkt.clone(),
         evaluator: scalar_name(scalar).into(),
         stored_unavailable: None,
         safety: None,
@@ -1089,7 +1157,7 @@ pub fn fit_class_stored(
     let mut q = p.clone();
     let mut total = (cur.rounds, cur.iterations, cur.solver_seconds);
     let mut h = h_from_solution(&q, &cur.sol, cur.threshold(o));
-    let mut checks = check_fit(&q, &h);
+    let mut checks = check_fit(&q, &cur.sol, &h);
     if let Some(scalar) = stored {
         let eps = scalar_epsilon(scalar);
         let mut kappa = ROUNDING_KAPPA;
@@ -1098,11 +1166,36 @@ pub fn fit_class_stored(
         loop {
             o.check_cancel()?;
             q = with_margins(p, &h, eps, kappa, floor.as_ref().map(|(a, b)| (a.as_slice(), b.as_slice())));
-            cur = resolve(&q, &cur, label, o, progress)?;
-            solves += 1;
+            let (add_a, add_b) =
+                (q.amargin - p.amargin, q.bmargin.iter().zip(&p.bmargin).map(|(a, b)| a - b).fold(0.0, f64::max));
+            let lyap_scale = {
+                let (_, lyap, _) = kkt_values(p, &h);
+                (0..p.n_beta()).map(|j| (lyap[j] + p.bmargin[j]).abs()).fold((2.0 * p.precision).sqrt(), f64::max)
+            };
+            for (what, error, scale) in [("h", add_a, 1.0), ("v̂ᵀ∇h", add_b, lyap_scale)] {
+                if error > UNSTORABLE_FRACTION * scale {
+                    return Err(TrainError::Unstorable {
+                        class: label.into(),
+                        scalar: scalar_name(scalar).into(),
+                        what: what.into(),
+                        error,
+                        scale,
+                        fraction: 100.0 * error / scale,
+                    });
+                }
+            }
+            if floor.is_none() && add_a <= NEGLIGIBLE_MARGIN && add_b <= NEGLIGIBLE_MARGIN * lyap_scale {
+                // Margins below the KKT certificate's tolerance (f64): the re-solve is skipped and
+                // the stored checks below judge the model as it is.
+                progress(format!("safety margins {add_a:.1e} (α), {add_b:.1e} (β): below the solver's tolerance"));
+                q = p.clone();
+            } else {
+                cur = resolve(&q, &cur, label, o, progress)?;
+                solves += 1;
+            }
             total = (total.0 + cur.rounds, total.1 + cur.iterations, total.2 + cur.solver_seconds);
             h = h_from_solution(&q, &cur.sol, cur.threshold(o));
-            let trainer = check_fit(&q, &h);
+            let trainer = check_fit(&q, &cur.sol, &h);
             let safety = |violated: bool| SafetyMargins {
                 scalar: scalar_name(scalar).into(),
                 epsilon: eps,
@@ -1157,9 +1250,11 @@ pub fn fit_class_stored(
     Ok(ClassFit { h, stats, checks, support })
 }
 
-/// The checks of a fit (see [`FitChecks`]).
-pub fn check_fit(p: &ClassProblem, h: &HFunction) -> FitChecks {
+/// The checks of a fit (see [`FitChecks`]): of `h`, the model made from the solution `sol` of
+/// `p`'s QP (the KKT certificate needs both).
+pub fn check_fit(p: &ClassProblem, sol: &QpSolution, h: &HFunction) -> FitChecks {
     let (margins, lyap, max_grad) = kkt_values(p, h);
+    let kkt = crate::kkt::certificate_from(p, sol, h, &margins, &lyap, max_grad);
     let worst_margin = margins.iter().cloned().fold(f64::INFINITY, f64::min);
     let scale = max_grad.max(1e-300);
     let at_c = |j: usize| h.centres.iter().any(|c| c.2 >= p.c_beta * (1.0 - 1e-6) && c.0.as_slice() == p.b_pos(j));
@@ -1214,6 +1309,7 @@ pub fn check_fit(p: &ClassProblem, h: &HFunction) -> FitChecks {
         sum_alpha,
         w_norm2: w2,
         w_norm2_expected: expected,
+        kkt,
         evaluator: "trainer-f64".into(),
         stored_unavailable: None,
         safety: None,

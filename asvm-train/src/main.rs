@@ -418,6 +418,18 @@ fn fit_cmd(cmd: Cmd) -> Result<()> {
             format!("{:?}:{}", c.base.kind, c.base.components.len()).to_lowercase(),
         );
     }
+    // The KKT certificate of each class's QP solution (asvm_train::kkt), one line per class.
+    for c in &model.classes {
+        let k = &c.checks.kkt;
+        let tol = asvm_train::kkt::KKT_CERT_TOL;
+        outln!(
+            "{:>8} KKT residual {:.1e}, duality gap {:.1e} ({} {tol:.0e})",
+            c.label,
+            k.residual_relative,
+            k.gap_relative,
+            if k.certified { "certified ≤" } else { "NOT certified: above" }
+        );
+    }
     if let Some(cert) = &model.certificate {
         outln!(
             "certificate: {} starts ({} per axis{}) over {:?} ..= {:?}, {} round(s), {:.1} s",

@@ -71,6 +71,9 @@ pub struct QpSolution {
     pub build_time: f64,
     /// Number of variables.
     pub n: usize,
+    /// Whether the inactive multipliers are exactly 0 (an active-set or SMO point; an interior
+    /// point leaves them near 0, and the model then drops them below a threshold).
+    pub exact_zeros: bool,
 }
 
 #[inline]
@@ -401,6 +404,7 @@ fn scatter(p: &ClassProblem, ia: &[usize], ib: &[usize], sol: RawSolution, build
         solve_time: sol.solve_time,
         build_time,
         n,
+        exact_zeros: false,
     }
 }
 

@@ -123,25 +123,25 @@ impl Cache {
 }
 
 /// The problem's data in the solver's layout: variable k < na is α_k, k ≥ na is β_{k−na}.
-struct Data<'a> {
-    p: &'a ClassProblem,
-    e: Entries<'a>,
-    na: usize,
-    n: usize,
+pub(crate) struct Data<'a> {
+    pub(crate) p: &'a ClassProblem,
+    pub(crate) e: Entries<'a>,
+    pub(crate) na: usize,
+    pub(crate) n: usize,
     /// u_k = Q_kγ, n × N.
-    u: Vec<f64>,
+    pub(crate) u: Vec<f64>,
     /// W_k = Q_kt, n × nz.
-    w: Vec<f64>,
+    pub(crate) w: Vec<f64>,
     /// Q̃_kk.
-    diag: Vec<f64>,
+    pub(crate) diag: Vec<f64>,
     /// The linear term.
-    q: Vec<f64>,
-    two_lam: f64,
-    nz: usize,
+    pub(crate) q: Vec<f64>,
+    pub(crate) two_lam: f64,
+    pub(crate) nz: usize,
 }
 
 impl<'a> Data<'a> {
-    fn new(p: &'a ClassProblem) -> Self {
+    pub(crate) fn new(p: &'a ClassProblem) -> Self {
         let e = Entries::new(p);
         let (na, nb, dim) = (p.n_alpha(), p.n_beta(), p.dim);
         let n = na + nb;
@@ -166,15 +166,20 @@ impl<'a> Data<'a> {
         Data { p, e, na, n, u, w, diag, q, two_lam, nz }
     }
 
-    /// Column k of the full Q over the α and β variables.
-    fn column(&self, k: usize) -> Vec<f64> {
+    /// Q_lk of the full Q over the α and β variables.
+    pub(crate) fn full(&self, l: usize, k: usize) -> f64 {
         let (na, e) = (self.na, &self.e);
-        let entry = |l: usize| match (k < na, l < na) {
+        match (k < na, l < na) {
             (true, true) => e.aa(l, k),
             (true, false) => e.ab(k, l - na),
             (false, true) => e.ab(l, k - na),
             (false, false) => e.bb(l - na, k - na),
-        };
+        }
+    }
+
+    /// Column k of the full Q over the α and β variables.
+    fn column(&self, k: usize) -> Vec<f64> {
+        let entry = |l: usize| self.full(l, k);
         if self.n >= 4096 {
             (0..self.n).into_par_iter().with_min_len(1024).map(entry).collect()
         } else {
@@ -182,13 +187,13 @@ impl<'a> Data<'a> {
         }
     }
 
-    fn uk(&self, k: usize) -> &[f64] {
+    pub(crate) fn uk(&self, k: usize) -> &[f64] {
         let d = self.p.dim;
         &self.u[k * d..(k + 1) * d]
     }
 
     /// Q̃_kl from Q_kl.
-    fn reduced(&self, k: usize, l: usize, full: f64) -> f64 {
+    pub(crate) fn reduced(&self, k: usize, l: usize, full: f64) -> f64 {
         full - self.uk(k).iter().zip(self.uk(l)).map(|(a, b)| a * b).sum::<f64>() / self.two_lam
     }
 }
@@ -228,14 +233,19 @@ impl State {
 /// The Z block's exact step: t minimising ½tᵀAt + cᵀt over svec of the PSD cone, with α and β
 /// fixed. Returns the new t.
 fn z_step(d: &Data, st: &State, a: &nalgebra::DMatrix<f64>, lip: f64) -> Vec<f64> {
+    z_exact(d, &st.z, &st.t, a, lip)
+}
+
+/// The exact Z for the variables `z` (α then β), from `t0`: see [`z_step`].
+pub(crate) fn z_exact(d: &Data, z: &[f64], t0: &[f64], a: &nalgebra::DMatrix<f64>, lip: f64) -> Vec<f64> {
     let (nz, dim) = (d.nz, d.p.dim);
     let delta = d.p.hessian_margin.unwrap_or(0.0);
     let pairs = svec_pairs(dim);
     let mut c = vec![0.0; nz];
     for k in 0..d.n {
-        if st.z[k] != 0.0 {
+        if z[k] != 0.0 {
             for m in 0..nz {
-                c[m] += d.w[k * nz + m] * st.z[k];
+                c[m] += d.w[k * nz + m] * z[k];
             }
         }
     }
@@ -244,7 +254,7 @@ fn z_step(d: &Data, st: &State, a: &nalgebra::DMatrix<f64>, lip: f64) -> Vec<f64
             c[m] -= delta;
         }
     }
-    let mut t = st.t.clone();
+    let mut t = t0.to_vec();
     for _ in 0..2000 {
         let grad: Vec<f64> = (0..nz).map(|m| (0..nz).map(|l| a[(m, l)] * t[l]).sum::<f64>() + c[m]).collect();
         let step: Vec<f64> = t.iter().zip(&grad).map(|(t, g)| t - g / lip).collect();
@@ -260,7 +270,7 @@ fn z_step(d: &Data, st: &State, a: &nalgebra::DMatrix<f64>, lip: f64) -> Vec<f64
 }
 
 /// The projection of svec t onto svec of the PSD cone (eigenvalues clipped at 0).
-fn project_psd(dim: usize, t: &[f64]) -> Vec<f64> {
+pub(crate) fn project_psd(dim: usize, t: &[f64]) -> Vec<f64> {
     let z = nalgebra::DMatrix::from_row_slice(dim, dim, &unsvec(dim, t));
     let eig = z.symmetric_eigen();
     let vals = eig.eigenvalues.map(|v| v.max(0.0));
@@ -568,6 +578,7 @@ pub fn solve(
         solve_time: seconds,
         build_time: 0.0,
         n: n + dim + nz,
+        exact_zeros: true,
     };
     Ok(SmoOutcome {
         sol,

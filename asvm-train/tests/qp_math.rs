@@ -127,7 +127,7 @@ fn two_point_svm_known_answer() {
     assert!(h.bias.abs() < 1e-9);
     assert!((h.value_grad(&x1).0 - 1.0).abs() < 1e-9);
     assert!((h.value_grad(&x2).0 + 1.0).abs() < 1e-9);
-    let c = check_fit(&p, &h);
+    let c = check_fit(&p, &s, &h);
     assert!(c.worst_margin.abs() < 1e-9);
     assert!((c.w_norm2 - c.w_norm2_expected).abs() < 1e-9 * c.w_norm2);
 }
