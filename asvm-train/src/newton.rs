@@ -17,10 +17,12 @@
 //! - with no violation left, Z takes its exact value for the α and β found, and the method
 //!   repeats until Z no longer moves.
 //!
-//! Each step lowers the objective or shrinks F, so the method ends; it is exact to rounding at
-//! its end (the KKT conditions hold on the whole problem at `tol`). It gives up (unconverged)
-//! when F outgrows [`NewtonSettings::max_free`] or the step limit is reached; the caller then
-//! falls back to clarabel's working set.
+//! In exact arithmetic each step lowers the objective or shrinks F, so the method ends, with the
+//! KKT conditions holding on the whole problem at `tol`. On dense data with thousands of nearly
+//! active constraints it can release and fix the same ones many times, so it also gives up
+//! (unconverged) when [`STALL_CHECKS`] checks have not halved its residual, when F outgrows
+//! [`NewtonSettings::max_free`], or at the step or time limit; the caller then falls back to
+//! clarabel's working set.
 
 use std::time::Instant;
 
