@@ -899,8 +899,10 @@ pub const ROUNDING_KAPPA: f64 = 2.0;
 
 /// Safety margins above this fraction of their constraint's scale (the α margin 1; max |v̂ᵀ∇h|)
 /// mean the model cannot be stored in that scalar type: the QP with them would be a different
-/// problem, and [`TrainError::Unstorable`] says so (0.1).
-pub const UNSTORABLE_FRACTION: f64 = 0.1;
+/// problem, and [`TrainError::Unstorable`] says so (1.0: the recorded 1,372-point set at C = 1000
+/// trains and passes its stored checks with an α margin raised by 0.25; the 28,000-point set's
+/// `Loop` class would need a Lyapunov margin of 3·10⁴ against a scale of 83).
+pub const UNSTORABLE_FRACTION: f64 = 1.0;
 
 /// Safety margins below this fraction of their constraint's scale are not re-solved for
 /// (1e-6, the KKT certificate's tolerance).
