@@ -139,14 +139,17 @@ pub fn certificate_from(
     // values.
     let (_, g_star) = h.value_grad(&p.attractor);
     let hess = h.hessian(&p.attractor);
-    let w2 = h
+    // Terms collected in order and summed serially: a parallel reduction would make the last bits
+    // depend on the thread schedule, and the report must be the same from run to run.
+    let terms: Vec<f64> = h
         .centres
         .par_iter()
         .map(|(x, ay, b, v)| {
             let (val, g) = h.value_grad(x);
             ay * (val - h.bias) + b * v.iter().zip(&g).map(|(a, c)| a * c).sum::<f64>()
         })
-        .sum::<f64>()
+        .collect();
+    let w2 = terms.iter().sum::<f64>()
         - h.gamma.iter().zip(&g_star).map(|(a, c)| a * c).sum::<f64>()
         - h.curvature.iter().zip(&hess).map(|(z, e)| z * e).sum::<f64>();
     let xi: f64 = lyap.iter().map(|s| (-s).max(0.0)).sum();
@@ -200,14 +203,15 @@ fn quadratic_form(p: &ClassProblem, sol: &QpSolution) -> f64 {
         z.extend(t.iter().enumerate().filter(|(_, t)| **t != 0.0).map(|(k, t)| (Var::Z(k), *t)));
     }
     let e = Entries::new(p);
-    (0..z.len())
+    let rows: Vec<f64> = (0..z.len())
         .into_par_iter()
         .map(|r| {
             let (rv, zr) = z[r];
             let off: f64 = z[r + 1..].iter().map(|&(cv, zc)| entry(&e, rv, cv) * zc).sum();
             zr * (entry(&e, rv, rv) * zr + 2.0 * off)
         })
-        .sum()
+        .collect();
+    rows.iter().sum()
 }
 
 /// The Hessian part of the residual (see the module documentation); `hess` is H(x*) of the model.
