@@ -430,8 +430,93 @@ fn solve_smo(
     o: &ClassFitOptions,
     progress: &(dyn Fn(String) + Sync),
 ) -> Result<(QpSolution, usize, u32, f64)> {
+    solve_smo_for(p, label, o, progress, false)
+}
+
+/// The Newton finish of [`crate::newton`] from `start`, with its progress. With `coarse_first`
+/// (problems past the thinning size, and thinned copies) a first pass to
+/// [`crate::newton::NewtonSettings::polish_tol`] comes first: its point is the answer if its
+/// polish is exact or its KKT certificate holds (on those problems the monotone method's last
+/// decades can cost minutes of cycling among nearly active constraints), else the start of the
+/// fine pass. Smaller problems go straight to the fine tolerance, which is cheap there (and a
+/// degenerate optimum reached from another start is another model).
+fn newton_finish(
+    p: &ClassProblem,
+    start: &QpSolution,
+    o: &ClassFitOptions,
+    what: &str,
+    coarse_first: bool,
+    progress: &(dyn Fn(String) + Sync),
+) -> Result<crate::newton::NewtonOutcome> {
+    let report = |nw: &crate::newton::NewtonOutcome, tol: f64| {
+        progress(format!(
+            "Newton finish{what} to {tol:.0e}: {} after {} steps, {} checks, {:.2} s; KKT violation {:.2e}, {} free",
+            if nw.converged { "reached" } else { "stopped" },
+            nw.steps,
+            nw.checks,
+            nw.sol.solve_time,
+            nw.residual,
+            nw.free
+        ))
+    };
+    let s = &o.newton;
+    let mut first = None;
+    if coarse_first && s.polish_tol > s.tol {
+        let coarse = crate::newton::NewtonSettings { tol: s.polish_tol, refine_tol: s.polish_tol, ..s.clone() };
+        let nw = crate::newton::finish(p, start, &coarse, &|| o.check_cancel(), progress)?;
+        report(&nw, coarse.tol);
+        if nw.converged {
+            let (polished, exact) = polish(p, &nw.sol, o);
+            if exact {
+                progress("the active-set polish of that point is exact".into());
+                // polish_exact bounds the polished point's KKT residual.
+                return Ok(crate::newton::NewtonOutcome { sol: polished, residual: POLISH_RESIDUAL, ..nw });
+            }
+            {
+                let k = crate::kkt::certificate(p, &nw.sol, &h_from_solution(p, &nw.sol, 0.0));
+                progress(format!(
+                    "that point's duality gap {:.1e}, KKT residual {:.1e}: {}",
+                    k.gap_relative,
+                    k.residual_relative,
+                    if k.certified { "certified" } else { "not certified, on to the fine tolerance" }
+                ));
+                if k.certified {
+                    return Ok(nw);
+                }
+            }
+        }
+        first = Some(nw);
+    }
+    let from = first.as_ref().map_or(start, |nw| &nw.sol);
+    let mut nw = crate::newton::finish(p, from, s, &|| o.check_cancel(), progress)?;
+    report(&nw, s.tol);
+    if let Some(f) = first {
+        let (steps, checks, secs) = (nw.steps + f.steps, nw.checks + f.checks, nw.sol.solve_time + f.sol.solve_time);
+        // A fine pass that stopped short may end further from the KKT point than the coarse one.
+        if !nw.converged && f.converged {
+            nw = crate::newton::NewtonOutcome { converged: false, ..f };
+        }
+        nw.steps = steps;
+        nw.checks = checks;
+        nw.sol.solve_time = secs;
+    }
+    Ok(nw)
+}
+
+/// [`solve_smo`]; with `start_only` the point is a start for the whole problem (a thinned
+/// copy's): the Newton finish's point is returned even where it stopped short of the tolerance,
+/// and the working set is not run.
+fn solve_smo_for(
+    p: &ClassProblem,
+    label: &str,
+    o: &ClassFitOptions,
+    progress: &(dyn Fn(String) + Sync),
+    start_only: bool,
+) -> Result<(QpSolution, usize, u32, f64)> {
     let total = p.n_alpha() + p.n_beta() + p.dim;
     let mut o = std::borrow::Cow::Borrowed(o);
+    // Iterations and seconds spent before the stages below (the thinned copy, a first finish).
+    let (mut pre_it, mut pre_secs) = (0u32, 0.0);
     if total > crate::smo::THIN_MIN_VARIABLES {
         // A dense problem: from the given point, else from the optimum of a thinned copy, the
         // exact finish on the whole problem; SMO from that point only if it gives up.
@@ -443,7 +528,8 @@ fn solve_smo(
                 let thin_total = thin.n_alpha() + thin.n_beta() + p.dim;
                 if thin_total < total * 3 / 4 {
                     progress(format!("SMO on a thinned copy: {thin_total} of {total} variables"));
-                    let (ts, _, _, _) = solve_smo(&thin, label, &o, progress)?;
+                    let (ts, _, it, secs) = solve_smo_for(&thin, label, &o, progress, true)?;
+                    (pre_it, pre_secs) = (it, secs);
                     let mut lifted =
                         QpSolution { alpha: vec![0.0; p.n_alpha()], beta: vec![0.0; p.n_beta()], ..ts.clone() };
                     map_a.iter().enumerate().for_each(|(i, &k)| lifted.alpha[k] = ts.alpha[i]);
@@ -455,18 +541,11 @@ fn solve_smo(
             }
         };
         if let Some(start) = start {
-            let nw = crate::newton::finish(p, &start, &o.newton, &|| o.check_cancel(), progress)?;
-            progress(format!(
-                "Newton finish on the whole problem: {} after {} steps, {} checks, {:.2} s; KKT violation {:.2e}",
-                if nw.converged { "exact" } else { "stopped" },
-                nw.steps,
-                nw.checks,
-                nw.sol.solve_time,
-                nw.residual,
-            ));
+            let nw = newton_finish(p, &start, &o, " on the whole problem", true, progress)?;
+            pre_it = pre_it.saturating_add(nw.steps.min(u32::MAX as usize) as u32);
+            pre_secs += nw.sol.solve_time;
             if nw.converged {
-                let secs = nw.sol.solve_time;
-                return Ok((nw.sol, 1, nw.steps.min(u32::MAX as usize) as u32, secs));
+                return Ok((nw.sol, 1, pre_it, pre_secs));
             }
             o.to_mut().warm_values = Some(Box::new(start));
         }
@@ -505,8 +584,8 @@ fn solve_smo(
                 progress(format!(
                     "SMO: {total_it} iterations to {tol:.0e}, {total_secs:.2} s, {total_cols} columns; the active-set polish of that point is exact"
                 ));
-                let it = total_it.min(u32::MAX as u64) as u32;
-                return Ok((polished, 1, it, total_secs));
+                let it = pre_it.saturating_add(total_it.min(u32::MAX as u64) as u32);
+                return Ok((polished, 1, it, pre_secs + total_secs));
             }
         }
         point = Some(out.sol.clone());
@@ -517,7 +596,8 @@ fn solve_smo(
     out.columns = total_cols;
     out.seconds = total_secs;
     let sol = out.sol;
-    let iterations = out.iterations.min(u32::MAX as u64) as u32;
+    let iterations = pre_it.saturating_add(out.iterations.min(u32::MAX as u64) as u32);
+    let seconds = pre_secs + out.seconds;
     let h = h_from_solution(p, &sol, 0.0);
     let (margins, lyap, gmax) = kkt_values(p, &h);
     let at_c = |j: usize| sol.beta[j] >= p.c_beta * (1.0 - 1e-12);
@@ -536,21 +616,13 @@ fn solve_smo(
     ));
     // An unpolished SMO point is the answer only when SMO ran to the working set's own tolerance.
     if out.converged && bad_a + bad_b == 0 && o.smo.tol <= o.kkt_tol {
-        return Ok((sol, 1, iterations, out.seconds));
+        return Ok((sol, 1, iterations, seconds));
     }
-    let nw = crate::newton::finish(p, &sol, &o.newton, &|| o.check_cancel(), progress)?;
-    progress(format!(
-        "Newton finish: {} after {} steps, {} checks, {:.2} s; KKT violation {:.2e}, {} free",
-        if nw.converged { "exact" } else { "stopped" },
-        nw.steps,
-        nw.checks,
-        nw.sol.solve_time,
-        nw.residual,
-        nw.free
-    ));
-    if nw.converged {
-        let secs = out.seconds + nw.sol.solve_time;
-        return Ok((nw.sol, 1, iterations.saturating_add(nw.steps as u32), secs));
+    let nw = newton_finish(p, &sol, o, "", start_only || total > crate::smo::THIN_MIN_VARIABLES, progress)?;
+    let iterations = iterations.saturating_add(nw.steps.min(u32::MAX as usize) as u32);
+    let seconds = seconds + nw.sol.solve_time;
+    if nw.converged || start_only {
+        return Ok((nw.sol, 1, iterations, seconds));
     }
     let mut o2 = o.clone();
     o2.solver = SolverKind::WorkingSet;
@@ -565,7 +637,7 @@ fn solve_smo(
     wb.dedup();
     o2.warm_start = Some((wa, wb));
     let (s2, rounds, it2, secs) = solve_class(p, label, &o2, progress)?;
-    Ok((s2, rounds + 1, iterations.saturating_add(it2), out.seconds + secs))
+    Ok((s2, rounds + 1, iterations.saturating_add(it2), seconds + secs))
 }
 
 /// Polishes an interior-point optimum: with the active set it identifies (α support vectors,

@@ -32,8 +32,8 @@ use rayon::prelude::*;
 
 use crate::error::Result;
 use crate::problem::ClassProblem;
-use crate::qp::{svec, svec_pairs, unsvec, QpSolution};
-use crate::smo::{project_psd, z_exact, Data};
+use crate::qp::{svec, QpSolution};
+use crate::smo::{assemble, project_psd, z_exact, Data};
 
 /// Settings, with their defaults.
 #[derive(Debug, Clone)]
@@ -43,6 +43,11 @@ pub struct NewtonSettings {
     /// A second pass from the point found, at this tolerance, kept if it converges (default
     /// 1e-11; it gives up after 50 checks without halving its residual).
     pub refine_tol: f64,
+    /// The caller's first pass stops at this looser tolerance and tries the exact active-set
+    /// polish on its point before this method goes on to [`Self::tol`] (default 1e-7: the active
+    /// set is settled long before the multipliers, and near the tolerance the monotone method can
+    /// cycle among nearly active constraints).
+    pub polish_tol: f64,
     /// Most Newton steps (default 20,000).
     pub max_steps: usize,
     /// Most free variables: the dense factorisation costs |F|³/3 (default 5,000).
@@ -53,7 +58,14 @@ pub struct NewtonSettings {
 
 impl Default for NewtonSettings {
     fn default() -> Self {
-        NewtonSettings { tol: 1e-9, refine_tol: 1e-11, max_steps: 20_000, max_free: 5000, max_seconds: 300.0 }
+        NewtonSettings {
+            tol: 1e-9,
+            refine_tol: 1e-11,
+            polish_tol: 1e-7,
+            max_steps: 20_000,
+            max_free: 5000,
+            max_seconds: 300.0,
+        }
     }
 }
 
@@ -477,41 +489,13 @@ pub fn finish(
         }
     };
     let (_, full) = w.products();
-    // γ = −s / 2λ; the objective ½zᵀQ̃z + qᵀz + zᵀWt + ½tᵀAt + q_tᵀt.
     let mut sv = vec![0.0; dim];
     for k in 0..n {
         for (c, u) in w.d.uk(k).iter().enumerate() {
             sv[c] += u * w.x[k];
         }
     }
-    let gamma: Vec<f64> = sv.iter().map(|v| -v / w.d.two_lam).collect();
-    let mut obj = -0.5 * sv.iter().map(|v| v * v).sum::<f64>() / w.d.two_lam;
-    for k in 0..n {
-        obj += w.x[k] * (0.5 * full[k] + w.d.q[k] + w.wt[k]);
-    }
-    if nz > 0 {
-        let delta = p.hessian_margin.unwrap_or(0.0);
-        for (m, (i, j)) in svec_pairs(dim).iter().enumerate() {
-            let at: f64 = (0..nz).map(|l| a_zz[(m, l)] * w.t[l]).sum();
-            obj += w.t[m] * 0.5 * at;
-            if i == j {
-                obj -= delta * w.t[m];
-            }
-        }
-    }
-    let seconds = t0.elapsed().as_secs_f64();
-    let curvature = if nz > 0 { unsvec(dim, &w.t) } else { vec![0.0; dim * dim] };
-    let sol = QpSolution {
-        alpha: w.x[..na].to_vec(),
-        beta: w.x[na..].to_vec(),
-        gamma,
-        curvature,
-        objective: obj,
-        iterations: run.steps.min(u32::MAX as usize) as u32,
-        solve_time: seconds,
-        build_time: 0.0,
-        n: n + dim + nz,
-        exact_zeros: true,
-    };
+    let steps = run.steps.min(u32::MAX as usize) as u32;
+    let sol = assemble(p, &w.d, &w.x, &sv, &full, &w.wt, &w.t, &a_zz, steps, t0.elapsed().as_secs_f64());
     Ok(NewtonOutcome { sol, converged, steps: run.steps, checks: run.checks, residual: run.residual, free: w.f.len() })
 }

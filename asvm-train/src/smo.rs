@@ -549,37 +549,8 @@ pub fn solve(
     if shrunk {
         rebuild_qz(&mut st, &d, &mut cache);
     }
-    // γ = −s / 2λ; the objective ½zᵀQ̃z + qᵀz + zᵀWt + ½tᵀAt + q_tᵀt.
-    let gamma: Vec<f64> = st.s.iter().map(|v| -v / d.two_lam).collect();
-    let ss: f64 = st.s.iter().map(|v| v * v).sum();
-    let mut obj = -0.5 * ss / d.two_lam;
-    for k in 0..n {
-        obj += st.z[k] * (0.5 * st.f[k] + d.q[k] + st.wt[k]);
-    }
-    let curvature = if nz > 0 { unsvec(dim, &st.t) } else { vec![0.0; dim * dim] };
-    if nz > 0 {
-        let delta = p.hessian_margin.unwrap_or(0.0);
-        for (m, (i, j)) in svec_pairs(dim).iter().enumerate() {
-            let at: f64 = (0..nz).map(|l| a_zz[(m, l)] * st.t[l]).sum();
-            obj += st.t[m] * 0.5 * at;
-            if i == j {
-                obj -= delta * st.t[m];
-            }
-        }
-    }
     let seconds = t0.elapsed().as_secs_f64();
-    let sol = QpSolution {
-        alpha: st.z[..na].to_vec(),
-        beta: st.z[na..].to_vec(),
-        gamma,
-        curvature,
-        objective: obj,
-        iterations: iter.min(u32::MAX as u64) as u32,
-        solve_time: seconds,
-        build_time: 0.0,
-        n: n + dim + nz,
-        exact_zeros: true,
-    };
+    let sol = assemble(p, &d, &st.z, &st.s, &st.f, &st.wt, &st.t, &a_zz, iter.min(u32::MAX as u64) as u32, seconds);
     Ok(SmoOutcome {
         sol,
         iterations: iter,
@@ -589,6 +560,52 @@ pub fn solve(
         columns: cache.misses,
         seconds,
     })
+}
+
+/// The QP's solution at the point (z, t) of a method working on [`Data`]: z = (α, β), t = svec Z,
+/// s = Σ z_k u_k (so γ = −s / 2λ), `qz` = Q̃z and `wt` = Wt. The objective is
+/// ½zᵀQ̃z + qᵀz + zᵀWt + ½tᵀAt − δ tr Z less ‖s‖² / 4λ (γ eliminated).
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn assemble(
+    p: &ClassProblem,
+    d: &Data,
+    z: &[f64],
+    s: &[f64],
+    qz: &[f64],
+    wt: &[f64],
+    t: &[f64],
+    a_zz: &nalgebra::DMatrix<f64>,
+    iterations: u32,
+    seconds: f64,
+) -> QpSolution {
+    let (dim, na, nz) = (p.dim, p.n_alpha(), t.len());
+    let gamma: Vec<f64> = s.iter().map(|v| -v / d.two_lam).collect();
+    let mut obj = -0.5 * s.iter().map(|v| v * v).sum::<f64>() / d.two_lam;
+    for k in 0..z.len() {
+        obj += z[k] * (0.5 * qz[k] + d.q[k] + wt[k]);
+    }
+    if nz > 0 {
+        let delta = p.hessian_margin.unwrap_or(0.0);
+        for (m, (i, j)) in svec_pairs(dim).iter().enumerate() {
+            let at: f64 = (0..nz).map(|l| a_zz[(m, l)] * t[l]).sum();
+            obj += t[m] * 0.5 * at;
+            if i == j {
+                obj -= delta * t[m];
+            }
+        }
+    }
+    QpSolution {
+        alpha: z[..na].to_vec(),
+        beta: z[na..].to_vec(),
+        gamma,
+        curvature: if nz > 0 { unsvec(dim, t) } else { vec![0.0; dim * dim] },
+        objective: obj,
+        iterations,
+        solve_time: seconds,
+        build_time: 0.0,
+        n: z.len() + dim + nz,
+        exact_zeros: true,
+    }
 }
 
 /// Problems with more variables than this are first solved thinned ([`thin`]).

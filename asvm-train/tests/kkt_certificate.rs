@@ -292,48 +292,31 @@ fn recorded(sigma: f64, c: f64) {
     assert!(bad.is_empty(), "{} failures:\n{}", bad.len(), bad.join("\n"));
 }
 
-#[test]
-fn recorded_sigma_0_0006_c_10() {
-    recorded(0.0006, 10.0);
+/// One test of the σ sweep; `known_failure` marks the cases that fail today (ignored, with why).
+macro_rules! sweep_case {
+    ($name:ident, $sigma:expr, $c:expr) => {
+        #[test]
+        fn $name() {
+            recorded($sigma, $c);
+        }
+    };
+    ($name:ident, $sigma:expr, $c:expr, known_failure) => {
+        #[test]
+        #[ignore = "known failure (issue #20, open): at C = 1000 the Loop class's duality gap is above 1e-6 \
+                    (6.6e-5 at σ = 0.006, 1.2e-6 at σ = 0.0006) with a KKT residual of 2e-8: the gap weighs \
+                    every Lyapunov value below its margin by C, and the Newton finish stops at its tolerance; \
+                    run with --ignored"]
+        fn $name() {
+            recorded($sigma, $c);
+        }
+    };
 }
 
-#[test]
-#[ignore = "known failure (issue #20, open): at C = 1000 the Loop class's duality gap is above 1e-6 \
-            (6.6e-5 at σ = 0.006, 1.2e-6 at σ = 0.0006) with a KKT residual of 2e-8: the gap weighs every \
-            Lyapunov value below its margin by C, and the Newton finish stops at its tolerance; run with --ignored"]
-fn recorded_sigma_0_0006_c_1000() {
-    recorded(0.0006, 1000.0);
-}
-
-#[test]
-fn recorded_sigma_0_0012_c_10() {
-    recorded(0.0012, 10.0);
-}
-
-#[test]
-fn recorded_sigma_0_0012_c_1000() {
-    recorded(0.0012, 1000.0);
-}
-
-#[test]
-fn recorded_sigma_0_003_c_10() {
-    recorded(0.003, 10.0);
-}
-
-#[test]
-fn recorded_sigma_0_003_c_1000() {
-    recorded(0.003, 1000.0);
-}
-
-#[test]
-fn recorded_sigma_0_006_c_10() {
-    recorded(0.006, 10.0);
-}
-
-#[test]
-#[ignore = "known failure (issue #20, open): at C = 1000 the Loop class's duality gap is above 1e-6 \
-            (6.6e-5 at σ = 0.006, 1.2e-6 at σ = 0.0006) with a KKT residual of 2e-8: the gap weighs every \
-            Lyapunov value below its margin by C, and the Newton finish stops at its tolerance; run with --ignored"]
-fn recorded_sigma_0_006_c_1000() {
-    recorded(0.006, 1000.0);
-}
+sweep_case!(recorded_sigma_0_0006_c_10, 0.0006, 10.0);
+sweep_case!(recorded_sigma_0_0006_c_1000, 0.0006, 1000.0, known_failure);
+sweep_case!(recorded_sigma_0_0012_c_10, 0.0012, 10.0);
+sweep_case!(recorded_sigma_0_0012_c_1000, 0.0012, 1000.0);
+sweep_case!(recorded_sigma_0_003_c_10, 0.003, 10.0);
+sweep_case!(recorded_sigma_0_003_c_1000, 0.003, 1000.0);
+sweep_case!(recorded_sigma_0_006_c_10, 0.006, 10.0);
+sweep_case!(recorded_sigma_0_006_c_1000, 0.006, 1000.0, known_failure);
