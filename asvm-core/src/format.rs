@@ -52,12 +52,9 @@ pub mod field {
     pub const BODY_LEN: Field = 12..16;
 }
 
-const CRC32: crc::Crc<u32> = crc::Crc::<u32>::new(&crc::CRC_32_ISO_HDLC);
-
-/// CRC-32/ISO-HDLC (the zlib/PNG CRC) of `bytes`.
-pub fn crc32(bytes: &[u8]) -> u32 {
-    CRC32.checksum(bytes)
-}
+/// CRC-32/ISO-HDLC (the zlib/PNG CRC) of `bytes`: [`crate::crc::crc32`], here too as the format's
+/// CRC.
+pub use crate::crc::crc32;
 
 /// Why bytes are not a usable model.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

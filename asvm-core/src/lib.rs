@@ -18,16 +18,20 @@
 #![deny(missing_docs)]
 
 pub mod check;
+pub mod crc;
 pub mod eval;
 pub mod format;
 pub mod linalg;
 pub mod model;
+pub mod rng;
 pub mod scalar;
 
 pub use check::{Invalid, InvalidModel, MAGNITUDE_LIMIT};
+pub use crc::{crc32, Crc32};
 pub use eval::{gradient_floor, modulate, EvalError, Evaluation, COORD_LIMIT, EVAL_LANES};
 pub use format::{FormatError, Header};
 pub use model::{BaseDs, BaseDsKind, Capacity, CapacityError, Centre, Class, Component, Label, Model};
+pub use rng::SplitMix;
 pub use scalar::{Scalar, ScalarKind};
 
 /// The capacities of the standard evaluator: what `asvm eval`, `asvm fit`'s capacity check and

@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 use asvm_train::analysis::Region;
 use asvm_train::data::Dataset;
 use asvm_train::error::TrainError;
-use asvm_train::examples::{generate, generate_recorded, ExampleKind, ExampleOptions, RecordedOptions, RECORDED};
+use asvm_train::examples::{generate_named, NamedOptions};
 use asvm_train::fit::SolverKind;
 use asvm_train::model_io::parse_scalar;
 use asvm_train::train::{train, BaseDsChoice, TrainOptions};
@@ -150,14 +150,13 @@ fn arrays<'py>(py: Python<'py>, ds: &Dataset) -> Arrays<'py> {
 /// The names of the built-in example sets (`recorded` last, as `asvm example` lists them).
 #[pyfunction]
 pub fn example_names() -> Vec<&'static str> {
-    let mut names: Vec<&'static str> = ExampleKind::ALL.iter().map(|(n, _)| *n).collect();
-    names.push(RECORDED);
-    names
+    asvm_train::examples::example_names()
 }
 
 /// A built-in demonstration set (what `asvm example NAME` writes), as (X, V, labels, demo).
 /// `demos`, `samples` and `noise` left at None take the set's defaults (5, 100, 0; recorded: 7,
 /// 1000 and a variation of 1, which `noise` scales); `points` subsamples the recorded set only.
+/// The dispatch is the CLI's own ([`asvm_train::examples::generate_named`]).
 #[pyfunction]
 #[pyo3(signature = (name, demos=None, samples=None, noise=None, seed=1, points=None))]
 pub fn example<'py>(
@@ -169,33 +168,7 @@ pub fn example<'py>(
     seed: u64,
     points: Option<usize>,
 ) -> PyResult<Arrays<'py>> {
-    if name == RECORDED {
-        let d = RecordedOptions::default();
-        let o = RecordedOptions {
-            demos: demos.unwrap_or(d.demos),
-            samples: samples.unwrap_or(d.samples),
-            variation: noise.unwrap_or(d.variation),
-            seed,
-            points,
-        };
-        o.validate().py_err()?;
-        return Ok(arrays(py, &generate_recorded(&o)));
-    }
-    let kind = ExampleKind::parse(name).ok_or_else(|| {
-        value_error(format!("unknown example '{name}': expected one of {}", example_names().join(", ")))
-    })?;
-    if points.is_some() {
-        return Err(value_error(format!("points: only the recorded example subsamples (not {name})")));
-    }
-    let d = ExampleOptions::default();
-    let o = ExampleOptions {
-        demos: demos.unwrap_or(d.demos),
-        samples: samples.unwrap_or(d.samples),
-        noise: noise.unwrap_or(d.noise),
-        seed,
-    };
-    o.validate(kind).py_err()?;
-    let ds = generate(kind, &o);
+    let ds = generate_named(name, &NamedOptions { demos, samples, noise, seed, points }).py_err()?;
     Ok(arrays(py, &ds))
 }
 

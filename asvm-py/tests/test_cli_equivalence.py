@@ -99,13 +99,16 @@ def test_evaluate_equals_asvm_eval(cli, tmp, model2d, small2d):
     P = rng.uniform(lo - 0.5, hi + 0.5, size=(200, 2))
     write_points(tmp / "p.csv", P, header="x0,x1")
     out = cli("eval", tmp / "m.asvm", tmp / "p.csv").stdout.strip().splitlines()
-    rows = np.array([[float(v) for v in line.split(",")] for line in out[1:]])
     M = model2d.n_classes
+    # The winner is printed as its label, the values in the digits of the model's own f32.
+    cells = [line.split(",") for line in out[1:]]
+    winner = np.array([model2d.labels.index(f[M]) for f in cells])
+    rows = np.array([[np.float32(v) for i, v in enumerate(f) if i != M] for f in cells], dtype=np.float64)
     e = model2d.evaluate(P)
     assert np.array_equal(e.h, rows[:, :M])
-    assert np.array_equal(e.winner, rows[:, M].astype(int))
-    assert np.array_equal(e.grad[np.arange(len(P)), e.winner], rows[:, M + 1:M + 3])
-    assert np.array_equal(e.velocity, rows[:, M + 3:M + 5])
+    assert np.array_equal(e.winner, winner)
+    assert np.array_equal(e.grad[np.arange(len(P)), e.winner], rows[:, M:M + 2])
+    assert np.array_equal(e.velocity, rows[:, M + 2:M + 4])
     assert np.array_equal(model2d.velocity(P), e.velocity)
 
 

@@ -48,6 +48,14 @@ pub enum TrainError {
         /// What that status means here.
         detail: String,
     },
+    /// A device (the firmware, over CAN) refused a request, did not answer, or its bus failed.
+    #[error("{device}: {msg}")]
+    Device {
+        /// The device and where it is (`firmware on vcan0`).
+        device: String,
+        /// What happened.
+        msg: String,
+    },
     /// Fitting the base dynamics failed.
     #[error("class '{class}': base DS: {msg}")]
     BaseDs {
@@ -112,15 +120,6 @@ pub enum TrainError {
 }
 
 impl TrainError {
-    /// The process exit code for this error: 3 for a run whose quality criterion failed
-    /// (certification, grid search, demo), 2 for everything else (usage, data, I/O).
-    pub fn exit_code(&self) -> u8 {
-        match self {
-            TrainError::NotCertified(_) | TrainError::QualityFailed(_) => 3,
-            _ => 2,
-        }
-    }
-
     /// An I/O error on `path`.
     pub fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
         TrainError::Io { path: path.into(), source }

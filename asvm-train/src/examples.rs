@@ -94,7 +94,7 @@ impl Default for ExampleOptions {
 
 /// The seeded generator of the examples (splitmix64 with Box–Muller normals), shared with the
 /// robot simulation: deterministic across platforms.
-pub use firmware_sim::plant::SplitMix;
+pub use asvm_core::rng::SplitMix;
 
 /// One attractor of a scene and where its demonstrations start.
 #[derive(Debug, Clone)]
@@ -572,4 +572,73 @@ pub fn subsample(classes: &mut [ClassData], points: usize) {
             }
         }
     }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Every built-in set by name: what `asvm example NAME` and `asvm.datasets.example(name)` run.
+
+/// The names of the built-in sets, as `asvm example` takes them: the [`ExampleKind::ALL`]
+/// names, then [`RECORDED`].
+pub fn example_names() -> Vec<&'static str> {
+    let mut names: Vec<&'static str> = ExampleKind::ALL.iter().map(|(n, _)| *n).collect();
+    names.push(RECORDED);
+    names
+}
+
+/// The settings of [`generate_named`]: a `None` takes the set's own default ([`ExampleOptions`]:
+/// 5 demonstrations of 100 samples, no noise; [`RecordedOptions`]: 7 of 1000, variation 1,
+/// which `noise` sets); `points` subsamples the recorded set only.
+#[derive(Debug, Clone)]
+pub struct NamedOptions {
+    /// Demonstrations per class.
+    pub demos: Option<usize>,
+    /// Samples per demonstration.
+    pub samples: Option<usize>,
+    /// Noise; for the recorded set, the scale of its per-demonstration variation.
+    pub noise: Option<f64>,
+    /// Seed (default 1).
+    pub seed: u64,
+    /// Recorded only: keep this many points in all ([`RecordedOptions::points`]).
+    pub points: Option<usize>,
+}
+
+impl Default for NamedOptions {
+    fn default() -> Self {
+        NamedOptions { demos: None, samples: None, noise: None, seed: 1, points: None }
+    }
+}
+
+/// The built-in set called `name` (one of [`example_names`]): checks the options for that set
+/// ([`ExampleOptions::validate`], [`RecordedOptions::validate`]), then generates it. An unknown
+/// name, or `points` for a set other than the recorded one, is a
+/// [`crate::error::TrainError::Parameter`].
+pub fn generate_named(name: &str, o: &NamedOptions) -> crate::error::Result<Dataset> {
+    use crate::error::TrainError;
+    if name == RECORDED {
+        let d = RecordedOptions::default();
+        let r = RecordedOptions {
+            demos: o.demos.unwrap_or(d.demos),
+            samples: o.samples.unwrap_or(d.samples),
+            variation: o.noise.unwrap_or(d.variation),
+            seed: o.seed,
+            points: o.points,
+        };
+        r.validate()?;
+        return Ok(generate_recorded(&r));
+    }
+    let kind = ExampleKind::parse(name).ok_or_else(|| {
+        TrainError::Parameter(format!("unknown example '{name}': expected one of {}", example_names().join(", ")))
+    })?;
+    if o.points.is_some() {
+        return Err(TrainError::Parameter(format!("--points: only the recorded example subsamples (not {name})")));
+    }
+    let d = ExampleOptions::default();
+    let e = ExampleOptions {
+        demos: o.demos.unwrap_or(d.demos),
+        samples: o.samples.unwrap_or(d.samples),
+        noise: o.noise.unwrap_or(d.noise),
+        seed: o.seed,
+    };
+    e.validate(kind)?;
+    Ok(generate(kind, &e))
 }

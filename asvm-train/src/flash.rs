@@ -1,14 +1,25 @@
 //! `asvm flash MODEL --bus IF [--key KEY]`: sends a signed model image to the running firmware
 //! over SocketCAN with the stop-and-wait protocol of `docs/can-protocol.md` §7
 //! ([`firmware_sim::node::FlashSender`]) and reports how the firmware answered.
+//!
+//! The transfer needs SocketCAN: cargo feature `flash` (on by default) on Linux. Built without it
+//! (`--no-default-features`, or another OS) the trainer has no CAN crate, and `asvm flash` still
+//! checks the model (and signs it with `--key`), then fails with an error saying so.
 
 use std::path::Path;
-use std::time::{Duration, Instant};
+use std::time::Duration;
+#[cfg(all(feature = "flash", target_os = "linux"))]
+use std::time::Instant;
 
+#[cfg(all(feature = "flash", target_os = "linux"))]
 use firmware_sim::can::message::{decode_frame, encode, Message};
+#[cfg(all(feature = "flash", target_os = "linux"))]
 use firmware_sim::can::msg::flash::FlashAction;
+#[cfg(all(feature = "flash", target_os = "linux"))]
 use firmware_sim::can::socketcan::SocketCanBus;
+#[cfg(all(feature = "flash", target_os = "linux"))]
 use firmware_sim::can::CanBus;
+#[cfg(all(feature = "flash", target_os = "linux"))]
 use firmware_sim::node::{FlashOutcome, FlashSender, SenderStep};
 
 use crate::error::{Result, TrainError};
@@ -40,6 +51,7 @@ pub fn image_for(model: &Path, key: Option<&Path>) -> Result<Vec<u8>> {
 
 /// Runs a transfer of `image` on `bus`, calling `progress(acknowledged segments, total)`.
 /// Gives up after `timeout` overall.
+#[cfg(all(feature = "flash", target_os = "linux"))]
 pub fn send_image(
     bus: &mut SocketCanBus,
     image: &[u8],
@@ -81,7 +93,26 @@ pub fn send_image(
     }
 }
 
+/// `asvm flash` built without SocketCAN (feature `flash` off, or not Linux): checks (and signs)
+/// the model as the real command does, then fails naming what is missing.
+#[cfg(not(all(feature = "flash", target_os = "linux")))]
+pub fn flash_cmd(
+    model: &Path,
+    bus: &str,
+    key: Option<&Path>,
+    _verify_only: bool,
+    _timeout: Duration,
+    _ack_timeout: Duration,
+) -> Result<String> {
+    image_for(model, key)?;
+    Err(TrainError::Parameter(format!(
+        "CAN interface {bus}: this asvm was built without SocketCAN (cargo feature `flash` of asvm-train, \
+         Linux only), so it cannot flash"
+    )))
+}
+
 /// `asvm flash`: the whole command. Returns the outcome line to print.
+#[cfg(all(feature = "flash", target_os = "linux"))]
 pub fn flash_cmd(
     model: &Path,
     bus: &str,
@@ -91,6 +122,7 @@ pub fn flash_cmd(
     ack_timeout: Duration,
 ) -> Result<String> {
     let image = image_for(model, key)?;
+    let device = |msg: String| TrainError::Device { device: format!("firmware on {bus}"), msg };
     let mut can = SocketCanBus::open(bus).map_err(|e| TrainError::Parameter(format!("CAN interface {bus}: {e}")))?;
     let action = if verify_only { FlashAction::VerifyOnly } else { FlashAction::VerifyAndActivate };
     let t0 = Instant::now();
@@ -102,24 +134,21 @@ pub fn flash_cmd(
             crate::note!("asvm flash: {acked}/{total} segments");
         }
     })
-    .map_err(|msg| TrainError::Dataset { path: model.into(), msg })?;
+    .map_err(|msg| device(format!("flashing {}: {msg}", model.display())))?;
     let secs = t0.elapsed().as_secs_f64();
     match outcome {
         FlashOutcome::Activated { slot } => {
             Ok(format!("activated: {} bytes in {secs:.2} s, running from slot {slot:?}", image.len()))
         }
         FlashOutcome::Verified => Ok(format!("verified (not activated): {} bytes in {secs:.2} s", image.len())),
-        FlashOutcome::Refused { reason, stage } => Err(TrainError::Dataset {
-            path: model.into(),
-            msg: format!(
-                "refused by the firmware: {reason:?} ({}) during {stage:?}; the old model keeps running",
-                reason.to_u8()
-            ),
-        }),
-        FlashOutcome::NoAnswer { stage } => Err(TrainError::Dataset {
-            path: model.into(),
-            msg: format!("no answer from the firmware on {bus} during {stage:?} (after retries)"),
-        }),
+        FlashOutcome::Refused { reason, stage } => Err(device(format!(
+            "refused {}: {reason:?} ({}) during {stage:?}; the old model keeps running",
+            model.display(),
+            reason.to_u8()
+        ))),
+        FlashOutcome::NoAnswer { stage } => {
+            Err(device(format!("no answer during {stage:?} (after retries) while flashing {}", model.display())))
+        }
         FlashOutcome::BadImage => {
             Err(TrainError::Dataset { path: model.into(), msg: "empty or too large to flash".into() })
         }

@@ -1,44 +1,269 @@
 //! `asvm`: train, inspect and evaluate A-SVM models from the command line.
 //!
-//! Errors are one line on stderr (`asvm: error: FILE:LINE: cause`) with exit code 2; nothing is
-//! written on failure (`asvm_train::outputs`). Numeric options are range-checked while the
-//! command line is parsed. A closed standard output ends the program with status 141
+//! Errors are one line on stderr (`asvm: error: FILE:LINE: cause`); nothing is written on failure
+//! (`asvm_train::outputs`) except by a command that ran and then failed its quality criterion
+//! (exit 3). The exit status ([`exit_status`], `asvm --help`, docs/cli.md): 2 usage error or bad
+//! input, 1 runtime failure, 3 quality criterion failed. Numeric options are range-checked while
+//! the command line is parsed. A closed standard output ends the program with status 141
 //! (`asvm_train::stdio`). The commands run on a thread with a large stack of its own, so a model
 //! of the largest capacity (N = 6, f64) decodes whatever the shell's stack limit.
 
+use std::ffi::OsStr;
+use std::marker::PhantomData;
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::sync::Mutex;
+use std::sync::{LazyLock, Mutex};
 
+use asvm_core::ScalarKind;
 use asvm_train::analysis::cli::read_points;
 use asvm_train::data::Dataset;
 use asvm_train::data::ReadOptions;
 use asvm_train::error::{Result, TrainError};
-use asvm_train::examples::{generate, ExampleKind, ExampleOptions};
+use asvm_train::examples::{example_names, generate_named, NamedOptions};
 use asvm_train::fit::SolverKind;
-use asvm_train::model_io::{eval_points, inspect, parse_scalar, read_model};
+use asvm_train::model_io::{eval_points, inspect, read_model};
 use asvm_train::outputs::Outputs;
 use asvm_train::train::{train, BaseDsChoice, TrainOptions, PARAM_MAX, SIGMA_RANGE};
 use asvm_train::{note, outln};
-use clap::{Parser, Subcommand};
+use clap::builder::{EnumValueParser, PossibleValue, TypedValueParser};
+use clap::{Parser, Subcommand, ValueEnum};
 use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
 
 #[derive(Parser)]
-#[command(name = "asvm", version, about = "Augmented-SVM multi-attractor dynamical systems: train, inspect, evaluate")]
+#[command(
+    name = "asvm",
+    version,
+    about = "Augmented-SVM multi-attractor dynamical systems: train, inspect, evaluate",
+    after_help = AFTER_HELP
+)]
 struct Cli {
     #[command(subcommand)]
     cmd: Cmd,
 }
 
+/// The exit statuses (`asvm --help`; docs/cli.md has the same table).
+const AFTER_HELP: &str = "\
+Exit status:
+  0    success
+  1    runtime failure: the QP solver or a base DS fit failed, the model cannot be stored
+       in its scalar type, writing an output failed
+  2    usage error or bad input: an unknown option, a bad option value, an input file
+       (CSV, model, key) that is missing, unreadable or malformed
+  3    ran, but the quality criterion failed: no σ of gridsearch (or of demo) passes the
+       flow criteria (its files are written); fit --strict: the model is not certified or a
+       fit check failed (nothing written)
+  141  standard output was closed (broken pipe)
+
+Example:
+  asvm example curved-2d -o demos.csv && asvm fit demos.csv -o model.asvm --sigma 0.8
+
+See docs/cli.md for every command's -o (a file, a folder or a stem).";
+
+/// Exit status: a runtime failure.
+const EXIT_FAILURE: u8 = 1;
+/// Exit status: a usage error or bad input (clap's own errors exit with it too).
+const EXIT_USAGE: u8 = 2;
+/// Exit status: the command ran, but its quality criterion failed.
+const EXIT_QUALITY: u8 = 3;
+
+/// The exit status of `e` if its variant has one ([`exit_status`]); `None` only for a variant
+/// added to [`TrainError`] after this table (the `every_error_variant_has_an_exit_status` test
+/// fails until it is added here). `inputs` are the files the command reads.
+fn classify(e: &TrainError, inputs: &[PathBuf]) -> Option<u8> {
+    Some(match e {
+        // Reading a file named on the command line is bad input; any other file (an output, a
+        // temporary, a cache, /dev/urandom) a runtime failure.
+        TrainError::Io { path, .. } => {
+            if inputs.contains(path) {
+                EXIT_USAGE
+            } else {
+                EXIT_FAILURE
+            }
+        }
+        TrainError::Data { .. } | TrainError::Dataset { .. } | TrainError::Parameter(_) | TrainError::Array { .. } => {
+            EXIT_USAGE
+        }
+        TrainError::Solver { .. }
+        | TrainError::BaseDs { .. }
+        | TrainError::Model(_)
+        | TrainError::Unstorable { .. }
+        | TrainError::Device { .. }
+        | TrainError::Cancelled => EXIT_FAILURE,
+        TrainError::NotCertified(_) | TrainError::QualityFailed(_) | TrainError::Check { .. } => EXIT_QUALITY,
+        // TrainError is #[non_exhaustive], so another crate's match needs this arm.
+        _ => return None,
+    })
+}
+
+/// The exit status of a command that failed with `e`: [`classify`], a runtime failure for an
+/// unclassified variant.
+fn exit_status(e: &TrainError, inputs: &[PathBuf]) -> u8 {
+    classify(e, inputs).unwrap_or(EXIT_FAILURE)
+}
+
+/// The value parser of the enumerations: clap's possible values (listed in `--help`), and an
+/// unknown value is one line naming the option and every value it takes
+/// (`--solver 'fast': expected one of smo, working-set, full, auto`).
+#[derive(Clone)]
+struct Choice<E>(PhantomData<E>);
+
+fn choice<E>() -> Choice<E> {
+    Choice(PhantomData)
+}
+
+impl<E: ValueEnum + Clone + Send + Sync + 'static> TypedValueParser for Choice<E> {
+    type Value = E;
+
+    fn parse_ref(
+        &self,
+        cmd: &clap::Command,
+        arg: Option<&clap::Arg>,
+        value: &OsStr,
+    ) -> std::result::Result<E, clap::Error> {
+        if let Ok(v) = EnumValueParser::<E>::new().parse_ref(cmd, arg, value) {
+            return Ok(v);
+        }
+        let names: Vec<String> = E::value_variants()
+            .iter()
+            .filter_map(|v| v.to_possible_value())
+            .map(|p| p.get_name().to_string())
+            .collect();
+        let what = match arg {
+            Some(a) => {
+                a.get_long().map_or_else(|| format!("<{}>", a.get_id().as_str().to_uppercase()), |l| format!("--{l}"))
+            }
+            None => "value".into(),
+        };
+        let msg = format!("{what} '{}': expected one of {}\n", value.to_string_lossy(), names.join(", "));
+        Err(clap::Error::raw(clap::error::ErrorKind::InvalidValue, msg).with_cmd(cmd))
+    }
+
+    fn possible_values(&self) -> Option<Box<dyn Iterator<Item = PossibleValue> + '_>> {
+        Some(Box::new(E::value_variants().iter().filter_map(ValueEnum::to_possible_value)))
+    }
+}
+
+/// `--solver`: the names of [`SolverKind::parse`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+enum SolverArg {
+    /// Decomposition, then the exact polish (or clarabel's working set from its point).
+    #[value(name = "smo")]
+    Smo,
+    /// Clarabel on growing working sets.
+    #[value(name = "working-set")]
+    WorkingSet,
+    /// The whole QP in one clarabel solve.
+    #[value(name = "full")]
+    Full,
+    /// = smo.
+    #[value(name = "auto")]
+    Auto,
+}
+
+impl SolverArg {
+    fn kind(self) -> SolverKind {
+        match self {
+            SolverArg::Smo => SolverKind::Smo,
+            SolverArg::WorkingSet => SolverKind::WorkingSet,
+            SolverArg::Full => SolverKind::Full,
+            SolverArg::Auto => SolverKind::Auto,
+        }
+    }
+}
+
+/// `--scalar`: the names of `asvm_train::model_io::parse_scalar`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+enum ScalarArg {
+    /// 32-bit floats (the target's type).
+    #[value(name = "f32")]
+    F32,
+    /// 64-bit floats.
+    #[value(name = "f64")]
+    F64,
+}
+
+impl ScalarArg {
+    fn kind(self) -> ScalarKind {
+        match self {
+            ScalarArg::F32 => ScalarKind::F32,
+            ScalarArg::F64 => ScalarKind::F64,
+        }
+    }
+}
+
+/// `asvm example NAME`: the names of [`example_names`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+struct ExampleName(&'static str);
+
+impl ValueEnum for ExampleName {
+    fn value_variants<'a>() -> &'a [Self] {
+        static ALL: LazyLock<Vec<ExampleName>> =
+            LazyLock::new(|| example_names().into_iter().map(ExampleName).collect());
+        ALL.as_slice()
+    }
+    fn to_possible_value(&self) -> Option<PossibleValue> {
+        Some(PossibleValue::new(self.0))
+    }
+}
+
+/// `--scenario`: the names of the robot's object scenarios.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+struct ScenarioName(&'static str);
+
+impl ValueEnum for ScenarioName {
+    fn value_variants<'a>() -> &'a [Self] {
+        static ALL: LazyLock<Vec<ScenarioName>> =
+            LazyLock::new(|| firmware_sim::plant::Scenario::ALL.iter().map(|(n, _)| ScenarioName(n)).collect());
+        ALL.as_slice()
+    }
+    fn to_possible_value(&self) -> Option<PossibleValue> {
+        Some(PossibleValue::new(self.0))
+    }
+}
+
+/// The value parser of `--base-ds` ([`BaseDsChoice::parse`], whose message an error is): an
+/// enumeration but for `lpv:K`, so its possible values are listed for `--help` only.
+#[derive(Clone)]
+struct BaseDsParser;
+
+impl TypedValueParser for BaseDsParser {
+    type Value = BaseDsChoice;
+
+    fn parse_ref(
+        &self,
+        cmd: &clap::Command,
+        _arg: Option<&clap::Arg>,
+        value: &OsStr,
+    ) -> std::result::Result<BaseDsChoice, clap::Error> {
+        let s = value.to_string_lossy();
+        BaseDsChoice::parse(&s)
+            .map_err(|e| clap::Error::raw(clap::error::ErrorKind::InvalidValue, format!("{e}\n")).with_cmd(cmd))
+    }
+
+    fn possible_values(&self) -> Option<Box<dyn Iterator<Item = PossibleValue> + '_>> {
+        let k = asvm_core::profile::MAX_COMPONENTS;
+        Some(Box::new(
+            [
+                PossibleValue::new("linear").help("A stable linear DS"),
+                PossibleValue::new("lpv").help("A stable LPV DS, its number of components K chosen by BIC"),
+                PossibleValue::new("lpv:K").help(format!("A stable LPV DS of K components, 1 ≤ K ≤ {k}")),
+            ]
+            .into_iter(),
+        ))
+    }
+}
+
 #[derive(Subcommand)]
 enum Cmd {
     /// Make an Ed25519 key pair for signing models: KEY (secret, mode 0600) and KEY.pub.
+    #[command(after_help = "Example:\n  asvm keygen -o key")]
     Keygen {
         /// The secret key file to write (KEY.pub is written beside it).
         #[arg(short, long)]
         output: PathBuf,
     },
     /// Sign a model file for the firmware's model flash: SIGNED = MODEL + Ed25519 signature.
+    #[command(after_help = "Example:\n  asvm sign model.asvm --key key -o model.signed")]
     Sign {
         /// The model file.
         model: PathBuf,
@@ -51,12 +276,14 @@ enum Cmd {
     },
     /// Write the built-in 3-D pitcher model (three grasp points, object frame; trained once and
     /// cached) to a file: what `asvm robot` and the CAN-in-the-loop tests run.
+    #[command(after_help = "Example:\n  asvm robot-model -o pitcher.asvm")]
     RobotModel {
         /// The model file to write.
         #[arg(short, long)]
         output: PathBuf,
     },
     /// Send a model to the running firmware over CAN (SocketCAN, base bus) and activate it.
+    #[command(after_help = "Example:\n  asvm flash model.signed --bus vcan1")]
     Flash {
         /// The model file (signed, or signed on the fly with --key).
         model: PathBuf,
@@ -78,6 +305,7 @@ enum Cmd {
         ack_timeout_ms: u64,
     },
     /// Train a model from demonstrations (CSV: class,demo[,t],x0..,v0..).
+    #[command(after_help = "Example:\n  asvm fit demos.csv -o model.asvm --sigma 0.8 -C 10")]
     Fit {
         /// The demonstrations.
         data: PathBuf,
@@ -88,7 +316,7 @@ enum Cmd {
         #[arg(long, default_value_t = 0.3, allow_hyphen_values = true, value_parser = ranged(SIGMA_RANGE.0, SIGMA_RANGE.1, false))]
         sigma: f64,
         /// Upper bound C of the Lyapunov multipliers β.
-        #[arg(long = "C", default_value_t = 10.0, allow_hyphen_values = true, value_parser = positive(PARAM_MAX))]
+        #[arg(short = 'C', long = "C", visible_alias = "c", default_value_t = 10.0, allow_hyphen_values = true, value_parser = positive(PARAM_MAX))]
         c: f64,
         /// Deflection floor ε [default: 5% of the median demonstrated speed].
         #[arg(long, allow_hyphen_values = true, value_parser = ranged(0.0, PARAM_MAX, false))]
@@ -100,15 +328,15 @@ enum Cmd {
         /// Attractor of a class, LABEL=x,y,... [default: mean of its demos' last points].
         #[arg(long = "attractor", value_name = "LABEL=x,y,...")]
         attractors: Vec<String>,
-        /// Base dynamics per class: linear, lpv (K by BIC) or lpv:K.
-        #[arg(long, default_value = "lpv")]
-        base_ds: String,
-        /// QP method: smo (default: decomposition, then the exact polish or clarabel's working set from its point), working-set, full, or auto (= smo).
-        #[arg(long, default_value = "auto")]
-        solver: String,
+        /// Base dynamics per class.
+        #[arg(long, default_value = "lpv", value_name = "BASE_DS", value_parser = BaseDsParser)]
+        base_ds: BaseDsChoice,
+        /// QP method.
+        #[arg(long, default_value = "auto", value_parser = choice::<SolverArg>())]
+        solver: SolverArg,
         /// Scalar type of the model file (the target uses f32).
-        #[arg(long, default_value = "f32")]
-        scalar: String,
+        #[arg(long, default_value = "f32", value_parser = choice::<ScalarArg>())]
+        scalar: ScalarArg,
         /// Fail (exit 3, nothing written) if an attractor is not a strict maximum of its h or not
         /// inside its own region, or the model is not certified.
         #[arg(long)]
@@ -135,6 +363,7 @@ enum Cmd {
         ignore_columns: Vec<String>,
     },
     /// Print everything in a model file.
+    #[command(after_help = "Example:\n  asvm inspect model.asvm")]
     Inspect {
         /// The model file.
         model: PathBuf,
@@ -143,18 +372,24 @@ enum Cmd {
         json: bool,
     },
     /// Evaluate a model at points (CSV, N coordinates per row, header optional).
+    #[command(
+        after_help = "Example:\n  printf 'x0,x1\\n0.5,0.5\\n-0.2,0.9\\n' > points.csv\n  asvm eval model.asvm points.csv"
+    )]
     Eval {
         /// The model file.
         model: PathBuf,
         /// The points.
         points: PathBuf,
     },
-    /// Write a built-in demonstration set: curved-2d, straight-2d, curved-3d, straight-3d, or
-    /// recorded (tablet-like handwriting: 4 shapes in m, 1000 samples per demonstration at 200 Hz,
-    /// quantised to 0.01 mm, at rest on the attractors; docs/data-format.md).
+    /// Write a built-in demonstration set: curved or straight demonstrations of 4 attractors in
+    /// 2-D or 3 in 3-D, or recorded (tablet-like handwriting: 4 shapes in m, 1000 samples per
+    /// demonstration at 200 Hz, quantised to 0.01 mm, at rest on the attractors;
+    /// docs/data-format.md).
+    #[command(after_help = "Example:\n  asvm example curved-2d -o demos.csv")]
     Example {
         /// Which set.
-        name: String,
+        #[arg(value_parser = choice::<ExampleName>())]
+        name: ExampleName,
         /// Output CSV [default: standard output].
         #[arg(short, long)]
         output: Option<PathBuf>,
@@ -178,12 +413,13 @@ enum Cmd {
     },
     /// Simulate the 10-DOF robot reaching for a grasp point at 1 kHz (lock step, faster than real
     /// time): writes DIR/summary.json, DIR/trajectory.csv and DIR/path.png.
+    #[command(after_help = "Example:\n  asvm robot --scenario moved -o run")]
     Robot {
         /// A 3-D model file [default: the built-in pitcher model, trained once and cached].
         model: Option<PathBuf>,
-        /// static, moved, rotated, falling or pushed.
-        #[arg(long)]
-        scenario: String,
+        /// What the pitcher does.
+        #[arg(long, value_parser = choice::<ScenarioName>())]
+        scenario: ScenarioName,
         /// Seed of the random start.
         #[arg(long, default_value_t = 1)]
         seed: u64,
@@ -199,6 +435,9 @@ enum Cmd {
     /// `start,winner,converged,steps,x0..` (final position). converged: within 1e-3 × the model's
     /// scale (the largest distance between two attractors, at least σ) of the final winner's
     /// attractor; integration stops early within 1e-5 × scale.
+    #[command(
+        after_help = "Example:\n  printf '1.5,1.5\\n-1.5,0.5\\n' > starts.csv\n  asvm simulate model.asvm starts.csv --steps 1000 --trajectories paths.csv"
+    )]
     Simulate {
         /// The model file.
         model: PathBuf,
@@ -218,6 +457,7 @@ enum Cmd {
     /// test (paper Fig. 6b); also fit each σ on all the data and score its flow (grid
     /// convergence, r_ROA). Writes OUT.csv, OUT_folds.csv, OUT_flow.csv, OUT.png and prints the
     /// best σ: the least mean test e_m among those whose flow passes.
+    #[command(after_help = "Example:\n  asvm gridsearch demos.csv --sigma 0.3:1.2:4 -o gs.csv")]
     Gridsearch {
         /// The demonstrations.
         data: PathBuf,
@@ -225,7 +465,7 @@ enum Cmd {
         #[arg(long)]
         sigma: String,
         /// Upper bounds C: LO:HI:N or a list.
-        #[arg(long = "C", default_value = "10")]
+        #[arg(short = 'C', long = "C", visible_alias = "c", default_value = "10")]
         c: String,
         /// Folds (2 to 100, at most the number of demonstrations of a class).
         #[arg(long, default_value_t = 5, value_parser = clap::value_parser!(u64).range(2..=100))]
@@ -243,6 +483,7 @@ enum Cmd {
     },
     /// Analyse a model: DIR/report.json (SVs, e_m, r_ROA, spurious attractors, Hessian at x*,
     /// fit checks of MODEL.report.json) and figures.
+    #[command(after_help = "Example:\n  asvm report model.asvm demos.csv -o report")]
     Report {
         /// The model file.
         model: PathBuf,
@@ -256,11 +497,34 @@ enum Cmd {
         output: PathBuf,
     },
     /// Built-in data end to end: examples, σ grid search, fit at the best σ, report.
+    #[command(after_help = "Example:\n  asvm demo -o out/demo")]
     Demo {
         /// Output folder.
         #[arg(short, long, default_value = "out/demo")]
         output: PathBuf,
     },
+}
+
+impl Cmd {
+    /// The files the command reads that its command line names: an I/O error on one of them is
+    /// bad input (exit 2), on any other file a runtime failure (exit 1).
+    fn inputs(&self) -> Vec<PathBuf> {
+        let mut v: Vec<&PathBuf> = match self {
+            Cmd::Keygen { .. } | Cmd::RobotModel { .. } | Cmd::Example { .. } | Cmd::Demo { .. } => vec![],
+            Cmd::Sign { model, key, .. } => vec![model, key],
+            Cmd::Flash { model, key, .. } => [Some(model), key.as_ref()].into_iter().flatten().collect(),
+            Cmd::Fit { data, .. } | Cmd::Gridsearch { data, .. } => vec![data],
+            Cmd::Inspect { model, .. } => vec![model],
+            Cmd::Eval { model, points } => vec![model, points],
+            Cmd::Robot { model, .. } => model.iter().collect(),
+            Cmd::Simulate { model, starts, .. } => vec![model, starts],
+            Cmd::Report { model, data, test, .. } => {
+                [Some(model), Some(data), test.as_ref()].into_iter().flatten().collect()
+            }
+        };
+        v.dedup();
+        v.into_iter().cloned().collect()
+    }
 }
 
 /// A clap value parser for a finite f64 in `lo..=hi` (`lo` excluded when `open`).
@@ -291,6 +555,53 @@ fn parse_attractor(s: &str) -> Result<(String, Vec<f64>)> {
     Ok((label.to_string(), v))
 }
 
+/// A number of a model file in the shortest digits that read back to it in the file's own
+/// scalar type: an f32 model's numbers (widened to f64, exactly, when read) as f32 (`0.35410905`,
+/// not `0.3541090488433838`).
+fn stored(v: f64, scalar: ScalarKind) -> String {
+    match scalar {
+        ScalarKind::F32 => format!("{}", v as f32),
+        ScalarKind::F64 => format!("{v}"),
+    }
+}
+
+/// A value of `asvm inspect`'s JSON as text: its numbers by [`stored`], arrays as `[a, b]`.
+fn stored_json(v: &serde_json::Value, scalar: ScalarKind) -> String {
+    match v {
+        serde_json::Value::Number(x) if x.is_f64() => stored(x.as_f64().unwrap_or(f64::NAN), scalar),
+        serde_json::Value::Array(a) => {
+            format!("[{}]", a.iter().map(|x| stored_json(x, scalar)).collect::<Vec<_>>().join(", "))
+        }
+        other => other.to_string(),
+    }
+}
+
+/// `asvm eval`'s CSV (`h0..,winner,g0..,v0..`, from `asvm_train::model_io::eval_points`, which
+/// prints every number as an f64 in exponent form and the winner as its index) with every
+/// number by [`stored`] and the winner as its label (`labels`, in the model's order).
+fn eval_text(csv: &str, scalar: ScalarKind, labels: &[String]) -> String {
+    let mut lines = csv.lines();
+    let mut s = String::new();
+    let Some(header) = lines.next() else { return s };
+    let winner = header.split(',').position(|f| f == "winner");
+    s += header;
+    s.push('\n');
+    for line in lines {
+        let fields: Vec<String> = line
+            .split(',')
+            .enumerate()
+            .map(|(i, f)| match (Some(i) == winner, f.parse::<usize>(), f.parse::<f64>()) {
+                (true, Ok(m), _) if m < labels.len() => asvm_train::analysis::cli::csv_field(&labels[m]),
+                (false, _, Ok(v)) => stored(v, scalar),
+                _ => f.to_string(),
+            })
+            .collect();
+        s += &fields.join(",");
+        s.push('\n');
+    }
+    s
+}
+
 fn fit_cmd(cmd: Cmd) -> Result<()> {
     let Cmd::Fit {
         data,
@@ -314,24 +625,15 @@ fn fit_cmd(cmd: Cmd) -> Result<()> {
     else {
         unreachable!()
     };
-    let scalar = parse_scalar(&scalar)?;
+    let scalar = scalar.kind();
     let attractors: Vec<(String, Vec<f64>)> = attractors.iter().map(|a| parse_attractor(a)).collect::<Result<_>>()?;
     for (i, (label, _)) in attractors.iter().enumerate() {
         if attractors[..i].iter().any(|(l, _)| l == label) {
             return Err(TrainError::Parameter(format!("--attractor: class '{label}' is given twice")));
         }
     }
-    let mut o = TrainOptions {
-        sigma,
-        c,
-        epsilon,
-        fade_radius,
-        attractors,
-        base_ds: BaseDsChoice::parse(&base_ds)?,
-        strict,
-        ..TrainOptions::default()
-    };
-    o.fit.solver = SolverKind::parse(&solver)?;
+    let mut o = TrainOptions { sigma, c, epsilon, fade_radius, attractors, base_ds, strict, ..TrainOptions::default() };
+    o.fit.solver = solver.kind();
     o.fit.hessian_margin = Some(hessian_margin);
     o.certify.enabled = !no_certify;
     o.certify.scalar = scalar;
@@ -513,6 +815,8 @@ fn run(cli: Cli) -> Result<()> {
         Cmd::Inspect { model, json } => {
             let (bytes, h) = read_model(&model)?;
             let v = inspect(&bytes, &h, &model)?;
+            let kind = ScalarKind::from_byte(h.scalar).unwrap_or(ScalarKind::F64);
+            let n = |v: &serde_json::Value| stored_json(v, kind);
             if json {
                 outln!("{}", serde_json::to_string_pretty(&v).expect("serialises"));
             } else {
@@ -523,19 +827,19 @@ fn run(cli: Cli) -> Result<()> {
                     v["scalar"].as_str().unwrap_or(""),
                     v["dim"],
                     h.classes,
-                    v["epsilon"],
-                    v["fade_radius"]
+                    n(&v["epsilon"]),
+                    n(&v["fade_radius"])
                 );
                 for c in v["classes"].as_array().into_iter().flatten() {
                     s += &format!(
                         "class {}: attractor {}, λ = {}, b = {}, {} α-SVs, {} β-SVs, γ = {}, base DS {} with {} component(s)\n",
                         c["label"],
-                        c["attractor"],
-                        c["kernel_precision"],
-                        c["bias"],
+                        n(&c["attractor"]),
+                        n(&c["kernel_precision"]),
+                        n(&c["bias"]),
                         c["alpha"].as_array().map_or(0, |a| a.len()),
                         c["beta"].as_array().map_or(0, |a| a.len()),
-                        c["gamma"],
+                        n(&c["gamma"]),
                         c["base_ds"]["kind"],
                         c["base_ds"]["components"].as_array().map_or(0, |a| a.len()),
                     );
@@ -547,11 +851,20 @@ fn run(cli: Cli) -> Result<()> {
         Cmd::Eval { model, points } => {
             let (bytes, h) = read_model(&model)?;
             let pts = read_points(&points, Some(h.dim as usize))?;
-            asvm_train::stdio::out(&eval_points(&bytes, &h, &model, &pts)?);
+            let csv = eval_points(&bytes, &h, &model, &pts)?;
+            let info = inspect(&bytes, &h, &model)?;
+            let labels: Vec<String> = info["classes"]
+                .as_array()
+                .into_iter()
+                .flatten()
+                .map(|c| c["label"].as_str().unwrap_or("").to_string())
+                .collect();
+            let kind = ScalarKind::from_byte(h.scalar).unwrap_or(ScalarKind::F64);
+            asvm_train::stdio::out(&eval_text(&csv, kind, &labels));
             Ok(())
         }
         Cmd::Robot { model, scenario, seed, start, output } => {
-            asvm_train::robot::robot_cmd(model.as_deref(), &scenario, seed, &start, &output)
+            asvm_train::robot::robot_cmd(model.as_deref(), scenario.0, seed, &start, &output)
         }
         Cmd::Simulate { model, starts, dt, steps, trajectories } => {
             let steps = usize::try_from(steps).map_err(|_| TrainError::Parameter("--steps: too large".into()))?;
@@ -580,38 +893,7 @@ fn run(cli: Cli) -> Result<()> {
                 outs.output(p, "--output");
                 outs.check()?;
             }
-            let ds = if name == asvm_train::examples::RECORDED {
-                let d = asvm_train::examples::RecordedOptions::default();
-                let o = asvm_train::examples::RecordedOptions {
-                    demos: demos.unwrap_or(d.demos),
-                    samples: samples.unwrap_or(d.samples),
-                    variation: noise.unwrap_or(d.variation),
-                    seed,
-                    points,
-                };
-                o.validate()?;
-                asvm_train::examples::generate_recorded(&o)
-            } else {
-                let kind = ExampleKind::parse(&name).ok_or_else(|| {
-                    let mut names: Vec<&str> = ExampleKind::ALL.iter().map(|(n, _)| *n).collect();
-                    names.push(asvm_train::examples::RECORDED);
-                    TrainError::Parameter(format!("unknown example '{name}': expected one of {}", names.join(", ")))
-                })?;
-                if points.is_some() {
-                    return Err(TrainError::Parameter(format!(
-                        "--points: only the recorded example subsamples (not {name})"
-                    )));
-                }
-                let d = ExampleOptions::default();
-                let o = ExampleOptions {
-                    demos: demos.unwrap_or(d.demos),
-                    samples: samples.unwrap_or(d.samples),
-                    noise: noise.unwrap_or(d.noise),
-                    seed,
-                };
-                o.validate(kind)?;
-                generate(kind, &o)
-            };
+            let ds = generate_named(name.0, &NamedOptions { demos, samples, noise, seed, points })?;
             match output {
                 Some(p) => {
                     outs.put(&p, ds.to_csv().as_bytes())?;
@@ -630,7 +912,7 @@ fn run(cli: Cli) -> Result<()> {
 const STACK_BYTES: usize = 256 << 20;
 
 /// Parses the command line; a usage error is one line (`asvm: error: …`, clap's message with its
-/// lines joined) and exit 2, help and version go to stdout with exit 0.
+/// lines joined) and exit 2 ([`EXIT_USAGE`]), help and version go to stdout with exit 0.
 fn parse_cli() -> Cli {
     use clap::error::ErrorKind;
     match Cli::try_parse() {
@@ -641,7 +923,7 @@ fn parse_cli() -> Cli {
         }
         Err(e) if e.kind() == ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand => {
             note!("{e}");
-            std::process::exit(2)
+            std::process::exit(EXIT_USAGE.into())
         }
         Err(e) => {
             let text = e.to_string();
@@ -652,13 +934,14 @@ fn parse_cli() -> Cli {
                 .collect();
             let line = parts.join(" ");
             note!("asvm: error: {} (see --help)", line.strip_prefix("error: ").unwrap_or(&line));
-            std::process::exit(2)
+            std::process::exit(EXIT_USAGE.into())
         }
     }
 }
 
 fn main() -> ExitCode {
     let cli = parse_cli();
+    let inputs = cli.cmd.inputs();
     let _ = rayon::ThreadPoolBuilder::new().stack_size(64 << 20).build_global();
     let worker = std::thread::Builder::new().name("asvm".into()).stack_size(STACK_BYTES).spawn(move || run(cli));
     let result = match worker {
@@ -669,7 +952,125 @@ fn main() -> ExitCode {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             note!("asvm: error: {e}");
-            ExitCode::from(e.exit_code())
+            ExitCode::from(exit_status(&e, &inputs))
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::CommandFactory;
+
+    #[test]
+    fn the_command_line_is_well_formed() {
+        Cli::command().debug_assert();
+    }
+
+    /// An error of every variant of [`TrainError`] (in its declaration order) with the exit status
+    /// it must have; an I/O error twice, on an input and on another file.
+    fn samples() -> Vec<(TrainError, u8)> {
+        let io = |p: &str| TrainError::io(p, std::io::Error::other("x"));
+        let s = || "x".to_string();
+        vec![
+            (io("in.csv"), EXIT_USAGE),
+            (io("out.asvm"), EXIT_FAILURE),
+            (TrainError::Data { path: "in.csv".into(), line: 1, msg: s() }, EXIT_USAGE),
+            (TrainError::Dataset { path: "in.csv".into(), msg: s() }, EXIT_USAGE),
+            (TrainError::Parameter(s()), EXIT_USAGE),
+            (TrainError::Solver { class: s(), status: s(), iterations: 1, detail: s() }, EXIT_FAILURE),
+            (TrainError::Device { device: s(), msg: s() }, EXIT_FAILURE),
+            (TrainError::BaseDs { class: s(), msg: s() }, EXIT_FAILURE),
+            (TrainError::Model(s()), EXIT_FAILURE),
+            (TrainError::Array { array: s(), row: 0, msg: s() }, EXIT_USAGE),
+            (
+                TrainError::Unstorable { class: s(), scalar: s(), what: s(), error: 1.0, scale: 1.0, fraction: 1.0 },
+                EXIT_FAILURE,
+            ),
+            (TrainError::Cancelled, EXIT_FAILURE),
+            (TrainError::NotCertified(s()), EXIT_QUALITY),
+            (TrainError::QualityFailed(s()), EXIT_QUALITY),
+            (TrainError::Check { class: s(), msg: s() }, EXIT_QUALITY),
+        ]
+    }
+
+    /// `TrainError` is `#[non_exhaustive]`, so [`classify`] needs a wildcard arm and the compiler
+    /// cannot force a decision for a new variant: this test does, reading the variants from
+    /// error.rs.
+    #[test]
+    fn every_error_variant_has_an_exit_status() {
+        let src = include_str!("error.rs");
+        let body = &src[src.find("pub enum TrainError {").expect("the enum")..];
+        let body = &body[..body.find("\n}").expect("its end")];
+        let first_word = |l: &str| l.split(|c: char| !c.is_ascii_alphanumeric()).next().unwrap_or("").to_string();
+        let declared: Vec<String> = body
+            .lines()
+            .skip(1)
+            .filter_map(|l| l.strip_prefix("    "))
+            .filter(|l| l.starts_with(|c: char| c.is_ascii_uppercase()))
+            .map(first_word)
+            .collect();
+        let mut sampled: Vec<String> = samples().iter().map(|(e, _)| first_word(&format!("{e:?}"))).collect();
+        sampled.dedup();
+        assert!(declared.len() >= 13, "{declared:?}");
+        assert_eq!(sampled, declared, "a new TrainError variant needs an exit status in classify() and a sample here");
+        let inputs = [PathBuf::from("in.csv")];
+        for (e, want) in samples() {
+            assert_eq!(classify(&e, &inputs), Some(want), "{e:?}");
+            assert_eq!(exit_status(&e, &inputs), want, "{e:?}");
+        }
+    }
+
+    fn names<E: ValueEnum>() -> Vec<String> {
+        E::value_variants().iter().filter_map(|v| v.to_possible_value()).map(|p| p.get_name().to_string()).collect()
+    }
+
+    /// The enumerations take exactly the spellings the library (and the Python package) parse.
+    #[test]
+    fn enumerations_take_the_library_spellings() {
+        assert_eq!(names::<SolverArg>(), ["smo", "working-set", "full", "auto"]);
+        for v in SolverArg::value_variants() {
+            let name = v.to_possible_value().unwrap().get_name().to_string();
+            assert_eq!(SolverKind::parse(&name).unwrap(), v.kind(), "{name}");
+        }
+        assert_eq!(names::<ScalarArg>(), ["f32", "f64"]);
+        for v in ScalarArg::value_variants() {
+            let name = v.to_possible_value().unwrap().get_name().to_string();
+            assert_eq!(asvm_train::model_io::parse_scalar(&name).unwrap(), v.kind(), "{name}");
+        }
+        assert!(SolverKind::parse("Smo").is_err() && asvm_train::model_io::parse_scalar("F32").is_err());
+        assert_eq!(names::<ExampleName>(), example_names());
+        assert_eq!(names::<ExampleName>().last().map(String::as_str), Some(asvm_train::examples::RECORDED));
+        for n in names::<ScenarioName>() {
+            assert!(firmware_sim::plant::Scenario::parse(&n).is_some(), "{n}");
+        }
+        assert_eq!(names::<ScenarioName>(), ["static", "moved", "rotated", "falling", "pushed"]);
+    }
+
+    #[test]
+    fn base_ds_takes_what_the_library_parses() {
+        let parse = |s: &str| Cli::try_parse_from(["asvm", "fit", "d.csv", "-o", "m.asvm", "--base-ds", s]);
+        for (s, want) in
+            [("linear", BaseDsChoice::Linear), ("lpv", BaseDsChoice::Lpv(None)), ("lpv:3", BaseDsChoice::Lpv(Some(3)))]
+        {
+            match parse(s).map(|c| c.cmd) {
+                Ok(Cmd::Fit { base_ds, .. }) => assert_eq!(base_ds, want, "{s}"),
+                _ => panic!("{s} refused"),
+            }
+        }
+        for s in ["lpv:0", "lpv:99", "LPV", "lpv:"] {
+            let e = parse(s).err().unwrap_or_else(|| panic!("{s} taken")).to_string();
+            assert!(e.contains(&format!("--base-ds '{s}'")), "{e}");
+        }
+    }
+
+    #[test]
+    fn stored_values_print_in_their_own_type() {
+        let x = 0.354_109_05_f32;
+        assert_eq!(stored(f64::from(x), ScalarKind::F32), "0.35410905");
+        assert_eq!(stored(f64::from(x), ScalarKind::F64), "0.3541090488433838");
+        let csv = format!("h0,h1,winner,g0\n{:e},{:e},1,{:e}\n", f64::from(x), -2.5, f64::from(-x));
+        let labels = ["a".to_string(), "b,c".to_string()];
+        assert_eq!(eval_text(&csv, ScalarKind::F32, &labels), "h0,h1,winner,g0\n0.35410905,-2.5,\"b,c\",-0.35410905\n");
     }
 }

@@ -257,12 +257,11 @@ pub fn parse_scalar(s: &str) -> Result<ScalarKind> {
     }
 }
 
-/// Writes `bytes` to `path` through a temporary file in the same folder and a rename, so a
-/// failure never leaves a partial file behind ([`crate::outputs::Outputs`] with one file).
+/// Writes `bytes` to `path` through a synced temporary file in the same folder and a rename, so a
+/// failure never leaves a partial file behind: [`firmware_sim::fs::write_atomic`] with the
+/// trainer's error (naming `path`).
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    let mut o = crate::outputs::Outputs::new();
-    o.put(path, bytes)?;
-    o.commit().map(drop)
+    firmware_sim::fs::write_atomic(path, bytes).map_err(|e| TrainError::io(path, e))
 }
 
 /// Reads a model file's bytes and its header.

@@ -10,9 +10,10 @@
 //! uncommitted set removes its temporaries and any folder it made.
 //!
 //! Temporaries are named `.asvm-tmp-PID-N[.EXT]`, short whatever the destination's name (the
-//! extension is kept for writers that pick the format by it). A run killed before it commits
-//! leaves them behind; the next command writing into that folder removes the ones whose process
-//! no longer exists ([`clean_stale`]).
+//! extension is kept for writers that pick the format by it): [`firmware_sim::fs::atomic_tmp`],
+//! the same names [`firmware_sim::fs::write_atomic`] (one file) writes through. A run killed
+//! before it commits leaves them behind; the next command writing into that folder removes the
+//! ones whose process no longer exists ([`clean_stale`]).
 //!
 //! An output that is a special file (`/dev/null`, a FIFO) is written to, not renamed over.
 //!
@@ -24,13 +25,11 @@ use std::collections::HashSet;
 use std::fs::File;
 use std::io::Write;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicUsize, Ordering};
+
+pub use firmware_sim::fs::folder_of;
+use firmware_sim::fs::{atomic_tmp, is_special, tmp_in, TMP_PREFIX};
 
 use crate::error::{Result, TrainError};
-
-const TMP_PREFIX: &str = ".asvm-tmp-";
-
-static COUNTER: AtomicUsize = AtomicUsize::new(0);
 
 /// The identity of a path for collision checks: the canonical folder and the file name, and the
 /// file's (device, inode) when it exists (catches hard links and symbolic links).
@@ -54,11 +53,6 @@ fn identities(p: &Path) -> Vec<Identity> {
         ids.push(Identity::Inode(m.dev(), m.ino()));
     }
     ids
-}
-
-/// The folder a file is in (`.` for a bare name).
-pub fn folder_of(p: &Path) -> &Path {
-    p.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."))
 }
 
 struct Staged {
@@ -179,18 +173,8 @@ impl Outputs {
     }
 
     fn tmp_for(&mut self, dest: &Path) -> Result<PathBuf> {
-        let dir = folder_of(dest).to_path_buf();
-        self.make_dirs(&dir)?;
-        let n = COUNTER.fetch_add(1, Ordering::Relaxed);
-        let ext = dest
-            .extension()
-            .map(|e| e.to_string_lossy().into_owned())
-            .filter(|e| e.len() <= 16 && e.chars().all(|c| c.is_ascii_alphanumeric()));
-        let name = match ext {
-            Some(e) => format!("{TMP_PREFIX}{}-{n}.{e}", std::process::id()),
-            None => format!("{TMP_PREFIX}{}-{n}", std::process::id()),
-        };
-        Ok(dir.join(name))
+        self.make_dirs(folder_of(dest))?;
+        Ok(atomic_tmp(dest))
     }
 
     /// Stages `bytes` for `dest`.
@@ -246,8 +230,7 @@ impl Outputs {
             return Err(param(format!("{}: no such folder", dest.display())));
         }
         clean_stale(dest);
-        let n = COUNTER.fetch_add(1, Ordering::Relaxed);
-        let tmp = dest.join(format!("{TMP_PREFIX}{}-{n}", std::process::id()));
+        let tmp = tmp_in(dest, None);
         std::fs::create_dir(&tmp).map_err(|e| TrainError::io(&tmp, e))?;
         self.staged_dirs.push(StagedDir { dest: dest.to_path_buf(), tmp: tmp.clone() });
         Ok(tmp)
@@ -345,12 +328,6 @@ impl Drop for Outputs {
             }
         }
     }
-}
-
-/// Whether `p` exists and is neither a regular file nor a folder (a device such as `/dev/null`,
-/// a FIFO, a socket): renaming over it would replace the special file itself.
-fn is_special(p: &Path) -> bool {
-    std::fs::metadata(p).is_ok_and(|m| !m.is_file() && !m.is_dir())
 }
 
 /// Copies a staged temporary into a special file (written to, as a shell redirection would) and

@@ -45,7 +45,7 @@ const DEFAULT_CASES: u64 = 1500;
 // ---------------------------------------------------------------------------------------------
 // Random numbers.
 
-/// SplitMix64.
+/// SplitMix64 ([`asvm_core::rng::splitmix64`]) with the cases' helpers.
 struct Rng(u64);
 
 impl Rng {
@@ -53,11 +53,7 @@ impl Rng {
         Rng(seed ^ 0x5EED_A5F0_0D15_EA5E)
     }
     fn next(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
+        asvm_core::rng::splitmix64(&mut self.0)
     }
     fn below(&mut self, n: usize) -> usize {
         assert!(n > 0);

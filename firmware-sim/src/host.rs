@@ -597,24 +597,9 @@ impl<B: CanBus> CanBus for Tracing<B> {
     }
 }
 
-/// Writes `text` to `path` atomically (temporary file in the same directory, then rename).
-///
-/// # Errors
-/// The file cannot be written.
-pub fn write_atomic(path: &Path, text: &str) -> std::io::Result<()> {
-    let tmp = atomic_tmp(path);
-    std::fs::write(&tmp, text)?;
-    std::fs::rename(&tmp, path)
-}
-
-/// The temporary [`write_atomic`] writes `path` through.
-#[must_use]
-pub fn atomic_tmp(path: &Path) -> PathBuf {
-    path.with_extension("tmp")
-}
-
 /// The files `--status` and `--trace` write, as [`Args::distinct_files`] takes them: the status
-/// file and its [`atomic_tmp`], and the trace file.
+/// file and the trace file. (The status file is written with [`crate::fs::write_atomic`], whose
+/// temporaries are fresh hidden names no other option can name.)
 #[must_use]
 pub fn status_and_trace_files<'a>(
     status: Option<&'a Path>,
@@ -623,7 +608,6 @@ pub fn status_and_trace_files<'a>(
     let mut files = Vec::new();
     if let Some(p) = status {
         files.push(("--status", p, p.to_path_buf(), "the status file"));
-        files.push(("--status", p, atomic_tmp(p), "the status file's temporary file"));
     }
     if let Some(p) = trace {
         files.push(("--trace", p, p.to_path_buf(), "the trace file"));

@@ -6,6 +6,8 @@
 pub mod can;
 pub mod controller;
 pub mod flash;
+#[cfg(feature = "fs")]
+pub mod fs;
 #[cfg(feature = "std")]
 pub mod host;
 pub mod node;

@@ -226,12 +226,16 @@ fn every_other_option_is_checked_before_any_bus() {
     refused_fw(&dir, &["--status", &status, "--trace", &status], "--trace", &status);
     refused_fw(&dir, &["--trace", &key], "--trace", &key);
     refused_fw(&dir, &["--trace", &flash_meta], "--trace", &flash_meta);
-    // Its temporary file (key.tmp) would overwrite the key.
+    // The status file's temporaries are fresh hidden names (`firmware_sim::fs::atomic_tmp`), not
+    // `key.tmp` beside `key.json` as they once were: that key is no collision, the checks pass
+    // and the program gets as far as reading the (missing) key, exit 1.
     let key_tmp = dir.join("key.tmp").to_string_lossy().into_owned();
     let a = fw_args(&dir, &["--status", &key_tmp_status]);
     let mut a: Vec<&str> = a.iter().map(String::as_str).collect();
     a[7] = &key_tmp;
-    refused(FIRMWARE, &a, &dir, "--status", &key_tmp_status);
+    let (code, _, err) = run(FIRMWARE, &a);
+    assert_eq!(code, 1, "{err}");
+    assert!(err.contains("key.tmp"), "{err}");
     let e =
         refused(FIRMWARE, &["--arm-bus", "nosuchcan0", "--base-bus", "nosuchcan0"], &dir, "--base-bus", "nosuchcan0");
     assert!(e.contains("same interface as --arm-bus"), "{e}");

@@ -105,9 +105,11 @@ def test_eval_matches_numpy_recomputation(tmp_path, hil_metric):
     out = run("eval", "m.asvm", "p.csv", cwd=tmp_path).strip().splitlines()
     mc = len(model["classes"])
     assert out[0].split(",") == [f"h{i}" for i in range(mc)] + ["winner", "g0", "g1", "v0", "v1"]
+    labels = [c["label"] for c in model["classes"]]
     worst_h = worst_g = worst_v = 0.0
     for line, x in zip(out[1:], pts):
-        row = [float(v) for v in line.split(",")]
+        # The winner column is the class label.
+        row = [labels.index(v) if i == mc else float(v) for i, v in enumerate(line.split(","))]
         hs, m, v = modulated(model, x.astype(np.float32).astype(np.float64))
         for i, (h, _, scale) in enumerate(hs):
             worst_h = max(worst_h, abs(row[i] - h) / (1 + scale))

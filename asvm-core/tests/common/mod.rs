@@ -8,16 +8,12 @@ use asvm_core::{BaseDs, Centre, Class, Component, Model};
 pub type M3<T> = Model<T, 3, 4, 64, 4>;
 pub type M2<T> = Model<T, 2, 4, 64, 4>;
 
-/// splitmix64: a tiny seeded RNG, so the tests need no RNG crate.
+/// splitmix64 ([`asvm_core::rng::splitmix64`]) with the tests' helpers: no RNG crate.
 pub struct Rng(pub u64);
 
 impl Rng {
     pub fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
+        asvm_core::rng::splitmix64(&mut self.0)
     }
     pub fn uniform(&mut self, lo: f64, hi: f64) -> f64 {
         lo + (hi - lo) * ((self.next_u64() >> 11) as f64 / (1u64 << 53) as f64)

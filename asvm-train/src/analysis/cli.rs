@@ -71,6 +71,16 @@ pub fn read_points(path: &Path, dim: Option<usize>) -> Result<Vec<Vec<f64>>> {
     Ok(out)
 }
 
+/// `s` as one CSV field: as it is, or in double quotes (its quotes doubled) if it holds a comma,
+/// a quote or a line break (a class label may).
+pub fn csv_field(s: &str) -> String {
+    if s.contains([',', '"', '\n', '\r']) {
+        format!("\"{}\"", s.replace('"', "\"\""))
+    } else {
+        s.to_string()
+    }
+}
+
 /// The most rows `simulate --trajectories` writes.
 pub const MAX_TRAJECTORY_ROWS: usize = 20_000_000;
 
@@ -112,7 +122,7 @@ pub fn simulate_cmd(model: &Path, starts: &Path, dt: f64, steps: usize, trajecto
     }
     s.push('\n');
     for (k, t) in trajs.iter().enumerate() {
-        s += &format!("{k},{},{},{}", f.label(t.winner), t.converged, t.steps);
+        s += &format!("{k},{},{},{}", csv_field(&f.label(t.winner)), t.converged, t.steps);
         for v in &t.end {
             s += &format!(",{v:e}");
         }

@@ -4,38 +4,10 @@
 //! Everything is plain `f64` on row-major `n × dim` data (`Vec<f64>` of length `n·dim`). Points are
 //! few (a class has at most some thousands of samples) and `dim ≤ 8`, so dense loops are fine.
 
+use asvm_core::rng::SplitMix;
 use nalgebra::{Cholesky, DMatrix, DVector};
 
 use super::BaseDsError;
-
-/// A SplitMix64 generator (Steele, Lea & Flood 2014): tiny, seedable, good enough for k-means++
-/// seeding. Not cryptographic.
-#[derive(Debug, Clone)]
-pub(crate) struct SplitMix64(u64);
-
-impl SplitMix64 {
-    pub(crate) fn new(seed: u64) -> Self {
-        Self(seed)
-    }
-
-    pub(crate) fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-
-    /// Uniform in `[0, 1)` with 53 random bits.
-    pub(crate) fn next_f64(&mut self) -> f64 {
-        (self.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
-    }
-
-    /// Uniform index in `0..n` (`n > 0`).
-    fn below(&mut self, n: usize) -> usize {
-        ((self.next_f64() * n as f64) as usize).min(n - 1)
-    }
-}
 
 /// One fitted Gaussian: prior, mean, regularised covariance.
 #[derive(Debug, Clone)]
@@ -225,7 +197,7 @@ fn sqdist(a: &[f64], b: &[f64]) -> f64 {
 
 /// k-means++ seeding (Arthur & Vassilvitskii 2007) followed by a few Lloyd iterations; returns
 /// the hard labels.
-fn kmeans_pp(x: &[f64], dim: usize, k: usize, rng: &mut SplitMix64) -> Vec<usize> {
+fn kmeans_pp(x: &[f64], dim: usize, k: usize, rng: &mut SplitMix) -> Vec<usize> {
     let n = x.len() / dim;
     let row = |i: usize| &x[i * dim..(i + 1) * dim];
     let mut centres: Vec<f64> = Vec::with_capacity(k * dim);
@@ -234,7 +206,7 @@ fn kmeans_pp(x: &[f64], dim: usize, k: usize, rng: &mut SplitMix64) -> Vec<usize
     while centres.len() < k * dim {
         let total: f64 = d2.iter().sum();
         let pick = if total > 0.0 {
-            let r = rng.next_f64() * total;
+            let r = rng.uniform() * total;
             let mut acc = 0.0;
             let mut pick = n - 1;
             for (i, &w) in d2.iter().enumerate() {
@@ -365,7 +337,7 @@ pub(crate) fn fit_gmm(x: &[f64], dim: usize, k: usize, s: &EmSettings) -> Result
     // K = 1 has a unique EM fixed point from the all-ones responsibilities: one run suffices
     let restarts = if k == 1 { 1 } else { s.restarts.max(1) };
     for restart in 0..restarts {
-        let mut rng = SplitMix64::new(
+        let mut rng = SplitMix::new(
             s.seed
                 ^ (k as u64).wrapping_mul(0xA24B_AED4_963E_E407)
                 ^ (restart as u64).wrapping_mul(0x9FB2_1C65_1E98_DF25),

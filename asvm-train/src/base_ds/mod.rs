@@ -14,7 +14,7 @@
 //!
 //! # Fitting ([`fit_lpv`])
 //!
-//! 1. **GMM** on the positions (EM, seeded k-means++ initialisation with an internal SplitMix64,
+//! 1. **GMM** on the positions (EM, seeded k-means++ initialisation with asvm-core's SplitMix64,
 //!    `em_restarts` restarts, covariance regularisation `cov_reg · tr(Σ_data)/N · I`). `K` is
 //!    fixed or chosen by BIC = −2 log L + p ln n, `p = (K−1) + K N + K N(N+1)/2`, over
 //!    `1..=K_max` (capped at the number of distinct points; a fixed `K` above it is an error).
@@ -894,10 +894,10 @@ mod tests {
 
     #[test]
     fn splitmix_is_deterministic_and_uniformish() {
-        let mut a = gmm::SplitMix64::new(7);
-        let mut b = gmm::SplitMix64::new(7);
-        let xs: Vec<f64> = (0..10_000).map(|_| a.next_f64()).collect();
-        assert!(xs.iter().zip((0..10_000).map(|_| b.next_f64())).all(|(p, q)| *p == q));
+        let mut a = asvm_core::rng::SplitMix::new(7);
+        let mut b = asvm_core::rng::SplitMix::new(7);
+        let xs: Vec<f64> = (0..10_000).map(|_| a.uniform()).collect();
+        assert!(xs.iter().zip((0..10_000).map(|_| b.uniform())).all(|(p, q)| *p == q));
         let mean = xs.iter().sum::<f64>() / xs.len() as f64;
         assert!((mean - 0.5).abs() < 0.02, "mean {mean}");
         assert!(xs.iter().all(|x| (0.0..1.0).contains(x)));

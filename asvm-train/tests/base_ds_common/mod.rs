@@ -3,7 +3,8 @@
 
 use asvm_train::base_ds::{BaseDsFit, Evaluator};
 
-/// SplitMix64, independent of the library's copy.
+/// SplitMix64 ([`asvm_core::rng::splitmix64`], pinned by its reference outputs there) with the
+/// tests' helpers.
 pub struct Rng(u64);
 
 impl Rng {
@@ -11,11 +12,7 @@ impl Rng {
         Self(seed)
     }
     pub fn u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
+        asvm_core::rng::splitmix64(&mut self.0)
     }
     /// Uniform in [0, 1).
     pub fn uniform(&mut self) -> f64 {

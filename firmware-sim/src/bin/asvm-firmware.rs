@@ -15,9 +15,8 @@ use firmware_sim::can::socketcan::SocketCanBus;
 use firmware_sim::controller::ControllerConfig;
 use firmware_sim::controller::State;
 use firmware_sim::flash::{FileFlash, ModelStore, Profile, TrustedKey, SIG_TRAILER_LEN};
-use firmware_sim::host::{
-    json_f64, status_and_trace_files, stop_flag, trace_file, write_atomic, Args, Schedule, Tracing,
-};
+use firmware_sim::fs::write_atomic;
+use firmware_sim::host::{json_f64, status_and_trace_files, stop_flag, trace_file, Args, Schedule, Tracing};
 use firmware_sim::node::{Firmware, FirmwareConfig, FirmwareStats, ModelBank, Phase};
 use firmware_sim::plant::controller_params;
 use firmware_sim::robot::{IkConfig, RobotParams};

@@ -10,9 +10,8 @@ use std::time::Duration;
 
 use firmware_sim::can::socketcan::{wait_readable, SocketCanBus};
 use firmware_sim::can::{Bus, Joint};
-use firmware_sim::host::{
-    json_f64, status_and_trace_files, stop_flag, trace_file, write_atomic, Args, Schedule, Tracing,
-};
+use firmware_sim::fs::{replace_atomic, write_atomic};
+use firmware_sim::host::{json_f64, status_and_trace_files, stop_flag, trace_file, Args, Schedule, Tracing};
 use firmware_sim::node::{DriveFaults, DriveRig, RigConfig};
 use firmware_sim::plant::{random_start, ObjectSim, Scenario, SceneConfig, ServoConfig, Servos, SplitMix};
 use firmware_sim::robot::{forward_kinematics, RobotParams};
@@ -224,7 +223,7 @@ fn main() {
             if let Some(p) = &status_path {
                 if now_us.saturating_sub(last_status) >= 100_000 {
                     last_status = now_us;
-                    let _ = write_atomic(p, &status_json(&rig, now_us));
+                    let _ = replace_atomic(p, &status_json(&rig, now_us));
                 }
             }
             continue;

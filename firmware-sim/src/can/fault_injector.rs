@@ -48,10 +48,7 @@ impl<B: CanBus> FaultInjector<B> {
     /// Wrap `inner`; `seed` fixes the sequence of faults.
     pub fn new(inner: B, seed: u64, config: FaultConfig) -> Self {
         // splitmix64 of the seed, so that seeds 0, 1, 2 give unrelated streams (and never state 0)
-        let mut z = seed.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^= z >> 31;
+        let z = asvm_core::rng::SplitMix(seed).next_u64();
         FaultInjector { inner, state: z | 1, config, stats: FaultStats::default() }
     }
 

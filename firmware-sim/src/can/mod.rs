@@ -32,7 +32,7 @@ pub mod ids;
 pub mod message;
 pub mod msg;
 pub mod sim_bus;
-#[cfg(feature = "std")]
+#[cfg(all(feature = "socketcan", target_os = "linux"))]
 pub mod socketcan;
 pub mod transport;
 pub mod units;

@@ -1,4 +1,4 @@
-//! The SocketCAN backend of [`CanBus`] (feature `std`, Linux): one CAN FD raw socket per
+//! The SocketCAN backend of [`CanBus`] (feature `socketcan`, Linux): one CAN FD raw socket per
 //! interface, non-blocking. Socket errors map onto [`BusError`] so that the firmware treats them
 //! as faults: ENOBUFS and a full queue (EAGAIN) → `NoBuffers`, ENETDOWN / ENODEV / ENXIO →
 //! `NetworkDown`. Received error and remote frames are skipped (the protocol has none).

@@ -273,30 +273,9 @@ impl ObjectSim {
     }
 }
 
-/// splitmix64: a small deterministic generator for start configurations.
-#[derive(Debug, Clone, Copy)]
-pub struct SplitMix(pub u64);
-
-impl SplitMix {
-    /// Next 64 bits.
-    pub fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-    /// Uniform in [0, 1).
-    pub fn uniform(&mut self) -> f64 {
-        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
-    }
-    /// Standard normal (Box–Muller).
-    pub fn normal(&mut self) -> f64 {
-        let u = self.uniform().max(1e-300);
-        let v = self.uniform();
-        libm::sqrt(-2.0 * libm::log(u)) * libm::cos(2.0 * core::f64::consts::PI * v)
-    }
-}
+/// splitmix64 ([`asvm_core::rng::SplitMix`]): the deterministic generator of start
+/// configurations.
+pub use asvm_core::rng::SplitMix;
 
 /// A random start: arm joints uniform within `fraction` of their ranges (base at the origin),
 /// drawn until the flange is `min_dist..max_dist` from `target` and at least 5 cm above the

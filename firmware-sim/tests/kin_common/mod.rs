@@ -49,16 +49,13 @@ pub fn cases() -> Vec<Case> {
     cases
 }
 
-/// splitmix64: reproducible random configurations without an RNG crate.
+/// splitmix64 ([`asvm_core::rng::splitmix64`]): reproducible random configurations without an RNG
+/// crate.
 pub struct Rng(pub u64);
 
 impl Rng {
     pub fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
+        asvm_core::rng::splitmix64(&mut self.0)
     }
     /// Uniform in [lo, hi).
     pub fn uniform(&mut self, lo: f64, hi: f64) -> f64 {

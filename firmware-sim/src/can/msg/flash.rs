@@ -36,46 +36,9 @@ pub const MAX_IMAGE_SIZE: u32 = SEGMENT_PAYLOAD as u32 * 65_535;
 
 /// CRC-32/ISO-HDLC (the zlib / Ethernet CRC: reflected polynomial 0xEDB88320, init and final XOR
 /// 0xFFFFFFFF; check value of "123456789" = 0xCBF43926), computed incrementally so the firmware can
-/// fold in each segment as it arrives.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct Crc32(u32);
-
-impl Default for Crc32 {
-    fn default() -> Self {
-        Self::new()
-    }
-}
-
-impl Crc32 {
-    /// A fresh CRC.
-    #[must_use]
-    pub const fn new() -> Self {
-        Crc32(0xFFFF_FFFF)
-    }
-    /// Fold in `data`.
-    pub fn update(&mut self, data: &[u8]) {
-        let mut c = self.0;
-        for b in data {
-            c ^= u32::from(*b);
-            for _ in 0..8 {
-                c = if c & 1 != 0 { (c >> 1) ^ 0xEDB8_8320 } else { c >> 1 };
-            }
-        }
-        self.0 = c;
-    }
-    /// The CRC of everything folded in so far.
-    #[must_use]
-    pub const fn finish(&self) -> u32 {
-        !self.0
-    }
-    /// The CRC of `data`.
-    #[must_use]
-    pub fn of(data: &[u8]) -> u32 {
-        let mut c = Crc32::new();
-        c.update(data);
-        c.finish()
-    }
-}
+/// fold in each segment as it arrives: the workspace's one CRC-32, [`asvm_core::crc::Crc32`], the
+/// same CRC as the model file's.
+pub use asvm_core::crc::Crc32;
 
 /// One of the two model slots.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
