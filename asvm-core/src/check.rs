@@ -116,6 +116,8 @@ impl core::fmt::Display for InvalidModel {
     }
 }
 
+impl core::error::Error for InvalidModel {}
+
 struct Ctx {
     class: Option<usize>,
     item: Option<usize>,

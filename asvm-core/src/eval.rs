@@ -54,6 +54,8 @@ impl core::fmt::Display for EvalError {
     }
 }
 
+impl core::error::Error for EvalError {}
+
 #[inline(always)]
 fn clamp_point<T: Scalar, const N: usize>(x: &[T; N]) -> Result<[T; N], EvalError> {
     let lim = T::from_f64(COORD_LIMIT);
@@ -474,7 +476,7 @@ impl<T: Scalar, const N: usize, const S: usize, const K: usize> Class<T, N, S, K
     }
 
     /// The Hessian of h at `x` (written to `out`, symmetric), in `T` with the evaluator's kernel
-    /// ([`kernel`]: the same scale, unit and dropping rule as [`Class::value_and_gradient`]).
+    /// (`kernel`: the same scale, unit and dropping rule as [`Class::value_and_gradient`]).
     ///
     /// The control loop never forms it: it is for checks of a stored model (the trainer's fit
     /// report: is x* a strict maximum of h as stored, in its own scalar type). Every term is
@@ -670,7 +672,7 @@ pub fn modulate<T: Scalar, const N: usize>(v0: &[T; N], grad: &[T; N], eps_eff: 
     let inv_norm = T::ONE / n2.sqrt();
     let mut d = T::ZERO;
     for i in 0..N {
-        n[i] = n[i] * inv_norm;
+        n[i] *= inv_norm;
         d += n[i] * v0[i];
     }
     let shift = d.max(eps_eff) - d;

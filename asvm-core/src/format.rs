@@ -1,6 +1,8 @@
 //! The model file: a 16-byte header, a postcard body and a CRC-32 trailer (spec:
-//! `docs/model-format.md`). [`Header`] is the typed view of the header; [`Model::from_bytes`]
-//! checks every byte before it trusts any and never panics on any input.
+//! `docs/model-format.md`). [`Header`] is the typed view of the header; [`Model::read_into`]
+//! (the decoder of [`crate::reader`]) decodes a file into a model in place and
+//! [`Model::from_bytes`] returns one by value; both check every byte before they trust any and
+//! never panic on any input. Writing goes through postcard.
 //!
 //! ```text
 //! offset  size  field
@@ -149,6 +151,9 @@ impl core::fmt::Display for FormatError {
         }
     }
 }
+
+/// The message already names the inner capacity or validation error, so there is no source.
+impl core::error::Error for FormatError {}
 
 impl From<InvalidModel> for FormatError {
     fn from(e: InvalidModel) -> Self {
@@ -305,25 +310,14 @@ impl<T: Scalar, const N: usize, const M: usize, const S: usize, const K: usize> 
         Ok(end + CRC_LEN)
     }
 
-    /// Parses and validates a model file. Every check of the spec runs before a model is
-    /// returned; no input makes this panic.
+    /// Parses and validates a model file, returning the model by value: [`Model::read_into`]
+    /// into a new model. Every check of the spec runs before a model is returned; no input makes
+    /// this panic. The value passes through the stack (a `profile::Standard<f32, 3>` is 367 kB):
+    /// for large capacities decode into a model that lives elsewhere with [`Model::read_into`]
+    /// (e.g. into a `Model::boxed()`, feature `std`).
     pub fn from_bytes(bytes: &[u8]) -> Result<Self, FormatError> {
-        let (h, body) = Header::check_framing(bytes)?;
-        h.check_fits::<T, N, M, S, K>()?;
-        let (model, rest): (Self, &[u8]) = postcard::take_from_bytes(body).map_err(|_| FormatError::MalformedBody)?;
-        if !rest.is_empty() {
-            return Err(FormatError::MalformedBody);
-        }
-        if model.classes.len() != h.classes as usize {
-            return Err(FormatError::HeaderMismatch("classes"));
-        }
-        if model.max_centres() != h.centres as usize {
-            return Err(FormatError::HeaderMismatch("centres"));
-        }
-        if model.max_components() != h.components as usize {
-            return Err(FormatError::HeaderMismatch("components"));
-        }
-        model.validate()?;
+        let mut model = Self::new(T::ZERO, T::ZERO);
+        model.read_into(bytes)?;
         Ok(model)
     }
 }

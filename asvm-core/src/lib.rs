@@ -17,12 +17,17 @@
 #![cfg_attr(not(test), no_std)]
 #![deny(missing_docs)]
 
+#[cfg(feature = "std")]
+extern crate alloc;
+
 pub mod check;
 pub mod crc;
 pub mod eval;
 pub mod format;
+mod inplace;
 pub mod linalg;
 pub mod model;
+pub mod reader;
 pub mod rng;
 pub mod scalar;
 
@@ -31,6 +36,7 @@ pub use crc::{crc32, Crc32};
 pub use eval::{gradient_floor, modulate, EvalError, Evaluation, COORD_LIMIT, EVAL_LANES};
 pub use format::{FormatError, Header};
 pub use model::{BaseDs, BaseDsKind, Capacity, CapacityError, Centre, Class, Component, Label, Model};
+pub use reader::{Budget, ModelReader};
 pub use rng::SplitMix;
 pub use scalar::{Scalar, ScalarKind};
 

@@ -78,6 +78,8 @@ impl core::fmt::Display for CapacityError {
     }
 }
 
+impl core::error::Error for CapacityError {}
+
 /// One kernel centre of h(x): an α and/or β support vector at `x`.
 ///
 /// In memory a centre also carries `q = 2λβ·v` for the λ of the class it belongs to (the

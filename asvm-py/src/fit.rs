@@ -8,7 +8,7 @@ use asvm_train::error::TrainError;
 use asvm_train::examples::{generate_named, NamedOptions};
 use asvm_train::fit::SolverKind;
 use asvm_train::model_io::parse_scalar;
-use asvm_train::train::{train, BaseDsChoice, TrainOptions};
+use asvm_train::train::{train, BaseDsChoice, TrainOptions, SIGMA_FROM_DATA};
 use numpy::ndarray::Array2;
 use numpy::{IntoPyArray, PyReadonlyArray2};
 use pyo3::prelude::*;
@@ -64,6 +64,11 @@ pub fn fit(
     }
     if labels.len() != n {
         return Err(value_error(format!("labels has {} entries, X {n} rows: one label per row", labels.len())));
+    }
+    // None: σ from the data (asvm_train::scale), as `asvm fit` without --sigma; 0 would mean
+    // that too, so it is refused as the CLI refuses it.
+    if sigma == Some(SIGMA_FROM_DATA) {
+        return Err(value_error(format!("--sigma must be a positive number (got {SIGMA_FROM_DATA})")));
     }
     let defaults = TrainOptions::default();
     let mut o = TrainOptions {
@@ -128,12 +133,13 @@ fn workspace_region(lo: Vec<f64>, hi: Vec<f64>, dim: usize) -> PyResult<Region> 
     Ok(Region { lo, hi })
 }
 
-/// The trainer's defaults of the options `fit` leaves at None: sigma, C.
+/// The trainer's defaults of the options `fit` leaves at None: sigma (None: from the data, see
+/// `asvm_train::scale`), C.
 #[pyfunction]
 pub fn fit_defaults(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
     let d = TrainOptions::default();
     let out = PyDict::new(py);
-    out.set_item("sigma", d.sigma)?;
+    out.set_item("sigma", (d.sigma != SIGMA_FROM_DATA).then_some(d.sigma))?;
     out.set_item("C", d.c)?;
     Ok(out)
 }

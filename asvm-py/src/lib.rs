@@ -5,10 +5,10 @@
 //! The Python layer (`python/asvm/*.py`) converts and checks array shapes and dtypes and adds the
 //! scikit-learn estimator and the data-set readers; this crate takes contiguous float64 data.
 //!
-//! - [`work`]: long calls run on a worker thread with the GIL released, interruptible by Ctrl-C;
-//! - [`errors`]: the trainer's typed errors as Python exceptions with the CLI's messages;
-//! - [`model`]: the `Model` class (evaluate, simulate, files);
-//! - [`fit`]: `fit`, the built-in examples and the CSV reader.
+//! - `work`: long calls run on a worker thread with the GIL released, interruptible by Ctrl-C;
+//! - `errors`: the trainer's typed errors as Python exceptions with the CLI's messages;
+//! - `model`: the `Model` class (evaluate, simulate, files);
+//! - `fit`: `fit`, the built-in examples and the CSV reader.
 
 mod errors;
 mod fit;

@@ -49,8 +49,7 @@ pub fn decode(
     signed: bool,
 ) -> PyResult<Model> {
     let inner = work::run(py, None, move |_| -> TrainResult<Inner> {
-        let (header, _) = Header::check_framing(&bytes)
-            .map_err(|e| TrainError::Dataset { path: source.clone(), msg: e.to_string() })?;
+        let (header, _) = Header::check_framing(&bytes).map_err(|e| TrainError::model_file(&source, e))?;
         let field = field_from_bytes(&bytes, &source)?;
         let info = inspect(&bytes, &header, &source)?;
         Ok(Inner { bytes, field, info, report, warnings, signed })

@@ -96,7 +96,7 @@ impl Default for CertifyOptions {
 }
 
 /// The certificate of one class.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, schemars::JsonSchema)]
 pub struct ClassCertificate {
     /// Label.
     pub label: String,
@@ -114,7 +114,8 @@ pub struct ClassCertificate {
     pub virtual_constraints: usize,
     /// Eigenvalues of the Hessian of h_m at x*_m (of the model as written), ascending.
     pub hessian_eigenvalues: Vec<f64>,
-    /// r_ROA (math §5; NaN when not computed).
+    /// r_ROA (`docs/method.md` §5; NaN, in JSON null, when not computed).
+    #[schemars(with = "Option<f64>")]
     pub r_roa: f64,
     /// Grid cells (of [`Certificate::cells`]) in which ∇h_m ≠ 0 is proven: no critical point of
     /// h_m lies there ([`box_gradient_nonzero`]: [`HFunction::gradient_nonzero_in_ball`] over
@@ -127,7 +128,7 @@ pub struct ClassCertificate {
 }
 
 /// The certificate of a model: what was searched and what was found.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, schemars::JsonSchema)]
 pub struct Certificate {
     /// The workspace box searched.
     pub workspace: Region,
@@ -220,6 +221,10 @@ pub fn parse_workspace(s: &str) -> Result<Region> {
     Ok(Region { lo, hi })
 }
 
+/// One start of the search: the class winning there, whether its flow converged, what went
+/// wrong if not, and the critical point of h its ascent found (point, class).
+type StartResult = (Option<usize>, bool, Option<Outcome>, Option<(Vec<f64>, usize)>);
+
 /// What the search of one model found.
 struct Search {
     /// The class winning at each start (None where h is not finite).
@@ -279,7 +284,7 @@ fn search(f: &dyn Field, pts: &[Vec<f64>], sim: &SimOptions) -> Search {
     let mc = f.classes();
     let scale = model_scale(f);
     let radius = 0.05 * scale;
-    let results: Vec<(Option<usize>, bool, Option<Outcome>, Option<(Vec<f64>, usize)>)> = pts
+    let results: Vec<StartResult> = pts
         .par_iter()
         .map(|s| {
             let Some(e) = f.eval(s) else { return (None, false, Some(Outcome::NonFinite), None) };
@@ -483,7 +488,8 @@ pub fn certify(
         (worst, x.failures.len() + x.critical.len())
     };
     let better = |a: (f64, usize), b: (f64, usize)| a.0 > b.0 || (a.0 == b.0 && a.1 < b.1);
-    let mut best: Option<((f64, usize), TrainedModel, TrainingSet, Search, Box<dyn Field>)> = None;
+    type Best = ((f64, usize), TrainedModel, TrainingSet, Search, Box<dyn Field>);
+    let mut best: Option<Best> = None;
     let mut rounds = 0;
     let mut full_searches = 0;
     let mut stopped: Option<String> = None;

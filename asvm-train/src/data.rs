@@ -30,6 +30,83 @@ pub struct ReadOptions {
 /// constraint work with numbers near the floating-point floor.
 pub const MIN_SPEED_RATIO: f64 = 1e-9;
 
+/// The one CSV reader of the tools (demonstrations, points, starts): RFC 4180 fields (quotes,
+/// CRLF or LF line ends), trimmed, rows of any width (checked by the caller, naming the line), and
+/// lines starting with `#` skipped as comments. `text` has its byte-order mark removed already
+/// ([`strip_bom`]).
+pub fn csv_reader(text: &str) -> csv::Reader<&[u8]> {
+    csv::ReaderBuilder::new()
+        .has_headers(false)
+        .flexible(true)
+        .trim(csv::Trim::All)
+        .comment(Some(b'#'))
+        .from_reader(text.as_bytes())
+}
+
+/// `text` without a leading UTF-8 byte-order mark (what Excel writes at the start of "CSV UTF-8").
+pub fn strip_bom(text: &str) -> &str {
+    text.strip_prefix('\u{feff}').unwrap_or(text)
+}
+
+/// `bytes` as UTF-8 text without its byte-order mark, or a [`TrainError::Data`] naming the line
+/// of the first invalid byte.
+pub fn csv_text<'a>(bytes: &'a [u8], path: &Path) -> Result<&'a str> {
+    let text = std::str::from_utf8(bytes).map_err(|e| {
+        let line = bytes[..e.valid_up_to()].iter().filter(|b| **b == b'\n').count() + 1;
+        TrainError::Data { path: path.into(), line, msg: "not UTF-8 text".into() }
+    })?;
+    Ok(strip_bom(text))
+}
+
+/// The records of CSV text (by [`csv_reader`]) without blank lines (a blank or all-space line
+/// reads as one empty field; a line of empty fields, `,,`, is a row), each with its line number,
+/// or an error naming the line for malformed CSV ([`TrainError::Csv`]) and for a record that runs
+/// over a line end (no field of the tools' files holds a line break: it is an unclosed quote,
+/// which the csv crate would otherwise read to the end of the file).
+pub fn csv_records(text: &str, path: &Path) -> Result<Vec<(usize, csv::StringRecord)>> {
+    let mut rd = csv_reader(text);
+    let mut out = vec![];
+    loop {
+        let mut r = csv::StringRecord::new();
+        match rd.read_record(&mut r) {
+            Ok(false) => return Ok(out),
+            Ok(true) => {}
+            Err(e) => {
+                let line = e.position().map_or(0, |p| p.line() as usize);
+                return Err(TrainError::Csv { path: path.into(), line, source: e });
+            }
+        }
+        // The record's text runs from where the reader stood (before any comment or blank lines
+        // it skipped) to where it stands now: its own line, then only comment or blank lines,
+        // and its quotes balanced.
+        let mut line = r.position().map_or(0, |p| p.line() as usize);
+        let start = r.position().map_or(0, |p| p.byte() as usize);
+        let raw = text.get(start..rd.position().byte() as usize).unwrap_or("");
+        let skipped = |l: &str| l.trim().is_empty() || l.starts_with('#');
+        let mut lines = raw.split_inclusive('\n');
+        let mut first = "";
+        for l in lines.by_ref() {
+            if skipped(l) {
+                line += 1;
+            } else {
+                first = l;
+                break;
+            }
+        }
+        let one_line = lines.all(skipped);
+        if !one_line || first.matches('"').count() % 2 == 1 {
+            return Err(TrainError::Data {
+                path: path.into(),
+                line,
+                msg: "a quoted field runs over a line end (a quote not closed?)".into(),
+            });
+        }
+        if !(r.len() == 1 && r[0].is_empty()) {
+            out.push((line, r));
+        }
+    }
+}
+
 /// Where each named column is.
 struct Columns {
     class: usize,
@@ -285,10 +362,7 @@ impl Dataset {
     /// [`Dataset::load`] with options.
     pub fn load_with(path: &Path, o: &ReadOptions) -> Result<Dataset> {
         let bytes = std::fs::read(path).map_err(|e| TrainError::io(path, e))?;
-        let text = std::str::from_utf8(&bytes).map_err(|e| {
-            let line = bytes[..e.valid_up_to()].iter().filter(|b| **b == b'\n').count() + 1;
-            TrainError::Data { path: path.into(), line, msg: "not UTF-8 text".into() }
-        })?;
+        let text = csv_text(&bytes, path)?;
         Self::parse_with(text, path, o)
     }
 
@@ -301,24 +375,11 @@ impl Dataset {
     pub fn parse_with(text: &str, path: &Path, o: &ReadOptions) -> Result<Dataset> {
         let data_err = |line: usize, msg: String| TrainError::Data { path: path.into(), line, msg };
         let set_err = |msg: String| TrainError::Dataset { path: path.into(), msg };
-        let text = text.strip_prefix('\u{feff}').unwrap_or(text);
-        let mut rd = csv::ReaderBuilder::new()
-            .has_headers(false)
-            .flexible(true)
-            .trim(csv::Trim::All)
-            .from_reader(text.as_bytes());
-        // A blank (or all-space) line is one empty field; a line of empty fields (`,,`) is a row.
-        let mut records = rd.records().filter(|r| r.as_ref().map_or(true, |r| !(r.len() == 1 && r[0].is_empty())));
-        let line_of = |r: &csv::StringRecord| r.position().map_or(0, |p| p.line() as usize);
-        let csv_err = |e: csv::Error| {
-            let line = e.position().map_or(0, |p| p.line() as usize);
-            data_err(line, format!("malformed CSV: {e}"))
+        let text = strip_bom(text);
+        let mut records = csv_records(text, path)?.into_iter();
+        let Some((hline, header)) = records.next() else {
+            return Err(set_err("empty file".into()));
         };
-        let header = match records.next() {
-            None => return Err(set_err("empty file".into())),
-            Some(r) => r.map_err(csv_err)?,
-        };
-        let hline = line_of(&header);
         let cols = Columns::from_header(&header, &o.ignore).map_err(|m| data_err(hline, m))?;
         let dim = cols.dim;
         let mut classes: Vec<ClassData> = Vec::new();
@@ -327,9 +388,7 @@ impl Dataset {
         let mut rows = 0usize;
         let mut x = vec![0.0; dim];
         let mut v = vec![0.0; dim];
-        for r in records {
-            let r = r.map_err(csv_err)?;
-            let ln = line_of(&r);
+        for (ln, r) in records {
             if r.len() != header.len() {
                 return Err(data_err(ln, format!("expected {} fields, found {}", header.len(), r.len())));
             }
@@ -338,16 +397,17 @@ impl Dataset {
                 return Err(data_err(ln, "empty class or demo label".into()));
             }
             let number = |i: usize| -> Result<f64> {
-                let (f, name) = (&r[i], &header[i]);
-                let v: f64 = f.parse().map_err(|_| data_err(ln, format!("field '{name}': '{f}' is not a number")))?;
+                let (f, name, col) = (&r[i], &header[i], i + 1);
+                let v: f64 =
+                    f.parse().map_err(|_| data_err(ln, format!("column {col} ('{name}'): '{f}' is not a number")))?;
                 if !v.is_finite() {
-                    return Err(data_err(ln, format!("field '{name}': '{f}' is not finite")));
+                    return Err(data_err(ln, format!("column {col} ('{name}'): '{f}' is not finite")));
                 }
                 if v.abs() > MAGNITUDE_LIMIT {
                     return Err(data_err(
                         ln,
                         format!(
-                            "field '{name}': {f} exceeds {MAGNITUDE_LIMIT:e} in magnitude, the model format's limit: \
+                            "column {col} ('{name}'): {f} exceeds {MAGNITUDE_LIMIT:e} in magnitude, the model format's limit: \
                              rescale the data (other units)"
                         ),
                     ));

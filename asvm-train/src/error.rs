@@ -1,7 +1,14 @@
 //! The trainer's error type: every message names its cause (file, line, field or option), so the
-//! CLI can print it on one line.
+//! CLI can print it on one line. Where a library reported the cause (the OS, the CSV reader, the
+//! model format, clarabel, the base-DS fit, the key parser), the variant keeps that error as its
+//! [`std::error::Error::source`].
 
 use std::path::PathBuf;
+
+use asvm_core::{CapacityError, EvalError, FormatError};
+use clarabel::solver::SolverError;
+
+use crate::base_ds::BaseDsError;
 
 /// Everything that can go wrong between a CSV file and a model file.
 #[derive(Debug, thiserror::Error)]
@@ -25,6 +32,16 @@ pub enum TrainError {
         /// What is wrong.
         msg: String,
     },
+    /// The CSV reader could not read a record (an unclosed quote, …).
+    #[error("{path}:{line}: malformed CSV: {source}")]
+    Csv {
+        /// The file.
+        path: PathBuf,
+        /// 1-based line number (0 if the reader did not say).
+        line: usize,
+        /// What the reader said.
+        source: csv::Error,
+    },
     /// The data file is well-formed but unusable as a whole.
     #[error("{path}: {msg}")]
     Dataset {
@@ -32,6 +49,32 @@ pub enum TrainError {
         path: PathBuf,
         /// What is wrong.
         msg: String,
+    },
+    /// A file is not a model file the evaluator reads (framing, CRC, version, contents).
+    #[error("{path}: {source}")]
+    ModelFile {
+        /// The file.
+        path: PathBuf,
+        /// What the model-format parser said.
+        source: FormatError,
+    },
+    /// A key file is not a key of the kind asked for.
+    #[error("{path}: {what}: {source}")]
+    Key {
+        /// The file.
+        path: PathBuf,
+        /// What was expected (`not an Ed25519 secret key`).
+        what: String,
+        /// What the key parser said.
+        source: ed25519_compact::Error,
+    },
+    /// A point could not be evaluated (`asvm eval`).
+    #[error("evaluating {point:?}: {source}")]
+    Eval {
+        /// The point.
+        point: Vec<f64>,
+        /// What the evaluator said.
+        source: EvalError,
     },
     /// A command-line option or training parameter is out of range.
     #[error("{0}")]
@@ -41,12 +84,29 @@ pub enum TrainError {
     Solver {
         /// The class being trained.
         class: String,
-        /// Clarabel's status.
+        /// The solver's status: clarabel's (`MaxIterations`, …) or the trainer's own
+        /// (`DualUnbounded`, `WorkingSetNotConverged`).
         status: String,
         /// Interior-point iterations.
         iterations: u32,
         /// What that status means here.
         detail: String,
+    },
+    /// Clarabel refused the QP's data or settings before solving.
+    #[error("class '{class}': QP data rejected by clarabel: {source}")]
+    SolverSetup {
+        /// The class being trained.
+        class: String,
+        /// What clarabel said.
+        source: SolverError,
+    },
+    /// The CAN interface could not be opened (`asvm flash`).
+    #[error("CAN interface {bus}: {source}")]
+    Can {
+        /// The interface name.
+        bus: String,
+        /// What the OS said.
+        source: std::io::Error,
     },
     /// A device (the firmware, over CAN) refused a request, did not answer, or its bus failed.
     #[error("{device}: {msg}")]
@@ -57,16 +117,31 @@ pub enum TrainError {
         msg: String,
     },
     /// Fitting the base dynamics failed.
-    #[error("class '{class}': base DS: {msg}")]
+    #[error("class '{class}': base DS: {source}")]
     BaseDs {
         /// The class.
         class: String,
-        /// What happened.
-        msg: String,
+        /// What the fit said.
+        source: BaseDsError,
     },
-    /// The model does not fit the evaluator, or fails its checks.
+    /// The model fails a check of the trainer's own.
     #[error("model: {0}")]
     Model(String),
+    /// The model (or one class of it) does not fit the evaluator's fixed capacity.
+    #[error("model: {}exceeds the evaluator's capacity: {source}", class_prefix(.class))]
+    Capacity {
+        /// The class, if one class does not fit.
+        class: Option<String>,
+        /// Which capacity, and by how much.
+        source: CapacityError,
+    },
+    /// The model could not be encoded in the model-file format (its contents fail the format's
+    /// validation).
+    #[error("model: {source}")]
+    Encode {
+        /// What the encoder said.
+        source: FormatError,
+    },
     /// Arrays given in memory (the Python package) are malformed at a row.
     #[error("{array} row {row}: {msg}")]
     Array {
@@ -98,6 +173,14 @@ pub enum TrainError {
         /// error / scale in percent.
         fraction: f64,
     },
+    /// A worker thread or thread pool could not be started.
+    #[error("{what}: {source}")]
+    Thread {
+        /// What was being started (`cannot start the worker thread`).
+        what: String,
+        /// What the OS or rayon said.
+        source: Box<dyn std::error::Error + Send + Sync>,
+    },
     /// Training was cancelled by the caller ([`crate::fit::ClassFitOptions::cancel`]).
     #[error("training cancelled")]
     Cancelled,
@@ -124,7 +207,81 @@ impl TrainError {
     pub fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
         TrainError::Io { path: path.into(), source }
     }
+
+    /// `path` is not a model file the evaluator reads.
+    pub fn model_file(path: impl Into<PathBuf>, source: FormatError) -> Self {
+        TrainError::ModelFile { path: path.into(), source }
+    }
+}
+
+fn class_prefix(class: &Option<String>) -> String {
+    class.as_ref().map_or(String::new(), |c| format!("class '{c}' "))
 }
 
 /// Shorthand.
 pub type Result<T, E = TrainError> = std::result::Result<T, E>;
+
+#[cfg(test)]
+mod tests {
+    use std::error::Error;
+
+    use asvm_core::Capacity;
+
+    use super::*;
+
+    /// A wrapped library error is the variant's source, and the message stays the one line the
+    /// CLI prints.
+    #[test]
+    fn library_errors_are_sources_of_one_line_messages() {
+        let cap = |what, needed, capacity| CapacityError { what, needed, capacity };
+        let cases = [
+            (TrainError::model_file("m.asvm", FormatError::BadMagic), "m.asvm: not a model file (bad magic)"),
+            (
+                TrainError::Capacity { class: Some("a".into()), source: cap(Capacity::Centres, 3, 2) },
+                "model: class 'a' exceeds the evaluator's capacity: kernel centres per class (S) exceeded: needs 3, \
+                 capacity 2 (over by 1)",
+            ),
+            (
+                TrainError::Capacity { class: None, source: cap(Capacity::Classes, 9, 8) },
+                "model: exceeds the evaluator's capacity: classes (M) exceeded: needs 9, capacity 8 (over by 1)",
+            ),
+            (
+                TrainError::Encode { source: FormatError::BufferTooSmall { needed: 7 } },
+                "model: output buffer too small: needs 7 bytes",
+            ),
+            (
+                TrainError::Eval { point: vec![1.0, f64::NAN], source: EvalError::NonFiniteInput },
+                "evaluating [1.0, NaN]: input coordinate is NaN or infinite",
+            ),
+            (TrainError::BaseDs { class: "a".into(), source: BaseDsError::Empty }, "class 'a': base DS: no samples"),
+            (
+                TrainError::SolverSetup { class: "a".into(), source: SolverError::BadInputData("P is not square") },
+                "class 'a': QP data rejected by clarabel: Bad input data: P is not square",
+            ),
+            (
+                TrainError::Csv { path: "d.csv".into(), line: 3, source: std::io::Error::other("cut short").into() },
+                "d.csv:3: malformed CSV: cut short",
+            ),
+            (
+                TrainError::Can { bus: "vcan9".into(), source: std::io::Error::other("No such device") },
+                "CAN interface vcan9: No such device",
+            ),
+            (
+                TrainError::Thread { what: "thread pool".into(), source: Box::new(std::io::Error::other("no room")) },
+                "thread pool: no room",
+            ),
+        ];
+        for (e, want) in cases {
+            assert_eq!(e.to_string(), want);
+            assert!(e.source().is_some(), "{e:?} has no source");
+        }
+        let key = TrainError::Key {
+            path: "key".into(),
+            what: "not an Ed25519 secret key".into(),
+            source: ed25519_compact::Error::ParseError,
+        };
+        assert!(key.to_string().starts_with("key: not an Ed25519 secret key: ") && !key.to_string().contains('\n'));
+        assert!(key.source().is_some());
+        assert!(TrainError::Parameter("x".into()).source().is_none());
+    }
+}

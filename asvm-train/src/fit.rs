@@ -127,7 +127,7 @@ impl Default for ClassFitOptions {
 }
 
 /// What the checks after a fit found.
-#[derive(Debug, Clone, serde::Serialize)]
+#[derive(Debug, Clone, serde::Serialize, schemars::JsonSchema)]
 pub struct FitChecks {
     /// min over α candidates of y·h − 1 (≥ 0 for a hard margin).
     pub worst_margin: f64,
@@ -188,7 +188,7 @@ pub struct FitChecks {
 }
 
 /// Statistics of the solve.
-#[derive(Debug, Clone, serde::Serialize)]
+#[derive(Debug, Clone, serde::Serialize, schemars::JsonSchema)]
 pub struct SolveStats {
     /// α candidates.
     pub alpha_candidates: usize,
@@ -986,7 +986,7 @@ pub const NEGLIGIBLE_MARGIN: f64 = 1e-6;
 /// estimates of how far rounding can move h and v̂ᵀ∇h ([`rounding_estimate`], in units of ε):
 /// α: y h ≥ 1 + κε·max_i E_h(x_i); β: v̂ᵀ∇h ≥ μ_j + κε·E_∇(x_j); Hessian:
 /// H(x*) ≼ −(δ + κε·E_H(x*))I.
-#[derive(Debug, Clone, serde::Serialize)]
+#[derive(Debug, Clone, serde::Serialize, schemars::JsonSchema)]
 pub struct SafetyMargins {
     /// The stored scalar type (`f32` or `f64`).
     pub scalar: String,
@@ -1209,7 +1209,7 @@ fn stored_checks(
 ///
 /// 1. the QP with the problem's own margins is solved (and polished);
 /// 2. the margins are raised by the rounding estimates of that solution ([`SafetyMargins`],
-///    [`with_margins`]) and the QP solved again ([`resolve`]: usually just the polish's linear
+///    `with_margins`) and the QP solved again (`resolve`: usually just the polish's linear
 ///    system with the new right-hand side);
 /// 3. h is rounded to the stored type and evaluated by the asvm-core evaluator at every training
 ///    point and at x* ([`crate::model_io::stored_eval`]); these are the checks. If a margin is

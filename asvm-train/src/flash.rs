@@ -123,7 +123,7 @@ pub fn flash_cmd(
 ) -> Result<String> {
     let image = image_for(model, key)?;
     let device = |msg: String| TrainError::Device { device: format!("firmware on {bus}"), msg };
-    let mut can = SocketCanBus::open(bus).map_err(|e| TrainError::Parameter(format!("CAN interface {bus}: {e}")))?;
+    let mut can = SocketCanBus::open(bus).map_err(|source| TrainError::Can { bus: bus.into(), source })?;
     let action = if verify_only { FlashAction::VerifyOnly } else { FlashAction::VerifyAndActivate };
     let t0 = Instant::now();
     let mut last_pct = u32::MAX;

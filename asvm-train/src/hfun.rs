@@ -170,7 +170,7 @@ impl HFunction {
     /// about `p`: a Lipschitz constant of ∇h there.
     ///
     /// With t = λ‖x − c‖², each term's Hessian is bounded by derivatives of the kernel
-    /// k = e^{−t}: ‖∇²(a k)‖ ≤ |a| λ e^{−t}(2 + 4t), ‖∇²(2λ dᵀw k)‖ = ‖∇³k[w]‖ ≤
+    /// k = e^{−t}: ‖∇²(a k)‖ ≤ |a| λ e^{−t}(2 + 4t), ‖∇²(2λ dᵀw k)‖ = ‖∇³k\[w\]‖ ≤
     /// ‖w‖ λ^{3/2} e^{−t}(8 t^{3/2} + 12 t^{1/2}), and the curvature term, −Σ Z_ij ∂_i∂_j k,
     /// ≤ ‖Z‖_* λ² e^{−t}(16t² + 48t + 12). Splitting e^{−t} = e^{−t/2}·e^{−t/2} and
     /// t^k e^{−t/2} ≤ (2k/e)^k bounds each over all x with ‖x − c‖ ≥ r by a constant times

@@ -77,7 +77,7 @@ use crate::qp::{entry, svec, Entries, QpSolution, Var};
 pub const KKT_CERT_TOL: f64 = 1e-6;
 
 /// The KKT certificate of one class's QP solution and model (see the module documentation).
-#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, schemars::JsonSchema)]
 pub struct KktCertificate {
     /// D = ½zᵀQz − aΣα − Σμβ − δ tr Z of the solver's solution (the QP's objective as
     /// minimised, ≤ 0; `QpSolution::objective` up to rounding).

@@ -12,22 +12,22 @@ use std::ffi::OsStr;
 use std::marker::PhantomData;
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::sync::{LazyLock, Mutex};
+use std::sync::LazyLock;
 
 use asvm_core::ScalarKind;
 use asvm_train::analysis::cli::read_points;
+use asvm_train::analysis::figure::Format;
 use asvm_train::data::Dataset;
 use asvm_train::data::ReadOptions;
 use asvm_train::error::{Result, TrainError};
 use asvm_train::examples::{example_names, generate_named, NamedOptions};
 use asvm_train::fit::SolverKind;
-use asvm_train::model_io::{eval_points, inspect, read_model};
+use asvm_train::model_io::{eval_points, inspect, inspect_model, read_model, read_model_file, ModelFile};
 use asvm_train::outputs::Outputs;
 use asvm_train::train::{train, BaseDsChoice, TrainOptions, PARAM_MAX, SIGMA_RANGE};
 use asvm_train::{note, outln};
 use clap::builder::{EnumValueParser, PossibleValue, TypedValueParser};
 use clap::{Parser, Subcommand, ValueEnum};
-use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
 
 #[derive(Parser)]
 #[command(
@@ -37,6 +37,10 @@ use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
     after_help = AFTER_HELP
 )]
 struct Cli {
+    /// No progress bars and no informational lines on standard error (warnings and errors
+    /// still); bars are drawn only when standard error is a terminal anyway.
+    #[arg(short, long, global = true)]
+    quiet: bool,
     #[command(subcommand)]
     cmd: Cmd,
 }
@@ -80,14 +84,24 @@ fn classify(e: &TrainError, inputs: &[PathBuf]) -> Option<u8> {
                 EXIT_FAILURE
             }
         }
-        TrainError::Data { .. } | TrainError::Dataset { .. } | TrainError::Parameter(_) | TrainError::Array { .. } => {
-            EXIT_USAGE
-        }
+        TrainError::Data { .. }
+        | TrainError::Csv { .. }
+        | TrainError::Dataset { .. }
+        | TrainError::ModelFile { .. }
+        | TrainError::Key { .. }
+        | TrainError::Eval { .. }
+        | TrainError::Parameter(_)
+        | TrainError::Can { .. }
+        | TrainError::Array { .. } => EXIT_USAGE,
         TrainError::Solver { .. }
+        | TrainError::SolverSetup { .. }
         | TrainError::BaseDs { .. }
         | TrainError::Model(_)
+        | TrainError::Capacity { .. }
+        | TrainError::Encode { .. }
         | TrainError::Unstorable { .. }
         | TrainError::Device { .. }
+        | TrainError::Thread { .. }
         | TrainError::Cancelled => EXIT_FAILURE,
         TrainError::NotCertified(_) | TrainError::QualityFailed(_) | TrainError::Check { .. } => EXIT_QUALITY,
         // TrainError is #[non_exhaustive], so another crate's match needs this arm.
@@ -255,24 +269,37 @@ impl TypedValueParser for BaseDsParser {
 
 #[derive(Subcommand)]
 enum Cmd {
-    /// Make an Ed25519 key pair for signing models: KEY (secret, mode 0600) and KEY.pub.
+    /// Make an Ed25519 key pair for signing models: KEY (secret, PKCS#8 PEM, mode 0600) and
+    /// KEY.pub (public, PEM; what `asvm verify` and the firmware's --trusted-key read).
     #[command(after_help = "Example:\n  asvm keygen -o key")]
     Keygen {
         /// The secret key file to write (KEY.pub is written beside it).
         #[arg(short, long)]
         output: PathBuf,
     },
-    /// Sign a model file for the firmware's model flash: SIGNED = MODEL + Ed25519 signature.
+    /// Sign a model file for the firmware's model flash: SIGNED = MODEL + "ASIG" + Ed25519
+    /// signature. Every command that reads a model reads SIGNED too; `asvm verify` checks it.
     #[command(after_help = "Example:\n  asvm sign model.asvm --key key -o model.signed")]
     Sign {
         /// The model file.
         model: PathBuf,
-        /// The secret key (from `asvm keygen`).
+        /// The secret key (KEY from `asvm keygen`).
         #[arg(long)]
         key: PathBuf,
         /// The signed image to write.
         #[arg(short, long)]
         output: PathBuf,
+    },
+    /// Check a signed model's signature with a public key: one line naming the key, the model's
+    /// CRC-32 and SHA-512; exit 2 if the model is not signed, or its signature does not verify
+    /// with KEY (another key, or a byte changed after signing).
+    #[command(after_help = "Example:\n  asvm verify model.signed --key key.pub")]
+    Verify {
+        /// The signed image (from `asvm sign`).
+        model: PathBuf,
+        /// The public key (KEY.pub from `asvm keygen`: PEM, or the 32 raw bytes of older pairs).
+        #[arg(long)]
+        key: PathBuf,
     },
     /// Write the built-in 3-D pitcher model (three grasp points, object frame; trained once and
     /// cached) to a file: what `asvm robot` and the CAN-in-the-loop tests run.
@@ -304,7 +331,7 @@ enum Cmd {
         #[arg(long, default_value_t = 50, value_parser = clap::value_parser!(u64).range(1..=60_000))]
         ack_timeout_ms: u64,
     },
-    /// Train a model from demonstrations (CSV: class,demo[,t],x0..,v0..).
+    /// Train a model from demonstrations (CSV columns class, demo, optionally t, x0.., v0..).
     #[command(after_help = "Example:\n  asvm fit demos.csv -o model.asvm --sigma 0.8 -C 10")]
     Fit {
         /// The demonstrations.
@@ -312,9 +339,11 @@ enum Cmd {
         /// The model file to write.
         #[arg(short, long)]
         output: PathBuf,
-        /// RBF kernel width σ (data units).
-        #[arg(long, default_value_t = 0.3, allow_hyphen_values = true, value_parser = ranged(SIGMA_RANGE.0, SIGMA_RANGE.1, false))]
-        sigma: f64,
+        /// RBF kernel width σ (data units) [default: from the data: half the distance between the
+        /// two closest attractors, within the demonstrations' reach and their spacing; printed,
+        /// and recorded in the fit report (docs/cli.md)].
+        #[arg(long, allow_hyphen_values = true, value_parser = ranged(SIGMA_RANGE.0, SIGMA_RANGE.1, false))]
+        sigma: Option<f64>,
         /// Upper bound C of the Lyapunov multipliers β.
         #[arg(short = 'C', long = "C", visible_alias = "c", default_value_t = 10.0, allow_hyphen_values = true, value_parser = positive(PARAM_MAX))]
         c: f64,
@@ -381,6 +410,25 @@ enum Cmd {
         /// The points.
         points: PathBuf,
     },
+    /// Write a regular grid of points over a model's workspace: the points CSV that `eval` and
+    /// `simulate` read (header x0,..,x{N-1}, one point per row; n^N rows).
+    #[command(
+        after_help = "Example:\n  asvm grid model.asvm -n 41 -o starts.csv\n  asvm simulate model.asvm starts.csv"
+    )]
+    Grid {
+        /// The model file.
+        model: PathBuf,
+        /// Points per axis (at least 2).
+        #[arg(short = 'n', long, default_value_t = 21)]
+        points: usize,
+        /// The box LO:HI (each corner comma-separated, e.g. -1,-1:1,1) [default: the model's
+        /// attractors and support vectors, grown by 50 % per side].
+        #[arg(long, allow_hyphen_values = true)]
+        workspace: Option<String>,
+        /// Output CSV [default: standard output].
+        #[arg(short, long)]
+        output: Option<PathBuf>,
+    },
     /// Write a built-in demonstration set: curved or straight demonstrations of 4 attractors in
     /// 2-D or 3 in 3-D, or recorded (tablet-like handwriting: 4 shapes in m, 1000 samples per
     /// demonstration at 200 Hz, quantised to 0.01 mm, at rest on the attractors;
@@ -429,6 +477,9 @@ enum Cmd {
         /// Output folder.
         #[arg(short, long)]
         output: PathBuf,
+        /// The figure's file format.
+        #[arg(long, default_value = "png", value_parser = choice::<Format>())]
+        format: Format,
     },
     /// Integrate the modulated flow (RK4, fixed step, the asvm-core evaluator of the model file's
     /// scalar type) from each start (CSV, N coordinates per row, header optional). Prints CSV
@@ -461,15 +512,19 @@ enum Cmd {
     Gridsearch {
         /// The demonstrations.
         data: PathBuf,
-        /// Kernel widths: LO:HI:N or a list a,b,c.
+        /// Kernel widths: LO:HI:N or a list a,b,c [default: 7 values from ½ to 2 times the σ of
+        /// the data (as `asvm fit` takes it), printed].
         #[arg(long)]
-        sigma: String,
+        sigma: Option<String>,
         /// Upper bounds C: LO:HI:N or a list.
         #[arg(short = 'C', long = "C", visible_alias = "c", default_value = "10")]
         c: String,
-        /// Folds (2 to 100, at most the number of demonstrations of a class).
+        /// Folds (2 to 100, at most the most demonstrations of a class: more is an error).
         #[arg(long, default_value_t = 5, value_parser = clap::value_parser!(u64).range(2..=100))]
         folds: u64,
+        /// Fits run at once (threads) [default: one per core]; the results do not depend on it.
+        #[arg(short, long, value_parser = clap::value_parser!(u64).range(1..=1024))]
+        jobs: Option<u64>,
         /// Output stem.
         #[arg(short, long, default_value = "gridsearch.csv")]
         output: PathBuf,
@@ -480,6 +535,9 @@ enum Cmd {
         /// Score the flow of the uncertified fit of each σ (no certification search).
         #[arg(long)]
         no_certify: bool,
+        /// The figure's file format.
+        #[arg(long, default_value = "png", value_parser = choice::<Format>())]
+        format: Format,
     },
     /// Analyse a model: DIR/report.json (SVs, e_m, r_ROA, spurious attractors, Hessian at x*,
     /// fit checks of MODEL.report.json) and figures.
@@ -495,6 +553,9 @@ enum Cmd {
         /// Output folder.
         #[arg(short, long)]
         output: PathBuf,
+        /// The figures' file format.
+        #[arg(long, default_value = "png", value_parser = choice::<Format>())]
+        format: Format,
     },
     /// Built-in data end to end: examples, σ grid search, fit at the best σ, report.
     #[command(after_help = "Example:\n  asvm demo -o out/demo")]
@@ -502,6 +563,9 @@ enum Cmd {
         /// Output folder.
         #[arg(short, long, default_value = "out/demo")]
         output: PathBuf,
+        /// The figures' file format.
+        #[arg(long, default_value = "png", value_parser = choice::<Format>())]
+        format: Format,
     },
 }
 
@@ -511,11 +575,12 @@ impl Cmd {
     fn inputs(&self) -> Vec<PathBuf> {
         let mut v: Vec<&PathBuf> = match self {
             Cmd::Keygen { .. } | Cmd::RobotModel { .. } | Cmd::Example { .. } | Cmd::Demo { .. } => vec![],
-            Cmd::Sign { model, key, .. } => vec![model, key],
+            Cmd::Sign { model, key, .. } | Cmd::Verify { model, key } => vec![model, key],
             Cmd::Flash { model, key, .. } => [Some(model), key.as_ref()].into_iter().flatten().collect(),
             Cmd::Fit { data, .. } | Cmd::Gridsearch { data, .. } => vec![data],
             Cmd::Inspect { model, .. } => vec![model],
             Cmd::Eval { model, points } => vec![model, points],
+            Cmd::Grid { model, .. } => vec![model],
             Cmd::Robot { model, .. } => model.iter().collect(),
             Cmd::Simulate { model, starts, .. } => vec![model, starts],
             Cmd::Report { model, data, test, .. } => {
@@ -632,7 +697,7 @@ fn fit_cmd(cmd: Cmd) -> Result<()> {
             return Err(TrainError::Parameter(format!("--attractor: class '{label}' is given twice")));
         }
     }
-    let mut o = TrainOptions { sigma, c, epsilon, fade_radius, attractors, base_ds, strict, ..TrainOptions::default() };
+    let mut o = TrainOptions { c, epsilon, fade_radius, attractors, base_ds, strict, ..TrainOptions::default() };
     o.fit.solver = solver.kind();
     o.fit.hessian_margin = Some(hessian_margin);
     o.certify.enabled = !no_certify;
@@ -651,26 +716,25 @@ fn fit_cmd(cmd: Cmd) -> Result<()> {
     outs.input(&data).output(&output, "--output").output(&report_path, "--report");
     outs.check()?;
     let ds = Dataset::load_with(&data, &ReadOptions { ignore: ignore_columns })?;
-    let mp = MultiProgress::new();
-    let style = ProgressStyle::with_template("{spinner} {prefix:>8} {elapsed:>4} {wide_msg}").expect("valid template");
-    let bars: Mutex<Vec<(String, ProgressBar)>> = Mutex::new(Vec::new());
-    let progress = |label: &str, msg: String| {
-        let mut b = bars.lock().expect("progress lock");
-        let bar = match b.iter().find(|(l, _)| l == label) {
-            Some((_, bar)) => bar.clone(),
-            None => {
-                let bar = mp.add(ProgressBar::new_spinner().with_style(style.clone()).with_prefix(label.to_string()));
-                bar.enable_steady_tick(std::time::Duration::from_millis(200));
-                b.push((label.to_string(), bar.clone()));
-                bar
+    // σ from the data when not given (asvm_train::scale; the fit report records the value); a
+    // given σ far from it is a warning.
+    match sigma {
+        Some(s) => {
+            o.sigma = s;
+            let choice = asvm_train::scale::default_sigma(&ds, &o.attractors, &data).ok();
+            if let Some(w) = choice.as_ref().and_then(|c| asvm_train::scale::units_warning(s, c)) {
+                note!("asvm: warning: {w}");
             }
-        };
-        bar.set_message(msg);
-    };
-    let result = train(&ds, &data, &o, &progress);
-    for (_, b) in bars.lock().expect("progress lock").iter() {
-        b.finish();
+        }
+        None => {
+            let choice = asvm_train::scale::default_sigma(&ds, &o.attractors, &data)?;
+            asvm_train::progress::info(&format!("asvm: sigma = {}", choice.explain()));
+            o.sigma = choice.sigma;
+        }
     }
+    let progress = asvm_train::progress::FitProgress::new(ds.classes.len());
+    let result = train(&ds, &data, &o, &|label: &str, msg: String| progress.report(label, msg));
+    progress.finish();
     let (model, warnings) = result?;
     let bytes = model.to_bytes(scalar)?;
     let rj = model.fit_report(&warnings, &bytes);
@@ -812,9 +876,18 @@ fn run(cli: Cli) -> Result<()> {
             outln!("wrote {} ({n} bytes, signed)", output.display());
             Ok(())
         }
+        Cmd::Verify { model, key } => {
+            outln!("{}", asvm_train::sign::verify_file(&model, &key)?);
+            Ok(())
+        }
         Cmd::Inspect { model, json } => {
-            let (bytes, h) = read_model(&model)?;
-            let v = inspect(&bytes, &h, &model)?;
+            let ModelFile { bytes, header: h, signature } = read_model_file(&model)?;
+            let mut m = inspect_model(&bytes, &h, &model)?;
+            // A signed image: said, with its signature, not verified (that is `asvm verify`).
+            let signature = signature.map(|s| asvm_train::sign::hex(&s));
+            m.signed = signature.is_some().then_some(true);
+            m.signature.clone_from(&signature);
+            let v = serde_json::to_value(&m).expect("the model serialises");
             let kind = ScalarKind::from_byte(h.scalar).unwrap_or(ScalarKind::F64);
             let n = |v: &serde_json::Value| stored_json(v, kind);
             if json {
@@ -830,6 +903,9 @@ fn run(cli: Cli) -> Result<()> {
                     n(&v["epsilon"]),
                     n(&v["fade_radius"])
                 );
+                if let Some(sig) = &signature {
+                    s += &format!("signed (not verified; asvm verify checks it): Ed25519 signature {sig}\n");
+                }
                 for c in v["classes"].as_array().into_iter().flatten() {
                     s += &format!(
                         "class {}: attractor {}, λ = {}, b = {}, {} α-SVs, {} β-SVs, γ = {}, base DS {} with {} component(s)\n",
@@ -863,8 +939,8 @@ fn run(cli: Cli) -> Result<()> {
             asvm_train::stdio::out(&eval_text(&csv, kind, &labels));
             Ok(())
         }
-        Cmd::Robot { model, scenario, seed, start, output } => {
-            asvm_train::robot::robot_cmd(model.as_deref(), scenario.0, seed, &start, &output)
+        Cmd::Robot { model, scenario, seed, start, output, format } => {
+            asvm_train::robot::robot_cmd(model.as_deref(), scenario.0, seed, &start, &output, format)
         }
         Cmd::Simulate { model, starts, dt, steps, trajectories } => {
             let steps = usize::try_from(steps).map_err(|_| TrainError::Parameter("--steps: too large".into()))?;
@@ -872,19 +948,53 @@ fn run(cli: Cli) -> Result<()> {
             asvm_train::stdio::out(&s);
             Ok(())
         }
-        Cmd::Gridsearch { data, sigma, c, folds, output, no_flow, no_certify } => {
+        Cmd::Gridsearch { data, sigma, c, folds, jobs, output, no_flow, no_certify, format } => {
             let folds = usize::try_from(folds).map_err(|_| TrainError::Parameter("--folds: too large".into()))?;
-            let s =
-                asvm_train::analysis::cli::gridsearch_cmd(&data, &sigma, &c, folds, &output, !no_flow, !no_certify)?;
+            let jobs = jobs.map_or(0, |j| j as usize);
+            let s = asvm_train::analysis::cli::gridsearch_cmd(
+                &data,
+                sigma.as_deref(),
+                &c,
+                folds,
+                &output,
+                !no_flow,
+                !no_certify,
+                format,
+                jobs,
+            )?;
             asvm_train::stdio::out(&s);
             Ok(())
         }
-        Cmd::Report { model, data, test, output } => {
-            asvm_train::stdio::out(&asvm_train::analysis::cli::report_cmd(&model, &data, test.as_deref(), &output)?);
+        Cmd::Report { model, data, test, output, format } => {
+            asvm_train::stdio::out(&asvm_train::analysis::cli::report_cmd(
+                &model,
+                &data,
+                test.as_deref(),
+                &output,
+                format,
+            )?);
             Ok(())
         }
-        Cmd::Demo { output } => {
-            asvm_train::stdio::out(&asvm_train::analysis::cli::demo_cmd(&output)?);
+        Cmd::Demo { output, format } => {
+            asvm_train::stdio::out(&asvm_train::analysis::cli::demo_cmd(&output, format)?);
+            Ok(())
+        }
+        Cmd::Grid { model, points, workspace, output } => {
+            let mut outs = Outputs::new();
+            outs.input(&model);
+            if let Some(p) = &output {
+                outs.output(p, "--output");
+            }
+            outs.check()?;
+            let csv = asvm_train::analysis::grid::grid_cmd(&model, points, workspace.as_deref())?;
+            match output {
+                Some(p) => {
+                    outs.put(&p, csv.as_bytes())?;
+                    outs.commit()?;
+                    note!("wrote {} ({} points)", p.display(), csv.lines().count() - 1);
+                }
+                None => asvm_train::stdio::out(&csv),
+            }
             Ok(())
         }
         Cmd::Example { name, output, demos, samples, noise, seed, points } => {
@@ -941,12 +1051,13 @@ fn parse_cli() -> Cli {
 
 fn main() -> ExitCode {
     let cli = parse_cli();
+    asvm_train::progress::set_quiet(cli.quiet);
     let inputs = cli.cmd.inputs();
     let _ = rayon::ThreadPoolBuilder::new().stack_size(64 << 20).build_global();
     let worker = std::thread::Builder::new().name("asvm".into()).stack_size(STACK_BYTES).spawn(move || run(cli));
     let result = match worker {
         Ok(h) => h.join().unwrap_or_else(|p| std::panic::resume_unwind(p)),
-        Err(e) => Err(TrainError::Model(format!("cannot start the worker thread: {e}"))),
+        Err(e) => Err(TrainError::Thread { what: "cannot start the worker thread".into(), source: Box::new(e) }),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -976,17 +1087,35 @@ mod tests {
             (io("in.csv"), EXIT_USAGE),
             (io("out.asvm"), EXIT_FAILURE),
             (TrainError::Data { path: "in.csv".into(), line: 1, msg: s() }, EXIT_USAGE),
+            (TrainError::Csv { path: "in.csv".into(), line: 1, source: std::io::Error::other("x").into() }, EXIT_USAGE),
             (TrainError::Dataset { path: "in.csv".into(), msg: s() }, EXIT_USAGE),
+            (TrainError::model_file("in.asvm", asvm_core::FormatError::BadMagic), EXIT_USAGE),
+            (TrainError::Key { path: "key".into(), what: s(), source: ed25519_compact::Error::ParseError }, EXIT_USAGE),
+            (TrainError::Eval { point: vec![f64::NAN], source: asvm_core::EvalError::NonFiniteInput }, EXIT_USAGE),
             (TrainError::Parameter(s()), EXIT_USAGE),
             (TrainError::Solver { class: s(), status: s(), iterations: 1, detail: s() }, EXIT_FAILURE),
+            (
+                TrainError::SolverSetup { class: s(), source: clarabel::solver::SolverError::BadInputData("x") },
+                EXIT_FAILURE,
+            ),
+            (TrainError::Can { bus: s(), source: std::io::Error::other("x") }, EXIT_USAGE),
             (TrainError::Device { device: s(), msg: s() }, EXIT_FAILURE),
-            (TrainError::BaseDs { class: s(), msg: s() }, EXIT_FAILURE),
+            (TrainError::BaseDs { class: s(), source: asvm_train::base_ds::BaseDsError::Empty }, EXIT_FAILURE),
             (TrainError::Model(s()), EXIT_FAILURE),
+            (
+                TrainError::Capacity {
+                    class: None,
+                    source: asvm_core::CapacityError { what: asvm_core::Capacity::Classes, needed: 9, capacity: 8 },
+                },
+                EXIT_FAILURE,
+            ),
+            (TrainError::Encode { source: asvm_core::FormatError::BufferTooSmall { needed: 1 } }, EXIT_FAILURE),
             (TrainError::Array { array: s(), row: 0, msg: s() }, EXIT_USAGE),
             (
                 TrainError::Unstorable { class: s(), scalar: s(), what: s(), error: 1.0, scale: 1.0, fraction: 1.0 },
                 EXIT_FAILURE,
             ),
+            (TrainError::Thread { what: s(), source: Box::new(std::io::Error::other("x")) }, EXIT_FAILURE),
             (TrainError::Cancelled, EXIT_FAILURE),
             (TrainError::NotCertified(s()), EXIT_QUALITY),
             (TrainError::QualityFailed(s()), EXIT_QUALITY),

@@ -5,8 +5,12 @@
 use std::path::Path;
 
 use asvm_core::profile::{Standard, DIMS};
-use asvm_core::{BaseDs, BaseDsKind, Centre, Class, Component, FormatError, Header, Scalar, ScalarKind};
-use serde_json::{json, Value};
+use asvm_core::{
+    BaseDs, BaseDsKind, Capacity, CapacityError, Centre, Class, Component, FormatError, Header, Scalar, ScalarKind,
+};
+use schemars::JsonSchema;
+use serde::Serialize;
+use serde_json::Value;
 
 use crate::base_ds::{BaseDsFit, BaseDsKind as FitKind};
 use crate::error::{Result, TrainError};
@@ -54,8 +58,8 @@ pub struct TrainedModel {
     pub preprocessing: Option<crate::problem::Preprocessing>,
 }
 
-fn model_err(e: impl std::fmt::Display) -> TrainError {
-    TrainError::Model(e.to_string())
+fn capacity(class: Option<&str>) -> impl FnOnce(CapacityError) -> TrainError + '_ {
+    move |source| TrainError::Capacity { class: class.map(str::to_owned), source }
 }
 
 fn mat<T: Scalar, const N: usize>(m: &nalgebra::DMatrix<f64>) -> [[T; N]; N] {
@@ -73,18 +77,21 @@ pub fn core_base<T: Scalar, const N: usize, const K: usize>(b: &BaseDsFit) -> Re
         .components
         .iter()
         .map(|c| {
-            let l =
-                c.cov.clone().cholesky().ok_or_else(|| model_err("a component covariance is not positive definite"))?;
+            let l = c
+                .cov
+                .clone()
+                .cholesky()
+                .ok_or_else(|| TrainError::Model("a component covariance is not positive definite".into()))?;
             Ok(Component::new(T::from_f64(c.prior), arr(c.mean.as_slice()), mat(&l.l()), mat(&c.a)))
         })
         .collect::<Result<_>>()?;
     match b.kind {
         FitKind::Linear => {
-            let mut base = BaseDs::lpv(p, &comps).map_err(model_err)?;
+            let mut base = BaseDs::lpv(p, &comps).map_err(capacity(None))?;
             base.kind = BaseDsKind::Linear;
             Ok(base)
         }
-        FitKind::Lpv => BaseDs::lpv(p, &comps).map_err(model_err),
+        FitKind::Lpv => BaseDs::lpv(p, &comps).map_err(capacity(None)),
     }
 }
 
@@ -113,7 +120,7 @@ fn core_class<T: Scalar, const N: usize, const S: usize, const K: usize>(
 ) -> Result<Class<T, N, S, K>> {
     let mut class =
         Class::new(label, arr(&h.attractor), T::from_f64(h.precision), T::from_f64(h.bias), arr(&h.gamma), base)
-            .map_err(|e| model_err(format!("class '{label}': {e}")))?;
+            .map_err(capacity(Some(label)))?;
     // Rounded once and mirrored, so the stored Z is exactly symmetric.
     for i in 0..N {
         for j in 0..=i {
@@ -124,17 +131,16 @@ fn core_class<T: Scalar, const N: usize, const S: usize, const K: usize>(
     }
     let centres: Vec<Centre<T, N>> =
         h.centres.iter().map(|(x, ay, b, v)| Centre::new(arr(x), T::from_f64(*ay), T::from_f64(*b), arr(v))).collect();
-    class
-        .set_centres(&centres)
-        .map_err(|e| model_err(format!("class '{label}' exceeds the evaluator's capacity: {e}")))?;
+    class.set_centres(&centres).map_err(capacity(Some(label)))?;
     Ok(class)
 }
 
 fn core_model<T: Scalar, const N: usize>(m: &TrainedModel) -> Result<Box<Standard<T, N>>> {
-    let mut out: Box<Standard<T, N>> = Box::new(Standard::new(T::from_f64(m.epsilon), T::from_f64(m.fade_radius)));
+    let mut out: Box<Standard<T, N>> = Standard::boxed();
+    (out.epsilon, out.fade_radius) = (T::from_f64(m.epsilon), T::from_f64(m.fade_radius));
     for c in &m.classes {
         let class = core_class(&c.label, &c.h, core_base(&c.base)?)?;
-        out.push_class(class).map_err(|e| model_err(format!("exceeds the evaluator's capacity: {e}")))?;
+        out.push_class(class).map_err(capacity(None))?;
     }
     Ok(out)
 }
@@ -161,7 +167,7 @@ fn stored_eval_n<T: Scalar + Send + Sync, const N: usize>(
     let eye: [[T; N]; N] = core::array::from_fn(|i| core::array::from_fn(|j| if i == j { T::ONE } else { T::ZERO }));
     let minus_eye = eye.map(|r| r.map(|v| -v));
     // The base DS does not enter h; a class needs one.
-    let base = BaseDs::<T, N, 1>::linear(minus_eye, eye).map_err(model_err)?;
+    let base = BaseDs::<T, N, 1>::linear(minus_eye, eye).map_err(capacity(None))?;
     let class: Box<Class<T, N, { asvm_core::profile::MAX_CENTRES }, 1>> = Box::new(core_class(label, h, base)?);
     let eval = |x: &[T; N]| {
         let mut g = [T::ZERO; N];
@@ -192,7 +198,7 @@ pub fn stored_eval(label: &str, h: &HFunction, scalar: ScalarKind, points: &[&[f
 fn encode_n<T: Scalar, const N: usize>(m: &TrainedModel) -> Result<Vec<u8>> {
     let core = core_model::<T, N>(m)?;
     let mut buf = vec![0u8; Standard::<T, N>::MAX_BYTES];
-    let n = core.to_bytes(&mut buf).map_err(|e| model_err(format!("{e}")))?;
+    let n = core.to_bytes(&mut buf).map_err(|source| TrainError::Encode { source })?;
     buf.truncate(n);
     Ok(buf)
 }
@@ -201,12 +207,11 @@ impl TrainedModel {
     /// The model file bytes in scalar type `scalar` (f32 for the target).
     pub fn to_bytes(&self, scalar: ScalarKind) -> Result<Vec<u8>> {
         if self.classes.len() > asvm_core::profile::MAX_CLASSES {
-            return Err(model_err(format!(
-                "exceeds the evaluator's capacity: classes (M) exceeded: needs {}, capacity {} (over by {})",
-                self.classes.len(),
-                asvm_core::profile::MAX_CLASSES,
-                self.classes.len() - asvm_core::profile::MAX_CLASSES
-            )));
+            return Err(capacity(None)(CapacityError {
+                what: Capacity::Classes,
+                needed: self.classes.len(),
+                capacity: asvm_core::profile::MAX_CLASSES,
+            }));
         }
         match scalar {
             ScalarKind::F32 => dispatch_dim!(self.dim, encode_n, f32, (self)),
@@ -214,38 +219,246 @@ impl TrainedModel {
         }
     }
 
-    /// The fit report written beside a model file (`MODEL.report.json`): [`Self::report_json`],
-    /// the training `warnings`, and `model_file` with the size and the SHA-512 of the model file
+    /// The fit report written beside a model file (`MODEL.report.json`): [`Self::report`], the
+    /// training `warnings`, and `model_file` with the size and the SHA-512 of the model file
     /// `bytes`, so that a report can be matched to its model.
-    pub fn fit_report(&self, warnings: &[crate::train::Warning], bytes: &[u8]) -> Value {
-        let mut v = self.report_json();
-        v["model_file"] = json!({"bytes": bytes.len(), "sha512": crate::analysis::report::model_digest(bytes)});
-        v["warnings"] = warnings.iter().map(|w| json!({"class": w.class, "msg": w.msg})).collect();
-        v
+    pub fn fit_report_of(&self, warnings: &[crate::train::Warning], bytes: &[u8]) -> FitReport {
+        FitReport {
+            model: self.report(),
+            model_file: ModelFileDigest { bytes: bytes.len(), sha512: crate::analysis::report::model_digest(bytes) },
+            warnings: warnings.to_vec(),
+        }
     }
 
-    /// The fit report (pre-processing counts, stats and checks per class) as JSON.
-    pub fn report_json(&self) -> Value {
-        json!({
-            "dim": self.dim,
-            "sigma": self.sigma,
-            "C": self.c,
-            "epsilon": self.epsilon,
-            "fade_radius": self.fade_radius,
-            "preprocessing": self.preprocessing.as_ref().map(|p| p.to_json()),
-            "certificate": self.certificate,
-            "classes": self.classes.iter().map(|c| json!({
-                "label": c.label,
-                "points": c.points,
-                "solve": c.stats,
-                "checks": c.checks,
-                "base_ds": {
-                    "kind": format!("{:?}", c.base.kind),
-                    "components": c.base.components.len(),
-                },
-            })).collect::<Vec<_>>(),
-        })
+    /// [`Self::fit_report_of`] as JSON (what `asvm fit` writes; schema
+    /// `docs/schemas/fit-report.schema.json`).
+    pub fn fit_report(&self, warnings: &[crate::train::Warning], bytes: &[u8]) -> Value {
+        serde_json::to_value(self.fit_report_of(warnings, bytes)).expect("the fit report serialises")
     }
+
+    /// The fit report without the model file and the warnings: pre-processing counts, the solve
+    /// and checks per class, and the certificate.
+    pub fn report(&self) -> ModelReport {
+        ModelReport {
+            dim: self.dim,
+            sigma: self.sigma,
+            c: self.c,
+            epsilon: self.epsilon,
+            fade_radius: self.fade_radius,
+            preprocessing: self.preprocessing.clone(),
+            certificate: self.certificate.clone(),
+            classes: self
+                .classes
+                .iter()
+                .map(|c| ClassReport {
+                    label: c.label.clone(),
+                    points: c.points,
+                    solve: c.stats.clone(),
+                    checks: c.checks.clone(),
+                    base_ds: BaseDsSummary { kind: c.base.kind, components: c.base.components.len() },
+                })
+                .collect(),
+        }
+    }
+
+    /// [`Self::report`] as JSON.
+    pub fn report_json(&self) -> Value {
+        serde_json::to_value(self.report()).expect("the fit report serialises")
+    }
+}
+
+/// The fit report of a model: pre-processing counts, the solve and the checks per class, and the
+/// certificate ([`TrainedModel::report`]).
+#[derive(Debug, Clone, Serialize, JsonSchema)]
+pub struct ModelReport {
+    /// State dimension N.
+    pub dim: usize,
+    /// Kernel width σ.
+    pub sigma: f64,
+    /// Upper bound C of the Lyapunov multipliers β.
+    #[serde(rename = "C")]
+    pub c: f64,
+    /// ε of the modulation (the least climbing speed).
+    pub epsilon: f64,
+    /// The radius over which ε fades to 0 at an attractor.
+    pub fade_radius: f64,
+    /// What pre-processing did to the samples (null for a model not made from a training set).
+    pub preprocessing: Option<crate::problem::Preprocessing>,
+    /// The certificate of the workspace search (null when the fit was not certified).
+    pub certificate: Option<crate::certify::Certificate>,
+    /// Per class, in the model's order.
+    pub classes: Vec<ClassReport>,
+}
+
+/// One class of a [`ModelReport`].
+#[derive(Debug, Clone, Serialize, JsonSchema)]
+pub struct ClassReport {
+    /// Label.
+    pub label: String,
+    /// Training points of the class.
+    pub points: usize,
+    /// Statistics of the QP solve.
+    pub solve: SolveStats,
+    /// The checks after the fit.
+    pub checks: FitChecks,
+    /// The base dynamical system.
+    pub base_ds: BaseDsSummary,
+}
+
+/// The kind and size of a class's base DS.
+#[derive(Debug, Clone, Serialize, JsonSchema)]
+pub struct BaseDsSummary {
+    /// Linear, or LPV (a mixture of Gaussians).
+    pub kind: FitKind,
+    /// Gaussian components.
+    pub components: usize,
+}
+
+/// `MODEL.report.json`: the [`ModelReport`], the model file it belongs to, and the warnings of
+/// the fit (schema `docs/schemas/fit-report.schema.json`).
+#[derive(Debug, Clone, Serialize, JsonSchema)]
+pub struct FitReport {
+    /// The report.
+    #[serde(flatten)]
+    pub model: ModelReport,
+    /// The model file the report belongs to.
+    pub model_file: ModelFileDigest,
+    /// The warnings of the fit (also printed).
+    pub warnings: Vec<crate::train::Warning>,
+}
+
+/// Identifies a model file.
+#[derive(Debug, Clone, Serialize, JsonSchema)]
+pub struct ModelFileDigest {
+    /// Its size in bytes.
+    pub bytes: usize,
+    /// Its SHA-512, in hex.
+    pub sha512: String,
+}
+
+/// A scalar type's name in JSON.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, JsonSchema)]
+#[serde(rename_all = "lowercase")]
+pub enum ScalarName {
+    /// 32-bit IEEE 754.
+    F32,
+    /// 64-bit IEEE 754.
+    F64,
+}
+
+impl From<ScalarKind> for ScalarName {
+    fn from(k: ScalarKind) -> Self {
+        match k {
+            ScalarKind::F32 => ScalarName::F32,
+            ScalarKind::F64 => ScalarName::F64,
+        }
+    }
+}
+
+/// Everything in a model file: the JSON of `asvm inspect --json` (schema
+/// `docs/schemas/inspect.schema.json`). Every number is the stored one, widened exactly to f64.
+#[derive(Debug, Clone, Serialize, JsonSchema)]
+pub struct InspectModel {
+    /// The model-file format version.
+    pub format_version: u16,
+    /// State dimension N.
+    pub dim: usize,
+    /// The stored scalar type.
+    pub scalar: ScalarName,
+    /// ε of the modulation.
+    pub epsilon: f64,
+    /// The radius over which ε fades to 0 at an attractor.
+    pub fade_radius: f64,
+    /// Per class, in the model's order.
+    pub classes: Vec<InspectClass>,
+    /// `true` for a signed image (`asvm sign`), absent for a model file: the file carries a
+    /// signature, which is not verified here (`asvm verify` checks it).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub signed: Option<bool>,
+    /// The Ed25519 signature of a signed image (128 hex digits, not verified); absent for a model
+    /// file.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub signature: Option<String>,
+}
+
+/// One class of an [`InspectModel`]: every number needed to recompute h_m and its base DS
+/// (`docs/method.md` §2, `docs/model-format.md`).
+#[derive(Debug, Clone, Serialize, JsonSchema)]
+pub struct InspectClass {
+    /// Label.
+    pub label: String,
+    /// The attractor x*.
+    pub attractor: Vec<f64>,
+    /// λ = 1/(2σ²).
+    pub kernel_precision: f64,
+    /// The bias b.
+    pub bias: f64,
+    /// The α support vectors.
+    pub alpha: Vec<AlphaCentre>,
+    /// The β support vectors.
+    pub beta: Vec<BetaCentre>,
+    /// γ, the multipliers of ∇h(x*) = 0.
+    pub gamma: Vec<f64>,
+    /// Z, the multipliers of the Hessian constraint (N × N, rows; zeros when inactive).
+    pub curvature: Vec<Vec<f64>>,
+    /// The base DS.
+    pub base_ds: InspectBaseDs,
+}
+
+/// An α support vector.
+#[derive(Debug, Clone, Serialize, JsonSchema)]
+pub struct AlphaCentre {
+    /// Position.
+    pub x: Vec<f64>,
+    /// α·y.
+    pub ay: f64,
+}
+
+/// A β support vector.
+#[derive(Debug, Clone, Serialize, JsonSchema)]
+pub struct BetaCentre {
+    /// Position.
+    pub x: Vec<f64>,
+    /// The unit velocity v̂.
+    pub v: Vec<f64>,
+    /// β.
+    pub b: f64,
+}
+
+/// The kind of a stored base DS.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, JsonSchema)]
+#[serde(rename_all = "lowercase")]
+pub enum BaseDsName {
+    /// f(x) = A (x − x*).
+    Linear,
+    /// f(x) = Σ_k w_k(x) A_k (x − x*).
+    Lpv,
+}
+
+/// A stored base DS.
+#[derive(Debug, Clone, Serialize, JsonSchema)]
+pub struct InspectBaseDs {
+    /// Linear or LPV.
+    pub kind: BaseDsName,
+    /// The shared Lyapunov matrix P (rows).
+    #[serde(rename = "P")]
+    pub p: Vec<Vec<f64>>,
+    /// The Gaussian components (one for a linear DS, whose Gaussian is unused).
+    pub components: Vec<InspectComponent>,
+}
+
+/// One Gaussian component of a base DS.
+#[derive(Debug, Clone, Serialize, JsonSchema)]
+pub struct InspectComponent {
+    /// Prior weight.
+    pub prior: f64,
+    /// Mean.
+    pub mean: Vec<f64>,
+    /// Covariance (rows; from the stored Cholesky factor).
+    pub cov: Vec<Vec<f64>>,
+    /// The matrix A_k (rows).
+    #[serde(rename = "A")]
+    pub a: Vec<Vec<f64>>,
 }
 
 /// Parses `f32` or `f64` (the `--scalar` values).
@@ -264,31 +477,53 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     firmware_sim::fs::write_atomic(path, bytes).map_err(|e| TrainError::io(path, e))
 }
 
-/// Reads a model file's bytes and its header.
+/// Reads a model file's bytes and its header; of a signed image (`asvm sign`), the model's
+/// ([`read_model_file`]).
 pub fn read_model(path: &Path) -> Result<(Vec<u8>, Header)> {
-    let bytes = std::fs::read(path).map_err(|e| TrainError::io(path, e))?;
-    let (h, _) =
-        Header::check_framing(&bytes).map_err(|e| TrainError::Dataset { path: path.into(), msg: e.to_string() })?;
-    Ok((bytes, h))
+    let f = read_model_file(path)?;
+    Ok((f.bytes, f.header))
+}
+
+/// A model file as read by [`read_model_file`].
+#[derive(Debug, Clone)]
+pub struct ModelFile {
+    /// The model file's bytes (of a signed image, those before the signature trailer).
+    pub bytes: Vec<u8>,
+    /// Its header (framing checked: magic, version, length, CRC).
+    pub header: Header,
+    /// The Ed25519 signature of a signed image, not verified (`crate::sign::verify_file` checks it).
+    pub signature: Option<[u8; crate::sign::SIG_LEN]>,
+}
+
+/// Reads a model file or a signed image of one (`crate::sign::split_image`); anything after the
+/// model but a whole signature trailer is an error naming the file.
+pub fn read_model_file(path: &Path) -> Result<ModelFile> {
+    let mut bytes = std::fs::read(path).map_err(|e| TrainError::io(path, e))?;
+    let bad = |msg: String| TrainError::Dataset { path: path.into(), msg };
+    let (n, signature) = crate::sign::split_image(&bytes).map(|(m, sig)| (m.len(), sig.copied())).map_err(bad)?;
+    bytes.truncate(n);
+    let (header, _) = Header::check_framing(&bytes).map_err(|e| TrainError::model_file(path, e))?;
+    Ok(ModelFile { bytes, header, signature })
 }
 
 /// Parses a model of the standard capacity.
 pub fn parse_standard<T: Scalar, const N: usize>(bytes: &[u8], path: &Path) -> Result<Box<Standard<T, N>>> {
-    Standard::<T, N>::from_bytes(bytes)
-        .map(Box::new)
-        .map_err(|e: FormatError| TrainError::Dataset { path: path.into(), msg: e.to_string() })
+    // Decoded in place on the heap: the model never passes through the stack.
+    let mut m = Standard::<T, N>::boxed();
+    m.read_into(bytes).map_err(|e: FormatError| TrainError::model_file(path, e))?;
+    Ok(m)
 }
 
-fn inspect_n<T: Scalar, const N: usize>(bytes: &[u8], path: &Path) -> Result<Value> {
+fn inspect_n<T: Scalar, const N: usize>(bytes: &[u8], path: &Path) -> Result<InspectModel> {
     let m = parse_standard::<T, N>(bytes, path)?;
     let f = |v: T| v.to_f64();
     let v = |a: &[T]| a.iter().map(|x| x.to_f64()).collect::<Vec<f64>>();
     let mt = |a: &[[T; N]; N]| a.iter().map(|r| v(r)).collect::<Vec<_>>();
-    let classes: Vec<Value> = m
+    let classes = m
         .classes
         .iter()
         .map(|c| {
-            let comps: Vec<Value> = c
+            let components = c
                 .base
                 .components
                 .iter()
@@ -297,43 +532,61 @@ fn inspect_n<T: Scalar, const N: usize>(bytes: &[u8], path: &Path) -> Result<Val
                     let cov: Vec<Vec<f64>> = (0..N)
                         .map(|i| (0..N).map(|j| (0..N).map(|r| f(l[i][r]) * f(l[j][r])).sum()).collect())
                         .collect();
-                    json!({"prior": f(k.prior), "mean": v(&k.mean), "cov": cov, "A": mt(&k.a)})
+                    InspectComponent { prior: f(k.prior), mean: v(&k.mean), cov, a: mt(&k.a) }
                 })
                 .collect();
-            json!({
-                "label": c.label.as_str(),
-                "attractor": v(&c.attractor),
-                "kernel_precision": f(c.precision()),
-                "bias": f(c.bias),
-                "alpha": c.centres().iter().filter(|s| s.ay != T::ZERO).map(|s| json!({"x": v(&s.x), "ay": f(s.ay)})).collect::<Vec<_>>(),
-                "beta": c.centres().iter().filter(|s| s.beta != T::ZERO).map(|s| json!({"x": v(&s.x), "v": v(&s.v), "b": f(s.beta)})).collect::<Vec<_>>(),
-                "gamma": v(&c.gamma),
-                "curvature": mt(&c.curvature),
-                "base_ds": {
-                    "kind": match c.base.kind { BaseDsKind::Linear => "linear", BaseDsKind::Lpv => "lpv" },
-                    "P": mt(&c.base.p),
-                    "components": comps,
+            let centres = c.centres().iter();
+            InspectClass {
+                label: c.label.as_str().to_owned(),
+                attractor: v(&c.attractor),
+                kernel_precision: f(c.precision()),
+                bias: f(c.bias),
+                alpha: centres
+                    .clone()
+                    .filter(|s| s.ay != T::ZERO)
+                    .map(|s| AlphaCentre { x: v(&s.x), ay: f(s.ay) })
+                    .collect(),
+                beta: centres
+                    .filter(|s| s.beta != T::ZERO)
+                    .map(|s| BetaCentre { x: v(&s.x), v: v(&s.v), b: f(s.beta) })
+                    .collect(),
+                gamma: v(&c.gamma),
+                curvature: mt(&c.curvature),
+                base_ds: InspectBaseDs {
+                    kind: match c.base.kind {
+                        BaseDsKind::Linear => BaseDsName::Linear,
+                        BaseDsKind::Lpv => BaseDsName::Lpv,
+                    },
+                    p: mt(&c.base.p),
+                    components,
                 },
-            })
+            }
         })
         .collect();
-    Ok(json!({
-        "format_version": asvm_core::format::FORMAT_VERSION,
-        "dim": N,
-        "scalar": match T::KIND { ScalarKind::F32 => "f32", ScalarKind::F64 => "f64" },
-        "epsilon": f(m.epsilon),
-        "fade_radius": f(m.fade_radius),
-        "classes": classes,
-    }))
+    Ok(InspectModel {
+        format_version: asvm_core::format::FORMAT_VERSION,
+        dim: N,
+        scalar: T::KIND.into(),
+        epsilon: f(m.epsilon),
+        fade_radius: f(m.fade_radius),
+        classes,
+        signed: None,
+        signature: None,
+    })
 }
 
-/// Everything in a model file, as the JSON of `asvm inspect --json`.
-pub fn inspect(bytes: &[u8], header: &Header, path: &Path) -> Result<Value> {
+/// Everything in a model file ([`InspectModel`]).
+pub fn inspect_model(bytes: &[u8], header: &Header, path: &Path) -> Result<InspectModel> {
     match ScalarKind::from_byte(header.scalar) {
         Some(ScalarKind::F32) => dispatch_dim!(header.dim as usize, inspect_n, f32, (bytes, path)),
         Some(ScalarKind::F64) => dispatch_dim!(header.dim as usize, inspect_n, f64, (bytes, path)),
         None => Err(TrainError::Dataset { path: path.into(), msg: format!("unknown scalar type {}", header.scalar) }),
     }
+}
+
+/// Everything in a model file, as the JSON of `asvm inspect --json` ([`inspect_model`]).
+pub fn inspect(bytes: &[u8], header: &Header, path: &Path) -> Result<Value> {
+    inspect_model(bytes, header, path).map(|m| serde_json::to_value(m).expect("the model serialises"))
 }
 
 fn check_n<T: Scalar, const N: usize>(bytes: &[u8], path: &Path) -> Result<()> {
@@ -364,7 +617,7 @@ fn eval_n<T: Scalar, const N: usize>(bytes: &[u8], path: &Path, points: &[Vec<f6
     let mut out = asvm_core::Evaluation::default();
     for p in points {
         let x: [T; N] = arr(p);
-        m.evaluate_into(&x, &mut out).map_err(|e| TrainError::Parameter(format!("evaluating {p:?}: {e}")))?;
+        m.evaluate_into(&x, &mut out).map_err(|source| TrainError::Eval { point: p.clone(), source })?;
         let vals: Vec<String> = out.h[..mc]
             .iter()
             .map(|v| format!("{:e}", v.to_f64()))

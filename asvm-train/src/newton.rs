@@ -20,7 +20,7 @@
 //! In exact arithmetic each step lowers the objective or shrinks F, so the method ends, with the
 //! KKT conditions holding on the whole problem at `tol`. On dense data with thousands of nearly
 //! active constraints it can release and fix the same ones many times, so it also gives up
-//! (unconverged) when [`STALL_CHECKS`] checks have not halved its residual, when F outgrows
+//! (unconverged) when `STALL_CHECKS` checks have not halved its residual, when F outgrows
 //! [`NewtonSettings::max_free`], or at the step or time limit; the caller then falls back to
 //! clarabel's working set.
 

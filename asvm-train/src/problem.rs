@@ -169,7 +169,7 @@ impl Preprocess {
 
 /// What pre-processing did to the samples, every change counted (see the module documentation).
 /// `input = endpoints + at_rest_end + duplicates + merged + kept`.
-#[derive(Debug, Clone, Default, PartialEq)]
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize, schemars::JsonSchema)]
 pub struct Preprocessing {
     /// Samples read.
     pub input: usize,
@@ -207,21 +207,6 @@ impl Preprocessing {
             self.at_rest,
             self.moving
         )
-    }
-
-    /// The counts as JSON (for the fit report).
-    pub fn to_json(&self) -> serde_json::Value {
-        serde_json::json!({
-            "input": self.input,
-            "merge_distance": self.merge_distance,
-            "endpoints": self.endpoints,
-            "at_rest_end": self.at_rest_end,
-            "duplicates": self.duplicates,
-            "merged": self.merged,
-            "kept": self.kept,
-            "at_rest": self.at_rest,
-            "moving": self.moving,
-        })
     }
 }
 

@@ -19,7 +19,7 @@ use std::time::Instant;
 
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
-    DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT, PSDTriangleConeT, SolverStatus, SupportedConeT,
+    DefaultSettings, DefaultSolver, IPSolver, NonnegativeConeT, PSDTriangleConeT, SolverStatus, SupportedConeT,
     ZeroConeT,
 };
 
@@ -420,19 +420,20 @@ fn solve_built(
     label: &str,
     accept_almost: bool,
 ) -> Result<RawSolution> {
-    let settings = DefaultSettingsBuilder::default()
-        .verbose(false)
-        .direct_solve_method("faer".to_owned())
-        .max_threads(s.threads as u32)
-        .max_iter(s.max_iter)
-        .tol_gap_abs(tolerance)
-        .tol_gap_rel(tolerance)
-        .tol_feas(tolerance)
-        .tol_ktratio(tolerance.max(1e-8))
-        .build()
-        .map_err(|e| TrainError::Parameter(format!("solver settings: {e:?}")))?;
+    // DefaultSolver::new validates the settings as well as the data.
+    let settings = DefaultSettings {
+        verbose: false,
+        direct_solve_method: "faer".to_owned(),
+        max_threads: s.threads as u32,
+        max_iter: s.max_iter,
+        tol_gap_abs: tolerance,
+        tol_gap_rel: tolerance,
+        tol_feas: tolerance,
+        tol_ktratio: tolerance.max(1e-8),
+        ..DefaultSettings::default()
+    };
     let mut solver = DefaultSolver::new(q_mat, q, a_mat, b, cones, settings)
-        .map_err(|e| TrainError::Parameter(format!("class '{label}': QP data rejected by clarabel: {e:?}")))?;
+        .map_err(|source| TrainError::SolverSetup { class: label.to_string(), source })?;
     solver.solve();
     let sol = &solver.solution;
     if sol.status != SolverStatus::Solved && !(accept_almost && sol.status == SolverStatus::AlmostSolved) {

@@ -449,7 +449,7 @@ pub fn solve(
         if iter >= max_iter || t0.elapsed().as_secs_f64() > s.max_seconds {
             break false;
         }
-        if iter % 4096 == 0 {
+        if iter.is_multiple_of(4096) {
             cancel()?;
             if last_report.elapsed().as_secs_f64() > 2.0 {
                 last_report = Instant::now();

@@ -1,5 +1,6 @@
 //! Training a whole model: preprocessing, one A-SVM QP per class (in parallel), the base DS of
-//! each class, defaults for ε and the fade radius, and the checks.
+//! each class, defaults for σ ([`crate::scale::default_sigma`]), ε and the fade radius, and the
+//! checks.
 
 use std::path::Path;
 
@@ -28,7 +29,7 @@ impl BaseDsChoice {
             "linear" => Ok(BaseDsChoice::Linear),
             "lpv" => Ok(BaseDsChoice::Lpv(None)),
             _ => match s.strip_prefix("lpv:").and_then(|k| k.parse::<usize>().ok()) {
-                Some(k) if k >= 1 && k <= asvm_core::profile::MAX_COMPONENTS => Ok(BaseDsChoice::Lpv(Some(k))),
+                Some(k) if (1..=asvm_core::profile::MAX_COMPONENTS).contains(&k) => Ok(BaseDsChoice::Lpv(Some(k))),
                 _ => Err(TrainError::Parameter(format!(
                     "--base-ds '{s}': expected linear, lpv or lpv:K with 1 ≤ K ≤ {}",
                     asvm_core::profile::MAX_COMPONENTS
@@ -41,7 +42,8 @@ impl BaseDsChoice {
 /// Training settings, with defaults.
 #[derive(Debug, Clone)]
 pub struct TrainOptions {
-    /// Kernel width σ (default 0.3, in the data's units).
+    /// Kernel width σ in the data's units; [`SIGMA_FROM_DATA`] (the default): the σ of
+    /// [`crate::scale::default_sigma`], derived from the data being trained.
     pub sigma: f64,
     /// Upper bound C of β (default 10).
     pub c: f64,
@@ -71,7 +73,7 @@ pub struct TrainOptions {
 impl Default for TrainOptions {
     fn default() -> Self {
         TrainOptions {
-            sigma: 0.3,
+            sigma: SIGMA_FROM_DATA,
             c: 10.0,
             epsilon: None,
             fade_radius: None,
@@ -85,6 +87,10 @@ impl Default for TrainOptions {
     }
 }
 
+/// The value of [`TrainOptions::sigma`] that asks for the σ of the data being trained
+/// ([`crate::scale::default_sigma`]); the default.
+pub const SIGMA_FROM_DATA: f64 = 0.0;
+
 /// The σ training accepts: the kernel precision 1/(2σ²) must stay within the model format's
 /// magnitude limit (1e10), and beyond 1e8 the kernel is flat to f32 precision at any data scale
 /// the format takes.
@@ -93,7 +99,8 @@ pub const SIGMA_RANGE: (f64, f64) = (1e-5, 1e8);
 pub const PARAM_MAX: f64 = asvm_core::MAGNITUDE_LIMIT;
 
 impl TrainOptions {
-    /// Checks the ranges of the numeric options (the CLI checks the same ranges while parsing).
+    /// Checks the ranges of the numeric options (the CLI checks the same ranges while parsing);
+    /// σ may be [`SIGMA_FROM_DATA`].
     pub fn validate(&self) -> Result<()> {
         let within = |name: &str, v: f64, lo: f64, hi: f64| {
             if !(v.is_finite() && v > 0.0) {
@@ -104,7 +111,9 @@ impl TrainOptions {
                 Ok(())
             }
         };
-        within("--sigma", self.sigma, SIGMA_RANGE.0, SIGMA_RANGE.1)?;
+        if self.sigma != SIGMA_FROM_DATA {
+            within("--sigma", self.sigma, SIGMA_RANGE.0, SIGMA_RANGE.1)?;
+        }
         within("--C", self.c, 0.0, PARAM_MAX)?;
         if let Some(e) = self.epsilon {
             if !(e.is_finite() && e >= 0.0) {
@@ -132,7 +141,7 @@ fn median(mut v: Vec<f64>) -> f64 {
 }
 
 /// A warning about the fit (printed by the CLI, an error with `--strict`).
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, serde::Serialize, schemars::JsonSchema)]
 pub struct Warning {
     /// Class label.
     pub class: String,
@@ -152,13 +161,23 @@ pub fn train(
     o.validate()?;
     o.fit.check_cancel()?;
     data.validate_for_training(path)?;
+    let resolved;
+    let o = if o.sigma == SIGMA_FROM_DATA {
+        resolved = o.with_data_sigma(data, path)?;
+        &resolved
+    } else {
+        o
+    };
     // Samples of one class within 1e-5 σ are one sample (docs/preprocessing.md).
     let set = TrainingSet::build_with(data, &o.attractors, path, &Preprocess::for_sigma(o.sigma))?;
-    let mut model = fit_classes(data, &set, o, None, progress)?;
+    let advise = |e| advise_capacity(e, data, path, o);
+    let mut model = fit_classes(data, &set, o, None, progress).map_err(advise)?;
+    check_capacity(&model, data, path, o)?;
     if o.certify.enabled {
-        let (m, cert) = crate::certify::certify(data, set, model, o, progress)?;
+        let (m, cert) = crate::certify::certify(data, set, model, o, progress).map_err(advise)?;
         model = m;
         model.certificate = Some(cert);
+        check_capacity(&model, data, path, o)?;
     }
     let mut warnings = data_warnings(data);
     warnings.extend(model_warnings(&model, o.stored_checks.then_some(o.certify.scalar)));
@@ -176,9 +195,57 @@ pub fn train(
     Ok((model, warnings))
 }
 
+impl TrainOptions {
+    /// A copy with σ = the σ of `data` ([`crate::scale::default_sigma`], with these options'
+    /// attractors; `path` names the data in its errors).
+    pub fn with_data_sigma(&self, data: &Dataset, path: &Path) -> Result<TrainOptions> {
+        let sigma = crate::scale::default_sigma(data, &self.attractors, path)?.sigma;
+        Ok(TrainOptions { sigma, ..self.clone() })
+    }
+}
+
+/// The σ the data suggest, to compare a given σ with; None if they suggest none.
+fn data_sigma(data: &Dataset, path: &Path, o: &TrainOptions) -> Option<crate::scale::SigmaChoice> {
+    crate::scale::default_sigma(data, &o.attractors, path).ok()
+}
+
+/// A class with more kernel centres than the evaluator holds is an error that says what to change
+/// ([`crate::scale::capacity_advice`]), found before the certification works on it or the model
+/// is written.
+fn check_capacity(model: &TrainedModel, data: &Dataset, path: &Path, o: &TrainOptions) -> Result<()> {
+    let cap = asvm_core::profile::MAX_CENTRES;
+    match model.classes.iter().find(|c| c.h.centres.len() > cap) {
+        Some(c) => Err(TrainError::Model(crate::scale::capacity_advice(
+            &c.label,
+            c.h.centres.len(),
+            cap,
+            o.sigma,
+            data_sigma(data, path, o).as_ref(),
+        ))),
+        None => Ok(()),
+    }
+}
+
+/// A class that exceeds the evaluator's capacity for kernel centres on the way (in the
+/// certification's field) as [`check_capacity`] words it; any other error as it is.
+fn advise_capacity(e: TrainError, data: &Dataset, path: &Path, o: &TrainOptions) -> TrainError {
+    match e {
+        TrainError::Capacity { class: Some(class), source } if matches!(source.what, asvm_core::Capacity::Centres) => {
+            TrainError::Model(crate::scale::capacity_advice(
+                &class,
+                source.needed,
+                source.capacity,
+                o.sigma,
+                data_sigma(data, path, o).as_ref(),
+            ))
+        }
+        e => e,
+    }
+}
+
 /// Fits h (and the base DS) of every class of `set`. With `reuse = Some((model, refit))`, a class
 /// with `refit[m] == false` keeps its h from `model`, and every class keeps its base DS (the base
-/// DS depends only on the demonstrations).
+/// DS depends only on the demonstrations). σ = [`SIGMA_FROM_DATA`] takes the σ of `data`.
 pub fn fit_classes(
     data: &Dataset,
     set: &TrainingSet,
@@ -186,6 +253,13 @@ pub fn fit_classes(
     reuse: Option<(&TrainedModel, &[bool])>,
     progress: &(dyn Fn(&str, String) + Sync),
 ) -> Result<TrainedModel> {
+    let resolved;
+    let o = if o.sigma == SIGMA_FROM_DATA {
+        resolved = o.with_data_sigma(data, Path::new("<data>"))?;
+        &resolved
+    } else {
+        o
+    };
     let dim = data.dim;
     let speeds: Vec<f64> = data
         .classes
@@ -250,7 +324,7 @@ pub fn fit_classes(
                         BaseDsChoice::Linear => fit_linear(&x, &v, att, &bopts),
                         BaseDsChoice::Lpv(_) => fit_lpv(&x, &v, att, &bopts),
                     }
-                    .map_err(|e| TrainError::BaseDs { class: label.clone(), msg: e.to_string() })?
+                    .map_err(|e| TrainError::BaseDs { class: label.clone(), source: e })?
                 }
             };
             report(format!(

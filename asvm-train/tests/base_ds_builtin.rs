@@ -7,11 +7,10 @@ use asvm_train::base_ds::{fit_linear, fit_lpv, velocity_error_percent, BaseDsOpt
 use asvm_train::examples::{generate, ExampleKind, ExampleOptions};
 use base_ds_common::convergence;
 
-fn split(
-    kind: ExampleKind,
-    class: usize,
-    held: usize,
-) -> (Vec<Vec<f64>>, Vec<Vec<f64>>, Vec<Vec<f64>>, Vec<Vec<f64>>, Vec<f64>) {
+/// Training positions and velocities, held-out positions and velocities, and the attractor.
+type Split = (Vec<Vec<f64>>, Vec<Vec<f64>>, Vec<Vec<f64>>, Vec<Vec<f64>>, Vec<f64>);
+
+fn split(kind: ExampleKind, class: usize, held: usize) -> Split {
     let data = generate(kind, &ExampleOptions::default());
     let c = &data.classes[class];
     let (mut xt, mut vt, mut xh, mut vh) = (vec![], vec![], vec![], vec![]);

@@ -531,12 +531,44 @@ fn velocities_against_the_motion_get_a_warning_in_the_fit_report() {
 }
 
 #[test]
+fn csv_as_spreadsheets_write_it_reads_the_same() {
+    let d = Dir::new();
+    d.model();
+    let text = String::from_utf8(d.read("d.csv")).unwrap();
+    let (h, rows) = csv_rows(&text);
+    // Excel's "CSV UTF-8": a byte-order mark, every field quoted, CRLF; plus comment lines.
+    let quoted = |r: &[String]| r.iter().map(|f| format!("\"{f}\"")).collect::<Vec<_>>().join(",");
+    let mut excel = format!("\u{feff}# exported by hand\r\n{}\r\n", quoted(&h));
+    for (i, r) in rows.iter().enumerate() {
+        excel += &format!("{}\r\n", quoted(r));
+        if i == 3 {
+            excel += "# a comment between rows\r\n";
+        }
+    }
+    d.write("excel.csv", &excel);
+    d.ok(&["fit", "--no-certify", "excel.csv", "-o", "x.asvm", "--sigma", "0.5"]);
+    assert_eq!(d.read("x.asvm"), d.read("m.asvm"), "the same data read from a spreadsheet's CSV");
+    d.write("p.csv", "x,y\n0.25,-0.5\n1,1\n");
+    d.write("px.csv", "\u{feff}\"x\",\"y\"\r\n# points\r\n\"0.25\",-0.5\r\n1,\"1\"\r\n");
+    let a = d.ok(&["eval", "m.asvm", "p.csv"]);
+    let b = d.ok(&["eval", "m.asvm", "px.csv"]);
+    assert_eq!(a.stdout, b.stdout);
+    // Errors name the line (comments and the header counted) and the column.
+    d.write("bad.csv", "# points\nx,y\n0.5,0.5\n0.5,\"zz\"\n");
+    let e = d.refused(&["eval", "m.asvm", "bad.csv"]);
+    assert!(e.contains("bad.csv:4: column 2: 'zz' is not a number"), "{e}");
+    d.write("open.csv", "x,y\n0.5,\"0.5\n");
+    let e = d.refused(&["eval", "m.asvm", "open.csv"]);
+    assert!(e.contains("open.csv:2: a quoted field runs over a line end"), "{e}");
+}
+
+#[test]
 fn a_points_header_is_recognised_by_content() {
     let d = Dir::new();
     d.model();
     d.write("typo.csv", "0.5,O.5\n1,1\n");
     let e = d.refused(&["eval", "m.asvm", "typo.csv"]);
-    assert!(e.contains("typo.csv:1: field 2: 'O.5' is not a number"), "{e}");
+    assert!(e.contains("typo.csv:1: column 2: 'O.5' is not a number"), "{e}");
     let e = d.refused(&["simulate", "m.asvm", "typo.csv"]);
     assert!(e.contains("typo.csv:1:"), "{e}");
     d.write("named.csv", "x,y\n0.5,0.5\n");
@@ -620,7 +652,7 @@ fn the_secret_key_is_pkcs8_pem() {
     d.ok(&["keygen", "-o", "key"]);
     let k = String::from_utf8(d.read("key")).unwrap();
     assert!(k.starts_with("-----BEGIN PRIVATE KEY-----\n"), "{k}");
-    assert_eq!(d.read("key.pub").len(), 32);
+    assert!(d.read("key.pub").starts_with(b"-----BEGIN PUBLIC KEY-----\n"));
     #[cfg(unix)]
     {
         use std::os::unix::fs::PermissionsExt;
@@ -637,7 +669,7 @@ fn simulate_says_when_the_flow_leaves_the_finite_range() {
     assert!(stderr(&o).contains("stopped being finite after 0 steps"), "{}", stderr(&o));
     d.write("far.csv", "1e39,0\n");
     let e = d.refused(&["simulate", "m.asvm", "far.csv"]);
-    assert!(e.contains("far.csv:1: field 1: 1e39 is beyond ±1e18"), "{e}");
+    assert!(e.contains("far.csv:1: column 1: 1e39 is beyond ±1e18"), "{e}");
 }
 
 #[test]
@@ -672,9 +704,9 @@ fn model_limits_are_checked_at_the_line_that_breaks_them() {
             format!("class,demo,x0,v0\n{},1,0,1\n", "x".repeat(17)),
             ":2: class 'xxxxxxxxxxxxxxxxx': the label is 17 bytes",
         ),
-        ("class,demo,x0,v0\na,1,1e12,1\n".into(), ":2: field 'x0': 1e12 exceeds 1e10"),
-        ("class,demo,x0,v0\na,1,1e308,1\n".into(), ":2: field 'x0': 1e308 exceeds 1e10"),
-        ("class,demo,x0,v0\na,1,0,1e160\n".into(), ":2: field 'v0': 1e160 exceeds 1e10"),
+        ("class,demo,x0,v0\na,1,1e12,1\n".into(), ":2: column 3 ('x0'): 1e12 exceeds 1e10"),
+        ("class,demo,x0,v0\na,1,1e308,1\n".into(), ":2: column 3 ('x0'): 1e308 exceeds 1e10"),
+        ("class,demo,x0,v0\na,1,0,1e160\n".into(), ":2: column 4 ('v0'): 1e160 exceeds 1e10"),
         (
             "class,demo,x0,v0\na,1,0,1e-160\na,1,1,1e-160\nb,1,3,-1\nb,1,2,-1\n".into(),
             ":2: class 'a': the median speed",

@@ -33,7 +33,10 @@ impl Case {
             .unwrap();
         let err = String::from_utf8(out.stderr).unwrap();
         assert_eq!(out.status.code(), Some(2), "stderr: {err}");
-        let lines: Vec<&str> = err.lines().filter(|l| !l.trim().is_empty()).collect();
+        // The one line of the failure, after the note of the σ chosen from the data (printed
+        // before training starts).
+        let lines: Vec<&str> =
+            err.lines().filter(|l| !l.trim().is_empty() && !l.starts_with("asvm: sigma = ")).collect();
         assert_eq!(lines.len(), 1, "expected one line, got: {err}");
         assert!(lines[0].starts_with("asvm: error: "), "{err}");
         assert!(!self.model().exists(), "a model file was written");
@@ -83,10 +86,10 @@ fn non_numeric_and_non_finite() {
     let c = Case::new();
     let f = c.file("d.csv", &GOOD.replace("a,1,0.5,0.5,-0.5,-0.5", "a,1,0.5,abc,-0.5,-0.5"));
     let e = c.fit_fails(&f, &[]);
-    assert!(e.contains("d.csv:3:") && e.contains("field 'x1': 'abc' is not a number"), "{e}");
+    assert!(e.contains("d.csv:3:") && e.contains("column 4 ('x1'): 'abc' is not a number"), "{e}");
     let f = c.file("e.csv", &GOOD.replace("b,1,-0.5,0.5,0.5,-0.5", "b,1,-0.5,0.5,inf,-0.5"));
     let e = c.fit_fails(&f, &[]);
-    assert!(e.contains("e.csv:6:") && e.contains("field 'v0': 'inf' is not finite"), "{e}");
+    assert!(e.contains("e.csv:6:") && e.contains("column 5 ('v0'): 'inf' is not finite"), "{e}");
     let f = c.file("n.csv", &GOOD.replace("b,1,-0.5,0.5,0.5,-0.5", "b,1,NaN,0.5,0.5,-0.5"));
     let e = c.fit_fails(&f, &[]);
     assert!(e.contains("n.csv:6:") && e.contains("not finite"), "{e}");

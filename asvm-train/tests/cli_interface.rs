@@ -215,7 +215,7 @@ fn every_subcommand_help_has_an_example_that_runs() {
     let d = tempfile::tempdir().unwrap();
     let bin_dir = Path::new(BIN).parent().unwrap();
     let path = format!("{}:{}", bin_dir.display(), std::env::var("PATH").unwrap_or_default());
-    for sub in ["example", "fit", "inspect", "eval", "simulate", "keygen", "sign"] {
+    for sub in ["example", "fit", "inspect", "eval", "simulate", "keygen", "sign", "verify"] {
         let (_, ex) = lines.iter().find(|(s, _)| s == sub).unwrap();
         for line in ex {
             let o = Command::new("sh").arg("-c").arg(line).current_dir(d.path()).env("PATH", &path).output().unwrap();

@@ -1644,7 +1644,7 @@ fn random_command_lines_never_crash_and_never_leave_files() {
         *stats.entry(c.sub).or_default().entry(c.exit).or_default() += 1;
         all.extend(c.failures);
     }
-    slowest.sort_by(|a, b| b.0.cmp(&a.0));
+    slowest.sort_by_key(|s| std::cmp::Reverse(s.0));
     eprintln!("{} cases in {:.1} s; time and exit codes by subcommand:", seeds.len(), t0.elapsed().as_secs_f64());
     for (sub, m) in &stats {
         let v: Vec<String> = m.iter().map(|(k, n)| format!("{k}: {n}")).collect();

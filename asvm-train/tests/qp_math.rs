@@ -81,7 +81,7 @@ fn q_is_positive_semidefinite() {
     let bx: Vec<f64> = (0..2 * nb).map(|_| r()).collect();
     let bv: Vec<f64> = (0..nb)
         .flat_map(|_| {
-            let a = r() * 3.14;
+            let a = r() * 3.0;
             [a.cos(), a.sin()]
         })
         .collect();

@@ -8,7 +8,12 @@ use asvm_core::{BaseDs, Centre, Class, Model};
 use asvm_train::sign::{
     keypair_from_seed, public_path, read_public, read_secret, sign_model, verify_signed, write_keypair,
 };
-use firmware_sim::flash::{verify_image, StandardProfile, TrustedKey};
+use firmware_sim::flash::{verify_image, ModelProfile, StandardProfile, TrustedKey};
+
+/// A standby bank for `verify_image`'s decode, on the heap.
+fn bank() -> Box<<StandardProfile as ModelProfile>::Model> {
+    <<StandardProfile as ModelProfile>::Model>::boxed()
+}
 
 fn model_file() -> Vec<u8> {
     let mut m: Box<Model<f32, 3, 2, 8, 1>> = Box::new(Model::new(0.05, 0.1));
@@ -44,11 +49,16 @@ fn signed_images_verify_on_the_host_and_in_the_firmware() {
     assert_eq!(&signed[model.len()..model.len() + 4], b"ASIG");
     assert_eq!(signed.len(), model.len() + 68);
     assert_eq!(verify_signed(&signed, &kp.pk), Ok(model.len()));
-    assert_eq!(verify_image::<StandardProfile>(&signed, &TrustedKey::from_bytes(*kp.pk)), Ok(model.len()));
+    // The firmware's check decodes the model into its standby model.
+    let mut standby = asvm_core::profile::Standard::<f32, 3>::boxed();
+    assert_eq!(
+        verify_image::<StandardProfile>(&signed, &TrustedKey::from_bytes(*kp.pk), &mut standby),
+        Ok(model.len())
+    );
     // Another key, a flipped bit, an unsigned file, signing twice.
     let other = keypair_from_seed([4; 32]);
     assert!(verify_signed(&signed, &other.pk).is_err());
-    assert!(verify_image::<StandardProfile>(&signed, &TrustedKey::from_bytes(*other.pk)).is_err());
+    assert!(verify_image::<StandardProfile>(&signed, &TrustedKey::from_bytes(*other.pk), &mut standby).is_err());
     let mut bad = signed.clone();
     bad[20] ^= 1;
     assert!(verify_signed(&bad, &kp.pk).is_err());
@@ -69,8 +79,9 @@ fn keygen_and_sign_commands() {
     let secret = std::fs::read(&key).unwrap();
     let public = std::fs::read(public_path(&key)).unwrap();
     assert!(secret.starts_with(b"-----BEGIN PRIVATE KEY-----\n"), "PKCS#8 PEM");
-    assert_eq!(public.len(), 32);
+    assert!(public.starts_with(b"-----BEGIN PUBLIC KEY-----\n"), "SubjectPublicKeyInfo PEM");
     assert_eq!(std::fs::metadata(&key).unwrap().permissions().mode() & 0o777, 0o600);
+    let public: [u8; 32] = *read_public(&public_path(&key)).unwrap();
     assert_eq!(&read_secret(&key).unwrap().pk[..], &public[..]);
     // Never overwrites a key.
     let err = one_line_error(&asvm(&["keygen", "-o", k]));
@@ -86,7 +97,7 @@ fn keygen_and_sign_commands() {
     let pk = read_public(&public_path(&key)).unwrap();
     assert_eq!(verify_signed(&image, &pk), Ok(model_file().len()));
     assert_eq!(
-        verify_image::<StandardProfile>(&image, &TrustedKey::from_bytes(public.try_into().unwrap())),
+        verify_image::<StandardProfile>(&image, &TrustedKey::from_bytes(public), &mut bank()),
         Ok(model_file().len())
     );
 

@@ -13,3 +13,4 @@ pub mod host;
 pub mod node;
 pub mod plant;
 pub mod robot;
+pub mod time;

@@ -9,7 +9,7 @@ mod ctl_common;
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 
-use firmware_sim::controller::{Controller, ControllerConfig, JointFeedback, ObjectPose, State};
+use firmware_sim::controller::{Controller, ControllerConfig, Instant, JointFeedback, ObjectPose, State};
 use firmware_sim::plant::{simulate, Scenario, SceneConfig, ServoConfig};
 use firmware_sim::robot::{IkConfig, JointVector, RobotParams};
 use nalgebra::{Rotation3, Vector3};
@@ -53,12 +53,18 @@ static GLOBAL: Counting = Counting;
 #[test]
 fn the_counter_sees_this_threads_allocations_and_not_another_threads() {
     let before = allocations();
-    let v = vec![1u8, 2, 3];
+    let v = std::hint::black_box(vec![1u8, 2, 3].into_boxed_slice());
     assert_eq!(allocations() - before, 1);
     assert_eq!(v.len(), 3);
 
     let before = allocations();
-    std::thread::spawn(|| (0..1000).map(|i| vec![0u8; 16 + i]).count()).join().unwrap();
+    std::thread::spawn(|| {
+        for i in 0..1000 {
+            std::hint::black_box(vec![0u8; 16 + i]);
+        }
+    })
+    .join()
+    .unwrap();
     // Spawning allocates a few times here (the handle, the packet); the other thread's 1000
     // vectors are not counted.
     let here = allocations() - before;
@@ -85,11 +91,11 @@ fn step_and_simulation_do_not_allocate() {
         if k == 1500 {
             fb.q[3] = f32::NAN; // fault path too
         }
-        let o = c.step(t, &fb, &obj);
+        let o = c.step(Instant::from_micros(u64::from(k) * 1000), &fb, &obj);
         q += o.qdot * 0.001;
         outputs[(k % 4) as usize] = o.qdot;
     }
-    c.estop(2.0);
+    c.estop(Instant::from_micros(2_000_000));
     c.reset();
     let during_controller = allocations() - before;
     assert_eq!(c.state(), State::Idle);

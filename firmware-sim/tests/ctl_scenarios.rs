@@ -8,6 +8,7 @@ mod ctl_common;
 
 use firmware_sim::controller::ControllerConfig;
 use firmware_sim::plant::{random_start, simulate, ObjectSim, Scenario, SceneConfig, ServoConfig, SplitMix};
+use firmware_sim::robot::ik::{MAX_HELD, SWEEP_BUDGET};
 use firmware_sim::robot::{IkConfig, RobotParams};
 
 fn seeds() -> u64 {
@@ -21,6 +22,7 @@ fn every_scenario_reaches_a_grasp_point() {
     let scene = SceneConfig::default();
     let mut failures = Vec::new();
     let (mut unsafe_runs, mut runs) = (Vec::new(), 0usize);
+    let (mut capped, mut most) = (0u32, (0u8, 0u8));
     for (name, sc) in Scenario::ALL {
         for seed in 0..seeds() {
             let obj = ObjectSim::new(sc, scene);
@@ -42,12 +44,17 @@ fn every_scenario_reaches_a_grasp_point() {
                 unsafe_runs.push(format!("{name} seed {seed}: {o:?}"));
             }
             runs += 1;
+            // The IK's iterations stay within their caps; a cap hit is counted, not hidden.
+            assert!(o.ik_max_work.0 <= SWEEP_BUDGET && usize::from(o.ik_max_work.1) <= 1 + MAX_HELD, "{o:?}");
+            capped += o.ik_capped_steps;
+            most = (most.0.max(o.ik_max_work.0), most.1.max(o.ik_max_work.1));
             let ok = o.reached.is_some() && o.time_s < 10.0 && (sc != Scenario::Static || o.winner_changes == 0);
             if !ok {
                 failures.push(format!("{name} seed {seed}: {o:?}"));
             }
         }
     }
+    println!("{runs} runs: {capped} steps hit an IK cap; at most {} sweeps and {} solves in a step", most.0, most.1);
     assert!(unsafe_runs.is_empty(), "{}", unsafe_runs.join("\n"));
     // The hand-made model is no trained A-SVM (its regions are not shaped by demonstrations) and the
     // IK's common scale can stall a reach at a joint's soft limit: allow 10% misses.

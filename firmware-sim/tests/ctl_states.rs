@@ -3,12 +3,17 @@
 
 mod ctl_common;
 
-use firmware_sim::controller::{Controller, ControllerConfig, FaultReason, JointFeedback, ObjectPose, State};
+use firmware_sim::controller::{Controller, ControllerConfig, FaultReason, Instant, JointFeedback, ObjectPose, State};
 use firmware_sim::robot::{forward_kinematics, IkConfig, JointVector, RobotParams};
 use nalgebra::{Rotation3, Vector3};
 
 fn q0() -> JointVector<f32> {
     JointVector::from_column_slice(&[0.0, 0.0, 0.0, 0.3, 0.6, -0.2, -1.2, 0.1, 0.8, 0.0])
+}
+
+/// `t` seconds as the controller's clock.
+fn at(t: f64) -> Instant {
+    Instant::from_micros((t * 1e6).round() as u64)
 }
 
 fn object() -> ObjectPose {
@@ -25,7 +30,7 @@ fn run(
     let mut last = None;
     for _ in 0..n {
         *t += 0.001;
-        let o = c.step(*t, &JointFeedback::fresh(*q), &object());
+        let o = c.step(at(*t), &JointFeedback::fresh(*q), &object());
         *q += o.qdot * 0.001;
         last = Some(o);
     }
@@ -58,7 +63,7 @@ fn estop_is_a_coordinated_path_keeping_stop_then_latched_fault() {
     c.start();
     let before = run(&mut c, &mut q, &mut t, 400).qdot;
     assert!(before.norm() > 1e-2);
-    c.estop(t);
+    c.estop(at(t));
     assert_eq!(c.state(), State::Stopping);
     assert_eq!(c.fault(), Some(FaultReason::EStop));
     let mut stopped_at = None;
@@ -95,14 +100,14 @@ fn stale_feedback_three_cycles_stops() {
     // Two stale cycles are tolerated.
     for _ in 0..2 {
         t += 0.001;
-        assert_eq!(c.step(t, &fb, &object()).state, State::Running);
+        assert_eq!(c.step(at(t), &fb, &object()).state, State::Running);
     }
     t += 0.001;
-    let o = c.step(t, &JointFeedback::fresh(q), &object());
+    let o = c.step(at(t), &JointFeedback::fresh(q), &object());
     assert_eq!(o.state, State::Running, "a fresh cycle resets the count");
     for k in 0..3 {
         t += 0.001;
-        let o = c.step(t, &fb, &object());
+        let o = c.step(at(t), &fb, &object());
         assert_eq!(o.state, if k < 2 { State::Running } else { State::Stopping });
     }
     assert_eq!(c.fault(), Some(FaultReason::StaleFeedback(5)));
@@ -124,13 +129,13 @@ fn non_finite_inputs_and_bad_time_fault() {
         match case {
             0 => fb.q[4] = f32::NAN,
             1 => obj.position.x = f32::INFINITY,
-            2 => now = f64::NAN,
+            2 => now = t - 0.001,
             _ => now = t,
         }
-        let o = c.step(now, &fb, &obj);
+        let o = c.step(at(now), &fb, &obj);
         assert_eq!(o.state, State::Stopping, "case {case}");
         assert!(o.qdot.iter().all(|v| v.is_finite()));
-        let expect = if case == 3 { FaultReason::BadTime } else { FaultReason::NonFiniteInput };
+        let expect = if case >= 2 { FaultReason::BadTime } else { FaultReason::NonFiniteInput };
         assert_eq!(c.fault(), Some(expect), "case {case}");
         t += 0.001;
         run(&mut c, &mut q, &mut t, 400);
@@ -144,7 +149,7 @@ fn requested_stop_ends_idle_without_fault() {
     let mut c = Controller::new(&m, RobotParams::lwr4_omnirob(), IkConfig::lwr4_omnirob(), ControllerConfig::default());
     c.start();
     run(&mut c, &mut q, &mut t, 300);
-    assert!(c.request_stop(t));
+    assert!(c.request_stop(at(t)));
     let o = run(&mut c, &mut q, &mut t, 400);
     assert_eq!(o.state, State::Idle);
     assert_eq!(c.fault(), None);
@@ -163,17 +168,35 @@ fn orientation_is_held_while_reaching() {
     assert!(r0.angle_to(&r1) < 0.05, "orientation drifted {} rad", r0.angle_to(&r1));
 }
 
-/// After hours of operation 1 ms steps are still distinct and advancing (the controller's time is
-/// f64: in f32 they stop being distinct after about 4.6 h, a false `BadTime` fault).
+/// After a day of operation 1 ms steps are still distinct and advancing (the controller's time is
+/// integer µs: in f32 seconds they stop being distinct after about 4.6 h, a false `BadTime`
+/// fault), and the stop ramp still takes its time.
 #[test]
 fn a_day_of_operation_keeps_time_advancing() {
     let m = ctl_common::model();
     let mut c = Controller::new(&m, RobotParams::lwr4_omnirob(), IkConfig::lwr4_omnirob(), ControllerConfig::default());
     let q = q0();
-    let day = 24.0 * 3600.0;
+    let day = Instant::from_micros(24 * 3600 * 1_000_000);
+    let ms = |k: u64| day + firmware_sim::time::Duration::from_millis(k);
     for k in 0..2000 {
-        let o = c.step(day + k as f64 * 0.001, &JointFeedback::fresh(q), &object());
+        let o = c.step(ms(k), &JointFeedback::fresh(q), &object());
         assert_ne!(o.state, State::Fault, "cycle {k}: {:?}", c.fault());
     }
     assert!(c.fault().is_none());
+    c.start();
+    let mut q = q;
+    for k in 2000..2400 {
+        q += c.step(ms(k), &JointFeedback::fresh(q), &object()).qdot * 0.001;
+    }
+    c.estop(ms(2400));
+    let mut stopped_at = None;
+    for k in 2401..3000 {
+        if c.step(ms(k), &JointFeedback::fresh(q), &object()).state == State::Fault {
+            stopped_at = Some(k - 2400);
+            break;
+        }
+    }
+    let ramp = stopped_at.expect("the E-stop ramp never ended");
+    // 0.2 s, or longer where a joint's acceleration limit needs it (at most |q̇|/a ≤ 0.4 s here).
+    assert!((200..=400).contains(&ramp), "ramp of {ramp} ms");
 }

@@ -9,7 +9,7 @@ use firmware_sim::flash::{FileFlash, FlashReceiver, ModelStore, StandardProfile}
 
 #[test]
 fn file_flash_keeps_the_model_across_restarts() {
-    big_stack(|| {
+    on_default_stack(|| {
         let dir = std::env::temp_dir().join(format!("asvm-flash-test-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
         let mut scratch = vec![0u8; SLOT];
@@ -17,7 +17,7 @@ fn file_flash_keeps_the_model_across_restarts() {
         let new = sign(&std_model(2, 10, 2));
         for (img, slot) in [(&old, Slot::A), (&new, Slot::B)] {
             let flash = FileFlash::open(&dir, SLOT, PAGE).unwrap();
-            let mut store = ModelStore::<_, StandardProfile>::boot(flash, trusted(), &mut scratch);
+            let mut store = ModelStore::<_, StandardProfile>::boot(flash, trusted(), &mut scratch, &mut *standby());
             let mut rx = FlashReceiver::new();
             let st = firmware_sim_transfer(&mut store, &mut rx, img, &mut scratch);
             assert_eq!((st, store.active_slot()), (FlashReason::Ok, Some(slot)));
@@ -26,7 +26,7 @@ fn file_flash_keeps_the_model_across_restarts() {
             assert!(dir.join(name).exists(), "{name}");
         }
         let flash = FileFlash::open(&dir, SLOT, PAGE).unwrap();
-        let mut store = ModelStore::<_, StandardProfile>::boot(flash, trusted(), &mut scratch);
+        let mut store = ModelStore::<_, StandardProfile>::boot(flash, trusted(), &mut scratch, &mut *standby());
         assert_eq!(store.active_slot(), Some(Slot::B));
         assert_eq!(store.active_image(&mut scratch).unwrap(), &new[..]);
         assert!(FileFlash::open(&dir, SLOT * 2, PAGE).is_err(), "a resized device is refused");
@@ -51,8 +51,13 @@ fn firmware_sim_transfer<F: firmware_sim::flash::FlashStorage>(
             return st.reason;
         }
     }
-    let st =
-        rx.on_end(store, &end_for(image, firmware_sim::can::msg::flash::FlashAction::VerifyAndActivate), scratch, 0);
+    let st = rx.on_end(
+        store,
+        &end_for(image, firmware_sim::can::msg::flash::FlashAction::VerifyAndActivate),
+        scratch,
+        &mut *standby(),
+        0,
+    );
     if st.reason != FlashReason::Ok {
         return st.reason;
     }

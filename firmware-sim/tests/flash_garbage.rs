@@ -48,7 +48,7 @@ fn apply(flash: &mut Flash, slot: Slot, g: &Garbage, image: &[u8]) {
 
 #[test]
 fn boot_survives_garbage_in_both_slots() {
-    big_stack(|| {
+    on_default_stack(|| {
         let mut runner = TestRunner::new(Config { cases: 256, failure_persistence: None, ..Config::default() });
         runner
             .run(&(garbage(), garbage()), |(ga, gb)| {
@@ -74,7 +74,7 @@ fn boot_survives_garbage_in_both_slots() {
 
 #[test]
 fn garbage_in_the_inactive_slot_never_displaces_the_good_model() {
-    big_stack(|| {
+    on_default_stack(|| {
         let mut scratch = vec![0u8; SLOT];
         let good = sign(&std_model(1, 4, 2));
         let mut store = boot(Flash::new(), &mut scratch);
@@ -111,7 +111,7 @@ fn garbage_in_the_inactive_slot_never_displaces_the_good_model() {
 
 #[test]
 fn receiver_survives_garbage_frames() {
-    big_stack(|| {
+    on_default_stack(|| {
         let mut scratch = vec![0u8; SLOT];
         let good = sign(&std_model(1, 4, 2));
         let mut store = boot(Flash::new(), &mut scratch);
@@ -158,6 +158,7 @@ fn receiver_survives_garbage_frames() {
                                 action: FlashAction::from_u8(*a).unwrap(),
                             },
                             &mut scratch,
+                            &mut *standby(),
                             t,
                         ),
                     };

@@ -83,19 +83,19 @@ fn other(s: Slot) -> Slot {
 
 #[test]
 fn power_cut_at_every_step_slot_a_to_b() {
-    let steps = big_stack(|| power_cut_sweep(1, false));
+    let steps = on_default_stack(|| power_cut_sweep(1, false));
     println!("power-cut sweep (A→B, lost writes): {steps} write steps, {} boots", steps + 1);
 }
 
 #[test]
 fn power_cut_at_every_step_slot_b_to_a_torn_writes() {
-    let steps = big_stack(|| power_cut_sweep(2, true));
+    let steps = on_default_stack(|| power_cut_sweep(2, true));
     println!("power-cut sweep (B→A, torn writes): {steps} write steps, {} boots", steps + 1);
 }
 
 #[test]
 fn first_model_on_an_empty_device_and_fallback_to_the_older_slot() {
-    big_stack(|| {
+    on_default_stack(|| {
         let mut scratch = vec![0u8; SLOT];
         let a = sign(&std_model(1, 4, 1));
         let b = sign(&std_model(1, 5, 2));

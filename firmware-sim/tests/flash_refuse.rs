@@ -51,7 +51,7 @@ fn refused_honest(image: &[u8], want: FlashReason) {
 
 #[test]
 fn a_good_image_is_accepted() {
-    big_stack(|| {
+    on_default_stack(|| {
         let mut scratch = vec![0u8; SLOT];
         let old = sign(&std_model(1, 4, 3));
         let new = sign(&std_model(2, 9, 4));
@@ -70,7 +70,8 @@ fn a_good_image_is_accepted() {
         assert!(!rx.activation_pending());
         assert_eq!(store.slot_meta(Slot::B).state, SlotState::Written);
         // A second end asks for the switch; it happens at the cycle boundary.
-        let st = rx.on_end(&mut store, &end_for(&new, FlashAction::VerifyAndActivate), &mut scratch, 5);
+        let st =
+            rx.on_end(&mut store, &end_for(&new, FlashAction::VerifyAndActivate), &mut scratch, &mut *standby(), 5);
         assert_eq!((st.reason, st.phase, st.active_slot), (FlashReason::Ok, FlashPhase::Verified, Some(Slot::A)));
         assert_eq!(rx.on_begin(&mut store, &begin_for(&old), 6).reason, FlashReason::Busy);
         let st = rx.activate(&mut store).unwrap();
@@ -83,7 +84,7 @@ fn a_good_image_is_accepted() {
 
 #[test]
 fn unsigned_and_badly_signed_images_are_refused() {
-    big_stack(|| {
+    on_default_stack(|| {
         let model = std_model(1, 5, 5);
         refused_honest(&model, FlashReason::BadSignature); // a bare model file
         refused_honest(&sign_with(&model, &other_keypair()), FlashReason::BadSignature);
@@ -99,7 +100,7 @@ fn unsigned_and_badly_signed_images_are_refused() {
 
 #[test]
 fn corrupted_images_are_refused() {
-    big_stack(|| {
+    on_default_stack(|| {
         let model = std_model(1, 5, 6);
         let good = sign(&model);
         // Flipped in transit: the announced CRC is the original's.
@@ -132,7 +133,7 @@ fn corrupted_images_are_refused() {
 
 #[test]
 fn truncated_images_are_refused() {
-    big_stack(|| {
+    on_default_stack(|| {
         let good = sign(&std_model(1, 8, 7));
         refused_honest(&good[..good.len() - 10], FlashReason::BadLength);
         refused_honest(&good[..good.len() - 68 - 30], FlashReason::BadLength);
@@ -149,7 +150,7 @@ fn truncated_images_are_refused() {
         }
         let mut end = end_for(&good, FlashAction::VerifyAndActivate);
         end.segment_count -= 1;
-        assert_eq!(rx.on_end(&mut store, &end, &mut scratch, 2).reason, FlashReason::BadLength);
+        assert_eq!(rx.on_end(&mut store, &end, &mut scratch, &mut *standby(), 2).reason, FlashReason::BadLength);
         assert_eq!(rx.phase(), FlashPhase::Idle);
         assert_old_runs(store, &old, &mut scratch);
     });
@@ -157,7 +158,7 @@ fn truncated_images_are_refused() {
 
 #[test]
 fn wrong_version_is_refused() {
-    big_stack(|| {
+    on_default_stack(|| {
         // Format version 1 (a model from before the curvature term) and one from the future.
         for version in [1u16, asvm_core::format::FORMAT_VERSION + 1] {
             let mut model = std_model(1, 5, 8);
@@ -174,7 +175,7 @@ fn wrong_version_is_refused() {
 
 #[test]
 fn over_capacity_and_wrong_dimension_are_refused() {
-    big_stack(|| {
+    on_default_stack(|| {
         // Nine classes: the firmware holds eight.
         let nine = sign(&model_file::<3, 9, 2, 1>(9, 2, 1));
         refused_honest(&nine, FlashReason::OverCapacity);
@@ -198,7 +199,7 @@ fn over_capacity_and_wrong_dimension_are_refused() {
 
 #[test]
 fn unstable_base_ds_is_refused() {
-    big_stack(|| {
+    on_default_stack(|| {
         let mut model = std_model(2, 5, 9);
         make_unstable(&mut model);
         refused_honest(&sign(&model), FlashReason::UnstableModel);
@@ -207,7 +208,7 @@ fn unstable_base_ds_is_refused() {
 
 #[test]
 fn requests_for_the_active_slot_or_without_begin_are_refused() {
-    big_stack(|| {
+    on_default_stack(|| {
         let mut scratch = vec![0u8; SLOT];
         let old = sign(&std_model(1, 4, 3));
         let new = sign(&std_model(1, 6, 4));
@@ -215,7 +216,7 @@ fn requests_for_the_active_slot_or_without_begin_are_refused() {
         let mut rx = FlashReceiver::new();
         assert_eq!(rx.on_data(&mut store, &segment(&new, 0), 0).reason, FlashReason::NotInProgress);
         assert_eq!(
-            rx.on_end(&mut store, &end_for(&new, FlashAction::VerifyOnly), &mut scratch, 0).reason,
+            rx.on_end(&mut store, &end_for(&new, FlashAction::VerifyOnly), &mut scratch, &mut *standby(), 0).reason,
             FlashReason::NotInProgress
         );
         let mut begin = begin_for(&new);
@@ -229,7 +230,7 @@ fn requests_for_the_active_slot_or_without_begin_are_refused() {
         let st = rx.poll(&store, 1002).unwrap();
         assert_eq!((st.reason, st.phase), (FlashReason::Timeout, FlashPhase::Idle));
         assert_eq!(rx.on_begin(&mut store, &begin_for(&new), 2000).reason, FlashReason::Ok);
-        let st = rx.on_end(&mut store, &end_for(&new, FlashAction::Abort), &mut scratch, 2001);
+        let st = rx.on_end(&mut store, &end_for(&new, FlashAction::Abort), &mut scratch, &mut *standby(), 2001);
         assert_eq!((st.reason, st.phase), (FlashReason::Aborted, FlashPhase::Idle));
         assert_old_runs(store, &old, &mut scratch);
     });
@@ -237,7 +238,7 @@ fn requests_for_the_active_slot_or_without_begin_are_refused() {
 
 #[test]
 fn out_of_sequence_and_duplicated_segments() {
-    big_stack(|| {
+    on_default_stack(|| {
         let mut scratch = vec![0u8; SLOT];
         let old = sign(&std_model(1, 4, 3));
         let new = sign(&std_model(2, 12, 4));
@@ -274,7 +275,8 @@ fn out_of_sequence_and_duplicated_segments() {
         // A short segment where a full one is due.
         let st = rx.on_data(&mut store, &FlashDataRepr::new(n as u16, &[1; 3]).unwrap(), 6);
         assert_eq!(st.reason, FlashReason::BadLength);
-        let st = rx.on_end(&mut store, &end_for(&new, FlashAction::VerifyAndActivate), &mut scratch, 7);
+        let st =
+            rx.on_end(&mut store, &end_for(&new, FlashAction::VerifyAndActivate), &mut scratch, &mut *standby(), 7);
         assert_eq!(st.reason, FlashReason::Ok, "the image arrived intact despite the noise");
         let st = rx.activate(&mut store).unwrap();
         assert_eq!(st.active_slot, Some(Slot::B));

@@ -385,3 +385,56 @@ fn a_joint_at_its_limit_is_held_and_the_others_do_the_task() {
     }
     assert!(tried >= 20 && exact >= 10, "only {tried} blocked cases, {exact} undamped");
 }
+
+/// Near singularities and joint limits the step's iterations stay within their caps (at most
+/// `1 + MAX_HELD` solves, `SWEEP_BUDGET` Jacobi sweeps), and where a cap cuts the σ_min sweeps of
+/// the command's own solve short the damping is at least what the true σ_min asks for (the SVD
+/// of the Jacobian without the held columns), never less; the command stays within its limits.
+#[test]
+fn iterations_are_capped_and_a_capped_step_damps_more() {
+    use firmware_sim::robot::dls::damping;
+    use firmware_sim::robot::ik::{MAX_HELD, SWEEP_BUDGET};
+    let p = params();
+    let p32 = RobotParams::<f32>::default();
+    let cfg = IkConfig::<f32>::default();
+    let mut rng = Rng(77);
+    let (mut capped, mut held_solves, mut sigma_checked) = (0, 0, 0);
+    for n in 0..4000 {
+        let mut q = rng.near_stretched(&p, 0.03);
+        for _ in 0..(n % 4) {
+            let i = 3 + (rng.next_u64() % 7) as usize;
+            q[i] = if rng.next_u64().is_multiple_of(2) { p.limits.upper[i] - 0.01 } else { p.limits.lower[i] + 0.01 };
+        }
+        let j = jacobian(&p, &q);
+        let twist = Twist::from_fn(|_, _| rng.uniform(-0.3, 0.3));
+        let prev = JointVector::<f32>::zeros();
+        let out = ik_step(&p32, &cfg, &q.cast(), &twist.cast(), &prev, DT as f32).unwrap();
+        let w = out.work;
+        assert!(usize::from(w.solves) <= 1 + MAX_HELD && w.sweeps <= SWEEP_BUDGET, "{w:?}");
+        held_solves += usize::from(w.solves > 1);
+        if w.capped {
+            capped += 1;
+            let mut jt = j;
+            for k in 0..DOF {
+                if out.held & (1 << k) != 0 {
+                    jt.column_mut(k).fill(0.0);
+                }
+            }
+            let true_sigma = jt.svd(false, false).singular_values.min();
+            if let Some(s) = out.sigma_min {
+                // f32 rounding of JJᵀ moves λ by ~1e-6 at most.
+                if (s as f64) < true_sigma {
+                    let need = damping(true_sigma, 0.05, 0.05);
+                    assert!(out.lambda2 as f64 >= need - 1e-6, "λ² {} < {need}", out.lambda2);
+                    sigma_checked += 1;
+                }
+            }
+        }
+        let qdot: JointVector<f64> = out.qdot.cast();
+        for i in 0..DOF {
+            assert!(qdot[i].abs() <= p.limits.velocity[i] * (1.0 + 1e-6));
+        }
+    }
+    println!("{capped} of 4000 steps hit a cap ({sigma_checked} checked against the SVD), {held_solves} re-solved");
+    assert!(held_solves > 100, "{held_solves}");
+}

@@ -43,6 +43,43 @@ fn a_signed_model_switches_at_a_cycle_boundary_without_a_missed_cycle() {
     assert!(n.is_some(), "the new model's grasp point was not reached");
 }
 
+/// The check of the image runs in slices between control cycles: the end is answered Verifying
+/// at once, the result comes many cycles later (the host polling meanwhile), the switch at the
+/// next cycle boundary after it; every cycle in between sent its command.
+#[test]
+fn the_check_runs_in_slices_between_cycles_and_the_switch_is_a_flip() {
+    use firmware_sim::can::message::Message;
+    use firmware_sim::can::msg::flash::FlashPhase;
+    let arm = TestBus::new();
+    let base = TestBus::new();
+    let mut b = running_bench(&arm, &base);
+    let image = test_image(0.05);
+    let (outcome, _) = b.flash(&image, FlashAction::VerifyAndActivate, None, 5_000);
+    assert!(matches!(outcome, Some(FlashOutcome::Activated { .. })), "{outcome:?}");
+    let statuses: Vec<(u64, FlashPhase)> = b
+        .log
+        .iter()
+        .filter_map(|s| match s.msg {
+            Some(Message::FlashStatus(st)) if st.reason == FlashReason::Ok => Some((s.t_us, st.phase)),
+            _ => None,
+        })
+        .collect();
+    let at = |p: FlashPhase| statuses.iter().find(|s| s.1 == p).map(|s| s.0).unwrap_or_else(|| panic!("no {p:?}"));
+    let (verifying, verified, activated) =
+        (at(FlashPhase::Verifying), at(FlashPhase::Verified), at(FlashPhase::Activated));
+    let polls = statuses.iter().filter(|s| s.1 == FlashPhase::Verifying).count();
+    eprintln!("{} bytes: checked in {} cycles, {polls} polls", image.len(), (verified - verifying) / 1000);
+    assert!(verified - verifying >= 100_000, "the check took {} µs: not sliced", verified - verifying);
+    assert!(polls >= 2, "the host polled during the check");
+    assert_eq!(activated, verified + 1000, "the switch is at the next cycle boundary");
+    let cmds = b.commands();
+    let during: Vec<_> = cmds.iter().filter(|c| c.0 >= verifying && c.0 <= activated).collect();
+    assert!(during.windows(2).all(|w| w[1].1 == w[0].1.wrapping_add(1) && w[1].0 == w[0].0 + 1000));
+    assert_eq!(during.len() as u64, (activated - verifying) / 1000 + 1, "one command per cycle");
+    assert_eq!(b.fw.stats().model_switches, 1);
+    assert_eq!(b.fw.controller_state(), State::Running);
+}
+
 #[test]
 fn a_model_flashed_into_an_empty_firmware_starts_the_robot() {
     let arm = TestBus::new();

@@ -84,6 +84,25 @@ fn missing_interface_or_key_exits_1_with_the_cause() {
     let (code, _, err) = run(FIRMWARE, &a.iter().map(String::as_str).collect::<Vec<_>>());
     assert_eq!(code, 1);
     assert!(err.contains("5 bytes, a public key has 32"), "{err}");
+    // The PEM public key `asvm keygen` writes (that of seed [7; 32], as OpenSSL prints it) is
+    // read: the program gets as far as the bus; a secret key or another PEM is refused.
+    let pem = dir.join("pem.pub");
+    let block = |label: &str, b64: &str| format!("-----BEGIN {label}-----\n{b64}\n-----END {label}-----\n");
+    std::fs::write(&pem, block("PUBLIC KEY", "MCowBQYDK2VwAyEA6kpsY+KcUgq+9VB7Ey7F+ZVHdq6+vnuSQh7qaRRG0iw=")).unwrap();
+    let a = args(&pem.to_string_lossy());
+    let (code, _, err) = run(FIRMWARE, &a.iter().map(String::as_str).collect::<Vec<_>>());
+    assert_eq!(code, 1);
+    assert!(err.contains("CAN interface asvmnope0"), "{err}");
+    // The secret key of that seed, and its public key under the X25519 algorithm's identifier.
+    for (label, b64, why) in [
+        ("PRIVATE KEY", "MC4CAQAwBQYDK2VwBCIEIAcHBwcHBwcHBwcHBwcHBwcHBwcHBwcHBwcHBwcHBwcH", "a secret key"),
+        ("PUBLIC KEY", "MCowBQYDK2VuAyEA6kpsY+KcUgq+9VB7Ey7F+ZVHdq6+vnuSQh7qaRRG0iw=", "not an Ed25519 public key"),
+    ] {
+        std::fs::write(&pem, block(label, b64)).unwrap();
+        let (code, _, err) = run(FIRMWARE, &a.iter().map(String::as_str).collect::<Vec<_>>());
+        assert_eq!(code, 1);
+        assert!(err.contains(why) && err.contains("pem.pub"), "{err}");
+    }
     let (code, _, err) = run(SERVOS, &["--arm-bus", "asvmnope0", "--base-bus", "asvmnope1"]);
     assert_eq!(code, 1);
     assert!(err.contains("CAN interface asvmnope0"), "{err}");

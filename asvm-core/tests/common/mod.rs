@@ -1,5 +1,5 @@
 //! Random models and an independent f64 reference of h and ∇h, written from the formulas of
-//! `../shared/design/asvm-math.md` §2 and of the curvature term in `docs/model-format.md`, term
+//! `docs/method.md` §2 and of the curvature term in `docs/model-format.md`, term
 //! by term (not through the crate's code path).
 #![allow(dead_code)]
 

@@ -313,7 +313,10 @@ def fit(
         mean of its demonstrations' last points.
     sigma, C : float, optional
         RBF kernel width σ (data units) and the upper bound C of the Lyapunov multipliers;
-        None: the trainer's defaults (``asvm fit``'s).
+        None: the trainer's defaults, as ``asvm fit`` takes them: σ from the data (half the
+        distance between the two closest attractors, within the demonstrations' reach and
+        spacing, so it follows the data's units: ``asvm_train::scale`` in the Rust crate has
+        the rule; ``Model.sigma`` and ``Model.report["sigma"]`` hold the value), C = 10.
     epsilon, fade_radius : float, optional
         Deflection floor ε [default: 5% of the median demonstrated speed] and the radius around
         each attractor within which it fades to 0 [default: 10% of the median distance of the

@@ -4,8 +4,8 @@ use std::path::{Path, PathBuf};
 
 use rayon::prelude::*;
 
-use super::gridsearch::{grid_search, parse_range, FlowOptions, GridOptions};
-use super::plot::plot_gridsearch;
+use super::gridsearch::{parse_range, FlowOptions, GridOptions};
+use super::plot::{plot_gridsearch, Format};
 use super::report::{report_files, summary, ReportOptions};
 use super::{load_field, model_scale, simulate, SimOptions};
 use crate::data::Dataset;
@@ -13,27 +13,20 @@ use crate::error::{Result, TrainError};
 use crate::outputs::Outputs;
 use crate::train::TrainOptions;
 
-/// Reads points: CSV with N numbers per row and an optional header. The first line is the header
-/// when none of its fields is a number (`x,y`); a line with some numbers and some not (`0.5,O.5`)
-/// is an error, wherever it is. With `dim`, every row must have that many fields. Coordinates
-/// beyond ±[`asvm_core::COORD_LIMIT`] are refused (the evaluator would clamp them).
+/// Reads points: CSV with N numbers per row and an optional header, by the tools' one CSV reader
+/// ([`crate::data::csv_reader`]: quotes, CRLF, a byte-order mark and `#` comment lines accepted).
+/// The first row is the header when none of its fields is a number (`x,y`); a row with some
+/// numbers and some not (`0.5,O.5`) is an error, wherever it is. With `dim`, every row must have
+/// that many fields. Coordinates beyond ±[`asvm_core::COORD_LIMIT`] are refused (the evaluator
+/// would clamp them). Errors name the file, the line and the column.
 pub fn read_points(path: &Path, dim: Option<usize>) -> Result<Vec<Vec<f64>>> {
     let bytes = std::fs::read(path).map_err(|e| TrainError::io(path, e))?;
-    let text = std::str::from_utf8(&bytes).map_err(|e| TrainError::Data {
-        path: path.into(),
-        line: bytes[..e.valid_up_to()].iter().filter(|b| **b == b'\n').count() + 1,
-        msg: "not UTF-8 text".into(),
-    })?;
-    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
+    let text = crate::data::csv_text(&bytes, path)?;
     let err = |line: usize, msg: String| TrainError::Data { path: path.into(), line, msg };
     let mut out: Vec<Vec<f64>> = vec![];
     let mut width = dim;
     let mut first = true;
-    for (i, line) in text.lines().enumerate() {
-        if line.trim().is_empty() {
-            continue;
-        }
-        let fields: Vec<&str> = line.split(',').map(str::trim).collect();
+    for (line, fields) in crate::data::csv_records(text, path)? {
         let parsed: Vec<Option<f64>> = fields.iter().map(|f| f.parse::<f64>().ok()).collect();
         let header = first && parsed.iter().all(Option::is_none);
         first = false;
@@ -41,7 +34,7 @@ pub fn read_points(path: &Path, dim: Option<usize>) -> Result<Vec<Vec<f64>>> {
             if fields.len() != w {
                 let what = if header { "header fields" } else { "fields" };
                 let of = if dim.is_some() { format!(" (the model has dimension {w})") } else { String::new() };
-                return Err(err(i + 1, format!("expected {w} {what}{of}, found {}", fields.len())));
+                return Err(err(line, format!("expected {w} {what}{of}, found {}", fields.len())));
             }
         }
         width = Some(fields.len());
@@ -50,15 +43,15 @@ pub fn read_points(path: &Path, dim: Option<usize>) -> Result<Vec<Vec<f64>>> {
         }
         let mut row = Vec::with_capacity(fields.len());
         for (k, (f, v)) in fields.iter().zip(&parsed).enumerate() {
-            let v = v.ok_or_else(|| err(i + 1, format!("field {}: '{f}' is not a number", k + 1)))?;
+            let v = v.ok_or_else(|| err(line, format!("column {}: '{f}' is not a number", k + 1)))?;
             if !v.is_finite() {
-                return Err(err(i + 1, format!("field {}: '{f}' is not finite", k + 1)));
+                return Err(err(line, format!("column {}: '{f}' is not finite", k + 1)));
             }
             if v.abs() > asvm_core::COORD_LIMIT {
                 return Err(err(
-                    i + 1,
+                    line,
                     format!(
-                        "field {}: {f} is beyond ±{:e}, the evaluator's coordinate range",
+                        "column {}: {f} is beyond ±{:e}, the evaluator's coordinate range",
                         k + 1,
                         asvm_core::COORD_LIMIT
                     ),
@@ -163,9 +156,9 @@ pub fn simulate_cmd(model: &Path, starts: &Path, dt: f64, steps: usize, trajecto
     Ok(s)
 }
 
-/// The files `gridsearch -o OUT` writes: OUT.csv, OUT_folds.csv, OUT.png and (with the flow
-/// score) OUT_flow.csv, where OUT is the output with a final `.csv` removed (`s-0.5.csv` →
-/// `s-0.5`; `runs/gs` → `runs/gs`).
+/// The files `gridsearch -o OUT` writes: OUT.csv, OUT_folds.csv, OUT.png (OUT.svg with
+/// `--format svg`) and (with the flow score) OUT_flow.csv, where OUT is the output with a final
+/// `.csv` removed (`s-0.5.csv` → `s-0.5`; `runs/gs` → `runs/gs`).
 pub fn gridsearch_files(output: &Path, flow: bool) -> Result<Vec<PathBuf>> {
     let name = output
         .file_name()
@@ -188,26 +181,33 @@ pub fn gridsearch_files(output: &Path, flow: bool) -> Result<Vec<PathBuf>> {
 pub const MAX_GRID: usize = 10_000;
 
 /// `asvm gridsearch`: writes the files of [`gridsearch_files`], all or none; returns a summary.
+/// Without `sigma`, the σ values are [`crate::scale::sigma_grid`] around the σ of the data; the
+/// fits run on `jobs` threads (0: one per core).
+#[allow(clippy::too_many_arguments)]
 pub fn gridsearch_cmd(
     data: &Path,
-    sigma: &str,
+    sigma: Option<&str>,
     c: &str,
     folds: usize,
     output: &Path,
     flow: bool,
     certify: bool,
+    format: Format,
+    jobs: usize,
 ) -> Result<String> {
-    let sigmas = parse_range(sigma, "--sigma")?;
+    let given = sigma.map(|s| parse_range(s, "--sigma")).transpose()?;
     let cs = parse_range(c, "--C")?;
-    if sigmas.len().saturating_mul(cs.len()) > MAX_GRID {
+    // The default σ grid has 7 values, within the limit with any --C.
+    let sigmas = given.as_ref().map_or(crate::scale::GRID_FACTORS.len(), Vec::len);
+    if sigmas.saturating_mul(cs.len()) > MAX_GRID {
         return Err(TrainError::Parameter(format!(
-            "--sigma × --C: {} × {} = {} grid points, more than {MAX_GRID}",
-            sigmas.len(),
+            "--sigma × --C: {sigmas} × {} = {} grid points, more than {MAX_GRID}",
             cs.len(),
-            sigmas.len() * cs.len()
+            sigmas * cs.len()
         )));
     }
-    let files = gridsearch_files(output, flow)?;
+    let mut files = gridsearch_files(output, flow)?;
+    files[2] = files[2].with_extension(format.extension());
     let mut outs = Outputs::creating_dirs();
     outs.input(data);
     for f in &files {
@@ -215,11 +215,30 @@ pub fn gridsearch_cmd(
     }
     outs.check()?;
     let ds = Dataset::load(data)?;
+    super::gridsearch::check_folds(&ds, folds)?;
+    for w in super::gridsearch::fold_warnings(&ds, folds) {
+        crate::note!("asvm: warning: {w}");
+    }
+    let sigmas = match given {
+        Some(v) => v,
+        None => {
+            let choice = crate::scale::default_sigma(&ds, &[], data)?;
+            let grid = crate::scale::sigma_grid(choice.sigma);
+            crate::progress::info(&format!(
+                "asvm: sigma = {} ({} values around sigma = {})",
+                grid.iter().map(f64::to_string).collect::<Vec<_>>().join(","),
+                grid.len(),
+                choice.explain()
+            ));
+            grid
+        }
+    };
+    let sigma_text = sigmas.iter().map(f64::to_string).collect::<Vec<_>>().join(",");
     let mut train = TrainOptions::default();
     train.certify.enabled = certify;
     let gs_sigmas = sigmas.clone();
     let go = GridOptions { sigmas, cs, folds, train, progress: true, flow: flow.then(FlowOptions::default) };
-    let gs = grid_search(&ds, data, &go)?;
+    let gs = super::gridsearch::grid_search_jobs(&ds, None, data, &go, jobs)?;
     outs.put(&files[0], gs.summary_csv().as_bytes())?;
     outs.put(&files[1], gs.folds_csv().as_bytes())?;
     outs.put_with(&files[2], |p| plot_gridsearch(&gs, p, &format!("e_m vs σ ({folds}-fold CV over demonstrations)")))?;
@@ -238,7 +257,7 @@ pub fn gridsearch_cmd(
     if !gs.passed() {
         crate::stdio::out(&s);
         return Err(TrainError::QualityFailed(format!(
-            "no σ of {sigma} passes the flow criteria (every class ≥ 99 % of its starts, r_ROA > 0.5, SVs < 10 %); \
+            "no σ of {sigma_text} passes the flow criteria (every class ≥ 99 % of its starts, r_ROA > 0.5, SVs < 10 %); \
              σ = {} came closest (see {}): try other values of --sigma",
             gs.best_sigma,
             files[3].display()
@@ -270,9 +289,9 @@ fn preprocessing_lines(ds: &Dataset, path: &Path, sigmas: &[f64]) -> String {
     s
 }
 
-/// `asvm report`.
-pub fn report_cmd(model: &Path, data: &Path, test: Option<&Path>, dir: &Path) -> Result<String> {
-    let out = report_files(model, data, test, dir, &ReportOptions::default())?;
+/// `asvm report`, figures in `format`.
+pub fn report_cmd(model: &Path, data: &Path, test: Option<&Path>, dir: &Path, format: Format) -> Result<String> {
+    let out = report_files(model, data, test, dir, &ReportOptions { format, ..ReportOptions::default() })?;
     let mut s = summary(&out.json);
     for f in &out.files {
         s += &format!("wrote {}\n", f.display());
@@ -280,12 +299,12 @@ pub fn report_cmd(model: &Path, data: &Path, test: Option<&Path>, dir: &Path) ->
     Ok(s)
 }
 
-/// `asvm demo`.
-pub fn demo_cmd(dir: &Path) -> Result<String> {
+/// `asvm demo`, figures in `format`.
+pub fn demo_cmd(dir: &Path, format: Format) -> Result<String> {
     let t0 = std::time::Instant::now();
     let mut outs = Outputs::creating_dirs();
     let stage = outs.staging_dir(dir)?;
-    let (files, text, failed) = super::demo::run_demo(&stage, true)?;
+    let (files, text, failed) = super::demo::run_demo(&stage, true, format)?;
     outs.commit()?;
     let mut s = text;
     for f in &files {

@@ -1,6 +1,7 @@
 //! `asvm demo`: built-in data → σ grid search (test e_m by cross-validation, plus the flow score
 //! of a fit on all the data: grid convergence and r_ROA, see [`super::gridsearch`]) → fit at the
-//! selected σ → report, for every scenario.
+//! selected σ → report, for every scenario. The search takes the scenario's σ values and the σ
+//! the data suggest ([`crate::scale::default_sigma`], what `asvm fit` takes without `--sigma`).
 //!
 //! Hook for more scenarios (e.g. the robot ones): add an entry to [`scenarios`]; each scenario
 //! only needs to produce a [`Dataset`] and a σ range.
@@ -12,7 +13,7 @@ use asvm_core::ScalarKind;
 
 use super::field_from_bytes;
 use super::gridsearch::{grid_search_with, FlowOptions, GridOptions};
-use super::plot::plot_gridsearch;
+use super::plot::{plot_gridsearch, Format};
 use super::report::{report, summary, ReportOptions};
 use crate::data::{ClassData, Dataset, Demo};
 use crate::error::Result;
@@ -26,7 +27,7 @@ pub struct Scenario {
     pub name: String,
     /// The data set.
     pub data: Dataset,
-    /// The σ values searched.
+    /// The σ values searched, besides the σ of the data ([`crate::scale::default_sigma`]).
     pub sigmas: Vec<f64>,
     /// Folds of the search.
     pub folds: usize,
@@ -85,9 +86,9 @@ pub fn thin(d: &Dataset, k: usize) -> Dataset {
     }
 }
 
-/// Runs one scenario into `dir/NAME`; returns the files written, a summary, and whether a σ of
-/// the search passed the flow criteria.
-pub fn run_scenario(s: &Scenario, dir: &Path, progress: bool) -> Result<(Vec<PathBuf>, String, bool)> {
+/// Runs one scenario into `dir/NAME`, figures in `format`; returns the files written, a summary,
+/// and whether a σ of the search passed the flow criteria.
+pub fn run_scenario(s: &Scenario, dir: &Path, progress: bool, format: Format) -> Result<(Vec<PathBuf>, String, bool)> {
     let out = dir.join(&s.name);
     std::fs::create_dir_all(&out).map_err(|e| crate::error::TrainError::io(&out, e))?;
     let t0 = Instant::now();
@@ -98,8 +99,16 @@ pub fn run_scenario(s: &Scenario, dir: &Path, progress: bool) -> Result<(Vec<Pat
     let search_data = thin(&s.data, s.thin);
     let mut certified = TrainOptions::default();
     certified.certify.enabled = true;
+    let from_data = crate::scale::default_sigma(&s.data, &[], &data_path)?;
+    let mut sigmas = s.sigmas.clone();
+    sigmas.push(from_data.sigma);
+    sigmas.sort_by(f64::total_cmp);
+    sigmas.dedup();
+    if progress {
+        crate::progress::info(&format!("asvm: {}: sigma = {}", s.name, from_data.explain()));
+    }
     let go = GridOptions {
-        sigmas: s.sigmas.clone(),
+        sigmas: sigmas.clone(),
         cs: vec![10.0],
         folds: s.folds,
         train: certified.clone(),
@@ -118,13 +127,21 @@ pub fn run_scenario(s: &Scenario, dir: &Path, progress: bool) -> Result<(Vec<Pat
     let gfolds = out.join("gridsearch_folds.csv");
     write_atomic(&gfolds, gs.folds_csv().as_bytes())?;
     files.push(gfolds);
-    let gpng = out.join("gridsearch.png");
+    let gpng = out.join(format.file_name("gridsearch.png"));
     plot_gridsearch(&gs, &gpng, &format!("{}: e_m vs σ ({}-fold CV over demos)", s.name, s.folds))?;
     files.push(gpng);
     let t_search = t0.elapsed().as_secs_f64();
     let opts = TrainOptions { sigma: gs.best_sigma, c: gs.best_c, ..certified };
-    let quiet = |_: &str, _: String| {};
-    let (model, warnings) = train(&s.data, &data_path, &opts, &quiet)?;
+    let fit_progress = progress.then(|| crate::progress::FitProgress::new(s.data.classes.len()));
+    let trained = train(&s.data, &data_path, &opts, &|l: &str, m: String| {
+        if let Some(p) = &fit_progress {
+            p.report(l, m)
+        }
+    });
+    if let Some(p) = &fit_progress {
+        p.finish();
+    }
+    let (model, warnings) = trained?;
     let bytes = model.to_bytes(ScalarKind::F32)?;
     let mpath = out.join("model.asvm");
     write_atomic(&mpath, &bytes)?;
@@ -135,16 +152,17 @@ pub fn run_scenario(s: &Scenario, dir: &Path, progress: bool) -> Result<(Vec<Pat
     files.push(rpath);
     let t_fit = t0.elapsed().as_secs_f64() - t_search;
     let field = field_from_bytes(&bytes, &mpath)?;
-    let ro = ReportOptions { progress, title: s.name.clone(), ..ReportOptions::default() };
+    let ro = ReportOptions { progress, title: s.name.clone(), format, ..ReportOptions::default() };
     let rep = report(field.as_ref(), &s.data, None, Some(&fit_report), &out, &ro)?;
     files.extend(rep.files);
     let mut text = format!(
-        "== {}: {} points, {} classes, N = {}\ngrid search σ ∈ {:?}: best σ = {} (mean test e_m {:.2}%) [{:.0} s]; fit [{:.0} s]; report [{:.0} s]\n",
+        "== {}: {} points, {} classes, N = {}\ndefault σ: {}\ngrid search σ ∈ {:?}: best σ = {} (mean test e_m {:.2}%) [{:.0} s]; fit [{:.0} s]; report [{:.0} s]\n",
         s.name,
         s.data.len(),
         s.data.classes.len(),
         s.data.dim,
-        s.sigmas,
+        from_data.explain(),
+        sigmas,
         gs.best_sigma,
         gs.best_test_em,
         t_search,
@@ -176,17 +194,17 @@ pub fn run_scenario(s: &Scenario, dir: &Path, progress: bool) -> Result<(Vec<Pat
 
 /// Runs every scenario of [`scenarios`] into `dir`; returns the files, a summary and the
 /// scenarios where no σ passed the flow criteria.
-pub fn run_demo(dir: &Path, progress: bool) -> Result<(Vec<PathBuf>, String, Vec<String>)> {
+pub fn run_demo(dir: &Path, progress: bool, format: Format) -> Result<(Vec<PathBuf>, String, Vec<String>)> {
     let mut files = vec![];
     let mut text = String::new();
     let mut failed = vec![];
     for s in scenarios() {
-        let (f, t, passed) = run_scenario(&s, dir, progress)?;
+        let (f, t, passed) = run_scenario(&s, dir, progress, format)?;
         if !passed {
             failed.push(s.name.clone());
         }
         if progress {
-            crate::note!("finished scenario {}", s.name);
+            crate::progress::info(&format!("asvm: finished scenario {}", s.name));
         }
         files.extend(f);
         text += &t;
@@ -194,6 +212,7 @@ pub fn run_demo(dir: &Path, progress: bool) -> Result<(Vec<PathBuf>, String, Vec
     // The 10-DOF robot reaching for the pitcher's grasp points, one seeded run per scenario.
     let pitcher = crate::robot::pitcher_model(&crate::robot::PitcherParams::default())?;
     let model = crate::robot::load_model(&pitcher.0, &pitcher.1)?;
+    let b = crate::progress::bar(firmware_sim::plant::Scenario::ALL.len() as u64, "robot runs", progress);
     for (name, sc) in firmware_sim::plant::Scenario::ALL {
         let out = dir.join("robot").join(name);
         let run = crate::robot::run_scenario(
@@ -204,7 +223,7 @@ pub fn run_demo(dir: &Path, progress: bool) -> Result<(Vec<PathBuf>, String, Vec
             &crate::robot::RunConfig::default(),
             true,
         )?;
-        crate::robot::write_outputs(&run, &out)?;
+        crate::robot::write_outputs(&run, &out, format)?;
         let o = &run.outcome;
         text += &format!(
             "robot {name:<8} reached {:<8} error {:.4} m after {:.2} s, winner changes {}, max |q̇|/limit {:.3}\n",
@@ -215,7 +234,9 @@ pub fn run_demo(dir: &Path, progress: bool) -> Result<(Vec<PathBuf>, String, Vec
             o.max_velocity_ratio
         );
         files.push(out.join("summary.json"));
-        files.push(out.join("path.png"));
+        files.push(out.join(format.file_name("path.png")));
+        b.inc(1);
     }
+    b.finish_and_clear();
     Ok((files, text, failed))
 }

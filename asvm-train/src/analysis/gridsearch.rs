@@ -10,13 +10,21 @@
 //! its r_ROA computed; the selected (σ, C) is then the one with the least mean test e_m among
 //! those whose flow passes ([`FlowScore::passed`]), or, if none passes, the one whose flow comes
 //! closest (largest worst-class grid convergence, then largest worst-class r_ROA, then least e_m).
+//!
+//! The folds × σ × C fits run in parallel on a pool of `--jobs` threads ([`grid_search_jobs`]; all
+//! cores by default); every fit is deterministic whatever the number of threads, so the results
+//! do not depend on it. The number of folds is what was asked: more folds than a class has
+//! demonstrations is an error ([`check_folds`]), as scikit-learn's group k-fold refuses more
+//! splits than groups, and a class with fewer demonstrations than folds is a warning
+//! ([`fold_warnings`]): its test e_m is the mean over the folds that hold one of its
+//! demonstrations out.
 
 use std::path::Path;
 
 use asvm_core::ScalarKind;
 use rayon::prelude::*;
 
-use super::{bar, field_from_trained, grid_convergence, roa, velocity_error, Region, RoaOptions, SimOptions};
+use super::{field_from_trained, grid_convergence, roa, velocity_error, Region, RoaOptions, SimOptions};
 use crate::data::{ClassData, Dataset};
 use crate::error::{Result, TrainError};
 use crate::train::{train, TrainOptions};
@@ -24,8 +32,9 @@ use crate::train::{train, TrainOptions};
 /// The most values one `LO:HI:N` range or list gives.
 pub const MAX_RANGE: usize = 1000;
 
-/// Parses `LO:HI:N` (N values evenly spaced from LO to HI, to 13 significant digits) or a
-/// comma-separated list.
+/// Parses `LO:HI:N` (N values evenly spaced from LO to HI: LO + i·step, each rounded to the
+/// decimals of LO and of the step, or to 13 significant digits when the step has no short
+/// decimal form) or a comma-separated list.
 pub fn parse_range(s: &str, name: &str) -> Result<Vec<f64>> {
     let bad = || {
         TrainError::Parameter(format!("{name} '{s}': expected LO:HI:N or a comma-separated list of positive numbers"))
@@ -41,9 +50,14 @@ pub fn parse_range(s: &str, name: &str) -> Result<Vec<f64>> {
         if n > MAX_RANGE {
             return Err(TrainError::Parameter(format!("{name} '{s}': {n} values; at most {MAX_RANGE}")));
         }
-        // Rounded to 13 significant digits, so that 0.3:1.2:4 gives 0.9, not 0.8999999999999999.
-        let tidy = |x: f64| format!("{x:.12e}").parse::<f64>().unwrap_or(x);
-        (0..n).map(|i| if n == 1 { lo } else { tidy(lo + (hi - lo) * i as f64 / (n - 1) as f64) }).collect()
+        let step = if n > 1 { (hi - lo) / (n - 1) as f64 } else { 0.0 };
+        // Rounded, so that 0.3:1.2:4 gives 0.9, not 0.8999999999999999.
+        let places = decimals(parts[0].trim()).zip(decimals_of(step)).map(|(a, b)| a.max(b));
+        let tidy = |x: f64| match places {
+            Some(d) => format!("{x:.d$}").parse::<f64>().unwrap_or(x),
+            None => format!("{x:.12e}").parse::<f64>().unwrap_or(x),
+        };
+        (0..n).map(|i| if n == 1 { lo } else { tidy(lo + step * i as f64) }).collect()
     } else if parts.len() == 1 {
         s.split(',').map(|p| p.trim().parse::<f64>()).collect::<std::result::Result<_, _>>().map_err(|_| bad())?
     } else {
@@ -56,6 +70,23 @@ pub fn parse_range(s: &str, name: &str) -> Result<Vec<f64>> {
         return Err(TrainError::Parameter(format!("{name}: {} values; at most {MAX_RANGE}", v.len())));
     }
     Ok(v)
+}
+
+/// The decimals of a number written without an exponent (`0.25` → 2, `3` → 0); None with one.
+fn decimals(s: &str) -> Option<usize> {
+    if s.contains(['e', 'E']) {
+        return None;
+    }
+    Some(s.split_once('.').map_or(0, |(_, f)| f.len()))
+}
+
+/// The fewest decimals (at most 12) that write `step` to within 1e-6 of its last decimal; None if
+/// it has no such form (a third).
+fn decimals_of(step: f64) -> Option<usize> {
+    (0..=12).find(|&d| {
+        let x = step * 10f64.powi(d as i32);
+        (x - x.round()).abs() <= 1e-6
+    })
 }
 
 /// One (σ, C, fold, class) result.
@@ -313,7 +344,46 @@ fn nanmean(v: impl Iterator<Item = f64>) -> (f64, usize) {
     (if n > 0 { s / n as f64 } else { f64::NAN }, n)
 }
 
-/// Runs the grid search, in parallel over (σ, C, fold).
+/// Refuses `folds` when no class has that many demonstrations (each fold holds out at least one
+/// demonstration of a class) or fewer than 2 are asked for.
+pub fn check_folds(data: &Dataset, folds: usize) -> Result<()> {
+    if folds < 2 {
+        return Err(TrainError::Parameter("--folds must be at least 2".into()));
+    }
+    let most = data.classes.iter().map(|c| c.demos.len()).max().unwrap_or(0);
+    if most < 2 {
+        return Err(TrainError::Parameter("cross-validation needs at least 2 demonstrations in a class".into()));
+    }
+    if folds > most {
+        let label = data.classes.iter().find(|c| c.demos.len() == most).map_or("", |c| c.label.as_str());
+        return Err(TrainError::Parameter(format!(
+            "--folds {folds}: the most demonstrations of a class is {most} (class '{label}'), and each fold holds \
+             out at least one; give --folds {most} or fewer"
+        )));
+    }
+    Ok(())
+}
+
+/// The warnings of a search with `folds` folds: one per class with fewer demonstrations than
+/// folds (its test e_m is the mean over the folds that hold one out; with one demonstration, the
+/// folds without it train the class on nothing and fail).
+pub fn fold_warnings(data: &Dataset, folds: usize) -> Vec<String> {
+    data.classes
+        .iter()
+        .filter(|c| c.demos.len() < folds)
+        .map(|c| {
+            format!(
+                "class '{}' has {} demonstration(s), fewer than --folds {folds}: its test e_m is the mean over the {} \
+                 fold(s) that hold one of them out",
+                c.label,
+                c.demos.len(),
+                c.demos.len()
+            )
+        })
+        .collect()
+}
+
+/// Runs the grid search, in parallel over (σ, C, fold) on all cores.
 ///
 /// `flow_data` is the data set the flow score fits (default `data`): the demo searches e_m on
 /// thinned demonstrations but scores the flow of fits on all of them, as it finally fits.
@@ -321,31 +391,38 @@ pub fn grid_search(data: &Dataset, path: &Path, o: &GridOptions) -> Result<GridS
     grid_search_with(data, None, path, o)
 }
 
-/// [`grid_search`] with the flow scored on `flow_data`.
+/// [`grid_search`] with the flow scored on `flow_data` (all cores).
 pub fn grid_search_with(
     data: &Dataset,
     flow_data: Option<&Dataset>,
     path: &Path,
     o: &GridOptions,
 ) -> Result<GridSearch> {
-    if o.folds < 2 {
-        return Err(TrainError::Parameter("--folds must be at least 2".into()));
-    }
-    let most = data.classes.iter().map(|c| c.demos.len()).max().unwrap_or(0);
-    if most < 2 {
-        return Err(TrainError::Parameter("cross-validation needs at least 2 demonstrations in a class".into()));
-    }
-    let folds = o.folds.min(most);
+    grid_search_jobs(data, flow_data, path, o, 0)
+}
+
+/// [`grid_search_with`] on a pool of `threads` threads (`asvm gridsearch --jobs`; 0: one per
+/// core). The results are the same for every number of threads.
+pub fn grid_search_jobs(
+    data: &Dataset,
+    flow_data: Option<&Dataset>,
+    path: &Path,
+    o: &GridOptions,
+    threads: usize,
+) -> Result<GridSearch> {
+    check_folds(data, o.folds)?;
+    let folds = o.folds;
     let labels: Vec<String> = data.classes.iter().map(|c| c.label.clone()).collect();
     let jobs: Vec<(f64, f64, usize)> =
         o.sigmas.iter().flat_map(|&s| o.cs.iter().flat_map(move |&c| (0..folds).map(move |f| (s, c, f)))).collect();
-    let b = bar(jobs.len() as u64, "grid search", o.progress);
+    let b = crate::progress::bar(jobs.len() as u64, "folds × σ", o.progress);
     let quiet = |_: &str, _: String| {};
     // The fixed-capacity core models are large values built on the stack: give the workers room.
     let pool = rayon::ThreadPoolBuilder::new()
         .stack_size(64 << 20)
+        .num_threads(threads)
         .build()
-        .map_err(|e| TrainError::Parameter(format!("thread pool: {e}")))?;
+        .map_err(|e| TrainError::Thread { what: "thread pool".into(), source: Box::new(e) })?;
     let results: Vec<Vec<FoldResult>> = pool.install(|| {
         jobs.par_iter()
             .map(|&(sigma, c, fold)| {
@@ -381,7 +458,7 @@ pub fn grid_search_with(
         Some(fo) => {
             let fd = flow_data.unwrap_or(data);
             let pairs: Vec<(f64, f64)> = o.sigmas.iter().flat_map(|&s| o.cs.iter().map(move |&c| (s, c))).collect();
-            let b = bar(pairs.len() as u64, "flow score", o.progress);
+            let b = crate::progress::bar(pairs.len() as u64, "flow per σ", o.progress);
             let out = pool.install(|| {
                 pairs
                     .par_iter()

@@ -1,16 +1,20 @@
 //! Analysis of trained models with the run-time (`asvm-core`) evaluator: simulation of the
 //! modulated flow (RK4), the paper's velocity error e_m and region-of-attraction ratio r_ROA
-//! (`../shared/design/asvm-math.md` §5), the search for spurious attractors, σ grid search by
+//! (`docs/method.md` §5), the search for spurious attractors, σ grid search by
 //! cross-validation over demonstrations, reports with figures, and the one-command demo.
 //!
 //! Everything works through [`Field`], a dimension-erased view of a core model of the file's own
 //! scalar type (an f32 model file is evaluated by the f32 evaluator).
 
 pub mod cli;
+pub mod contour;
 pub mod demo;
+pub mod figure;
+pub mod grid;
 pub mod gridsearch;
 pub mod plot;
 pub mod report;
+pub mod streamline;
 
 use std::path::Path;
 
@@ -130,8 +134,7 @@ fn from_core_bytes<T: Scalar + Sync + Send>(dim: usize, bytes: &[u8], path: &Pat
 
 /// The field of model bytes (dispatch on the header's scalar type and dimension).
 pub fn field_from_bytes(bytes: &[u8], path: &Path) -> Result<Box<dyn Field>> {
-    let (h, _) = asvm_core::Header::check_framing(bytes)
-        .map_err(|e| TrainError::Dataset { path: path.into(), msg: e.to_string() })?;
+    let (h, _) = asvm_core::Header::check_framing(bytes).map_err(|e| TrainError::model_file(path, e))?;
     match ScalarKind::from_byte(h.scalar) {
         Some(ScalarKind::F32) => from_core_bytes::<f32>(h.dim as usize, bytes, path),
         Some(ScalarKind::F64) => from_core_bytes::<f64>(h.dim as usize, bytes, path),
@@ -279,19 +282,9 @@ pub fn simulate(f: &dyn Field, x0: &[f64], o: &SimOptions) -> Trajectory {
     Trajectory { start_winner, winner, converged, steps, end: x, end_speed, path, non_finite, drift }
 }
 
-/// A progress bar (hidden when `show` is false).
+/// A progress bar with an ETA (hidden when `show` is false, and as [`crate::progress`] says).
 pub fn bar(len: u64, msg: &str, show: bool) -> indicatif::ProgressBar {
-    if !show {
-        return indicatif::ProgressBar::hidden();
-    }
-    let b = indicatif::ProgressBar::new(len);
-    b.set_style(
-        indicatif::ProgressStyle::with_template("{msg:>14} [{bar:30}] {pos}/{len} {elapsed}")
-            .expect("valid template")
-            .progress_chars("=> "),
-    );
-    b.set_message(msg.to_string());
-    b
+    crate::progress::bar(len, msg, show)
 }
 
 /// The velocity error of math §5 per class: the mean over the class's points with non-zero
@@ -322,7 +315,7 @@ pub fn velocity_error(f: &dyn Field, data: &Dataset) -> Vec<f64> {
 }
 
 /// An axis-aligned box.
-#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, schemars::JsonSchema)]
 pub struct Region {
     /// Lower corner.
     pub lo: Vec<f64>,
@@ -505,7 +498,7 @@ impl Default for RoaOptions {
 }
 
 /// r_ROA of one class (math §5).
-#[derive(Debug, Clone, serde::Serialize)]
+#[derive(Debug, Clone, serde::Serialize, schemars::JsonSchema)]
 pub struct Roa {
     /// h_m(x*).
     pub h_star: f64,
@@ -605,7 +598,7 @@ pub fn roa(f: &dyn Field, m: usize, o: &RoaOptions) -> Roa {
 }
 
 /// A spurious attractor: where trajectories end that is not an attractor.
-#[derive(Debug, Clone, serde::Serialize)]
+#[derive(Debug, Clone, serde::Serialize, schemars::JsonSchema)]
 pub struct Spurious {
     /// Position (refined to the local maximum of the winner's h).
     pub position: Vec<f64>,

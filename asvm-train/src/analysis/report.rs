@@ -3,16 +3,18 @@
 use std::path::{Path, PathBuf};
 
 use rayon::prelude::*;
-use serde_json::{json, Value};
+use schemars::JsonSchema;
+use serde::Serialize;
+use serde_json::Value;
 
-use super::plot::{plot_3d, plot_flow_2d, plot_planes, Overlay};
+use super::plot::{plot_3d, plot_flow_2d, plot_planes, Format, Overlay};
 use super::{
     find_spurious, grid_convergence, hessian_eigenvalues, load_field, model_scale, roa, velocity_error, Field, Region,
-    RoaOptions, SimOptions,
+    Roa, RoaOptions, SimOptions, Spurious,
 };
 use crate::data::Dataset;
 use crate::error::{Result, TrainError};
-use crate::model_io::write_atomic;
+use crate::model_io::{write_atomic, ScalarName};
 use crate::outputs::Outputs;
 
 /// Report settings.
@@ -29,6 +31,8 @@ pub struct ReportOptions {
     pub progress: bool,
     /// A title prefix for the figures.
     pub title: String,
+    /// The figures' file format.
+    pub format: Format,
 }
 
 impl Default for ReportOptions {
@@ -39,6 +43,7 @@ impl Default for ReportOptions {
             sim: SimOptions { stop_rel: 1.0, ..SimOptions::default() },
             progress: true,
             title: String::new(),
+            format: Format::Png,
         }
     }
 }
@@ -50,6 +55,104 @@ pub struct ReportOutput {
     pub json: Value,
     /// Every file written.
     pub files: Vec<PathBuf>,
+}
+
+/// `report.json` of `asvm report` (schema `docs/schemas/report.schema.json`): the paper's
+/// quantities for a model on its data.
+#[derive(Debug, Clone, Serialize, JsonSchema)]
+pub struct Analysis {
+    /// State dimension N.
+    pub dim: usize,
+    /// The model's scalar type.
+    pub scalar: ScalarName,
+    /// The model's length scale (the tolerances below are fractions of it).
+    pub scale: f64,
+    /// Training points of the data.
+    pub training_points: usize,
+    /// Support vectors of all classes.
+    pub support_vectors_total: usize,
+    /// support_vectors_total / training_points.
+    pub support_vector_fraction: f64,
+    /// The convergence grid.
+    pub grid: GridSummary,
+    /// Every spurious attractor found from the grid.
+    pub spurious_attractors: Vec<Spurious>,
+    /// Per class, in the model's order.
+    pub classes: Vec<ClassAnalysis>,
+    /// The trainer's certificate (`MODEL.report.json`), when the fit report matches the model.
+    #[schemars(with = "Option<crate::certify::Certificate>")]
+    pub certificate: Option<Value>,
+}
+
+/// The convergence grid of a report.
+#[derive(Debug, Clone, Serialize, JsonSchema)]
+pub struct GridSummary {
+    /// Starts per axis.
+    pub per_axis: usize,
+    /// The box the grid covers.
+    pub region: Region,
+    /// Simulation time step.
+    pub dt: f64,
+    /// Most steps per start.
+    pub steps: usize,
+    /// Distance to an attractor that counts as converged.
+    pub tolerance: f64,
+    /// Starts.
+    pub starts: usize,
+    /// Starts with a NaN or infinite value on the way.
+    pub non_finite: usize,
+    /// Starts not converged and still travelling at the end.
+    pub travelling_at_end: usize,
+    /// Starts that converged at the attractor of the class that won them, over all classes.
+    pub converged_own_total: usize,
+}
+
+/// One class of a report.
+#[derive(Debug, Clone, Serialize, JsonSchema)]
+pub struct ClassAnalysis {
+    /// Label.
+    pub label: String,
+    /// The attractor x*.
+    pub attractor: Vec<f64>,
+    /// Points of the class in the data (null if the data have no such class).
+    pub points: Option<usize>,
+    /// The class's support vectors.
+    pub support_vectors: SupportVectors,
+    /// e_m on the data, % (null if the data have no such class; `docs/method.md` §5).
+    pub train_em_percent: Option<f64>,
+    /// e_m on `--test`, % (null without it).
+    pub test_em_percent: Option<f64>,
+    /// r_ROA.
+    pub roa: Roa,
+    /// Eigenvalues of the Hessian of h_m at x*, ascending.
+    pub hessian_eigenvalues_at_attractor: Vec<f64>,
+    /// All of them negative: x* is a strict maximum.
+    pub strict_maximum: bool,
+    /// Grid starts the class wins.
+    pub grid_starts_won: usize,
+    /// Of them, those that converged at its attractor.
+    pub grid_converged_own: usize,
+    /// grid_converged_own / grid_starts_won (NaN, in JSON null, when the class wins no start).
+    #[schemars(with = "Option<f64>")]
+    pub grid_fraction: f64,
+    /// The spurious attractors in the class's region.
+    pub spurious_attractors: Vec<Spurious>,
+    /// The class's checks from `MODEL.report.json`, when the fit report matches the model.
+    #[schemars(with = "Option<crate::fit::FitChecks>")]
+    pub fit_checks: Option<Value>,
+}
+
+/// Support vector counts of a class.
+#[derive(Debug, Clone, Serialize, JsonSchema)]
+pub struct SupportVectors {
+    /// α or β.
+    pub total: usize,
+    /// α.
+    pub alpha: usize,
+    /// β.
+    pub beta: usize,
+    /// total / all training points.
+    pub fraction_of_all_training_points: f64,
 }
 
 /// Analyses `f` on `data` (and `test`), writes `dir/report.json` and the figures.
@@ -84,7 +187,7 @@ pub fn report(
     let spurious = find_spurious(f, &trajs);
     let train_em = velocity_error(f, data);
     let test_em = test.map(|t| velocity_error(f, t));
-    let b = super::bar(f.classes() as u64, "r_ROA", o.progress);
+    let b = crate::progress::bar(f.classes() as u64, "r_ROA", o.progress);
     let roas: Vec<_> = (0..f.classes())
         .into_par_iter()
         .map(|m| {
@@ -95,7 +198,7 @@ pub fn report(
         .collect();
     b.finish_and_clear();
     let total_points: usize = data.len();
-    let classes: Vec<Value> = (0..f.classes())
+    let classes: Vec<ClassAnalysis> = (0..f.classes())
         .map(|m| {
             let label = f.label(m);
             let svs = f.support_vectors(m);
@@ -108,70 +211,84 @@ pub fn report(
                 .and_then(|r| r["classes"].as_array())
                 .and_then(|a| a.iter().find(|c| c["label"].as_str() == Some(label.as_str())))
                 .map(|c| c["checks"].clone());
-            json!({
-                "label": label,
-                "attractor": xs,
-                "points": di.map(|i| data.classes[i].len()),
-                "support_vectors": {
-                    "total": svs.len(),
-                    "alpha": na,
-                    "beta": nb,
-                    "fraction_of_all_training_points": svs.len() as f64 / total_points.max(1) as f64,
+            ClassAnalysis {
+                attractor: xs,
+                points: di.map(|i| data.classes[i].len()),
+                support_vectors: SupportVectors {
+                    total: svs.len(),
+                    alpha: na,
+                    beta: nb,
+                    fraction_of_all_training_points: svs.len() as f64 / total_points.max(1) as f64,
                 },
-                "train_em_percent": di.map(|i| train_em[i]),
-                "test_em_percent": test_em.as_ref().and_then(|t| test.and_then(|d| d.classes.iter().position(|c| c.label == label)).map(|i| t[i])),
-                "roa": roas[m],
-                "hessian_eigenvalues_at_attractor": ev,
-                "strict_maximum": ev.iter().all(|e| *e < 0.0),
-                "grid_starts_won": conv.starts[m],
-                "grid_converged_own": conv.converged_own[m],
-                "grid_fraction": conv.fraction[m],
-                "spurious_attractors": spurious.iter().filter(|s| s.class == label).collect::<Vec<_>>(),
-                "fit_checks": checks,
-            })
+                train_em_percent: di.map(|i| train_em[i]),
+                test_em_percent: test_em
+                    .as_ref()
+                    .and_then(|t| test.and_then(|d| d.classes.iter().position(|c| c.label == label)).map(|i| t[i])),
+                roa: roas[m].clone(),
+                strict_maximum: ev.iter().all(|e| *e < 0.0),
+                hessian_eigenvalues_at_attractor: ev,
+                grid_starts_won: conv.starts[m],
+                grid_converged_own: conv.converged_own[m],
+                grid_fraction: conv.fraction[m],
+                spurious_attractors: spurious.iter().filter(|s| s.class == label).cloned().collect(),
+                fit_checks: checks,
+                label,
+            }
         })
         .collect();
     let total_svs: usize = (0..f.classes()).map(|m| f.support_vectors(m).len()).sum();
-    let json = json!({
-        "dim": n,
-        "scalar": format!("{:?}", f.scalar()).to_lowercase(),
-        "scale": model_scale(f),
-        "training_points": total_points,
-        "support_vectors_total": total_svs,
-        "support_vector_fraction": total_svs as f64 / total_points.max(1) as f64,
-        "grid": {
-            "per_axis": k,
-            "region": {"lo": region.lo, "hi": region.hi},
-            "dt": o.sim.dt,
-            "steps": o.sim.steps,
-            "tolerance": o.sim.tol_rel * model_scale(f),
-            "starts": conv.total,
-            "non_finite": conv.non_finite,
-            "travelling_at_end": conv.travelling,
-            "converged_own_total": conv.converged_own.iter().sum::<usize>(),
+    let analysis = Analysis {
+        dim: n,
+        scalar: f.scalar().into(),
+        scale: model_scale(f),
+        training_points: total_points,
+        support_vectors_total: total_svs,
+        support_vector_fraction: total_svs as f64 / total_points.max(1) as f64,
+        grid: GridSummary {
+            per_axis: k,
+            region: region.clone(),
+            dt: o.sim.dt,
+            steps: o.sim.steps,
+            tolerance: o.sim.tol_rel * model_scale(f),
+            starts: conv.total,
+            non_finite: conv.non_finite,
+            travelling_at_end: conv.travelling,
+            converged_own_total: conv.converged_own.iter().sum::<usize>(),
         },
-        "spurious_attractors": spurious,
-        "classes": classes,
-        // The trainer's certificate (MODEL.report.json), when the fit report matches the model.
-        "certificate": fit_report.map_or(Value::Null, |r| r["certificate"].clone()),
-    });
+        spurious_attractors: spurious.clone(),
+        classes,
+        certificate: fit_report.map(|r| r["certificate"].clone()),
+    };
+    let json = serde_json::to_value(&analysis).expect("the report serialises");
     let mut files = vec![];
     let rp = dir.join("report.json");
     write_atomic(&rp, serde_json::to_string_pretty(&json).expect("serialises").as_bytes())?;
     files.push(rp);
-    let ov = Overlay { data: Some(data), spurious: spurious.iter().map(|s| s.position.clone()).collect(), near: None };
+    let ov = Overlay {
+        data: Some(data),
+        spurious: spurious.iter().map(|s| s.position.clone()).collect(),
+        near: None,
+        c: fit_report.and_then(|r| r["C"].as_f64()),
+    };
     let prefix = if o.title.is_empty() { String::new() } else { format!("{}: ", o.title) };
+    let figures = match n {
+        2 => 1,
+        n if n >= 3 => f.classes() as u64 + 1,
+        _ => 0,
+    };
+    let fb = crate::progress::bar(figures, "figures", o.progress && figures > 0);
     if n == 2 {
-        let p = dir.join("flow.png");
+        let p = dir.join(o.format.file_name("flow.png"));
         plot_flow_2d(f, &region.lo, &region.hi, &ov, &p, &format!("{prefix}A-SVM flow, max h_m and regions"))?;
         files.push(p);
+        fb.inc(1);
     } else if n >= 3 {
         let near = 0.15 * model_scale(f);
         let names = figure_names(f);
+        let names: Vec<String> = names.iter().map(|n| o.format.file_name(n)).collect();
         for (m, name) in names.iter().enumerate() {
             let p = dir.join(name);
-            let ovm =
-                Overlay { near: Some(near), ..Overlay { data: Some(data), spurious: ov.spurious.clone(), near: None } };
+            let ovm = Overlay { data: Some(data), spurious: ov.spurious.clone(), near: Some(near), c: ov.c };
             plot_planes(
                 f,
                 &f.attractor(m),
@@ -182,6 +299,7 @@ pub fn report(
                 &format!("{prefix}planes through attractor {}", f.label(m)),
             )?;
             files.push(p);
+            fb.inc(1);
         }
         // Trajectories from the demonstrations' starts and a coarse grid.
         let mut tstarts: Vec<Vec<f64>> =
@@ -189,10 +307,12 @@ pub fn report(
         tstarts.extend(region.grid(4));
         let sim = SimOptions { record_every: 5, ..o.sim.clone() };
         let trajs: Vec<_> = tstarts.par_iter().map(|s| super::simulate(f, s, &sim)).collect();
-        let p = dir.join("trajectories_3d.png");
+        let p = dir.join(o.format.file_name("trajectories_3d.png"));
         plot_3d(f, Some(data), &trajs, &region.lo, &region.hi, &p, &format!("{prefix}simulated trajectories (3-D)"))?;
         files.push(p);
+        fb.inc(1);
     }
+    fb.finish_and_clear();
     Ok(ReportOutput { json, files })
 }
 
@@ -220,8 +340,8 @@ pub fn figure_names(f: &dyn Field) -> Vec<String> {
         .collect()
 }
 
-/// Every file [`report`] writes for `f`, by name.
-pub fn report_file_names(f: &dyn Field) -> Vec<String> {
+/// Every file [`report`] writes for `f` with figures in `format`, by name.
+pub fn report_file_names(f: &dyn Field, format: Format) -> Vec<String> {
     let mut v = vec!["report.json".to_string()];
     match f.dim() {
         2 => v.push("flow.png".into()),
@@ -231,7 +351,7 @@ pub fn report_file_names(f: &dyn Field) -> Vec<String> {
         }
         _ => {}
     }
-    v
+    v.into_iter().map(|n| if n.ends_with(".png") { format.file_name(&n) } else { n }).collect()
 }
 
 /// The hex SHA-512 of a model file, written into its fit report so that a report can be matched
@@ -255,7 +375,7 @@ pub fn report_files(
     if let Some(t) = test {
         outs.input(t);
     }
-    let names = report_file_names(f.as_ref());
+    let names = report_file_names(f.as_ref(), o.format);
     let finals: Vec<PathBuf> = names.iter().map(|n| dir.join(n)).collect();
     for p in &finals {
         outs.output(p, "--output");
@@ -268,7 +388,8 @@ pub fn report_files(
     let rp = PathBuf::from(rp);
     let mut fit: Option<Value> = std::fs::read_to_string(&rp).ok().and_then(|s| serde_json::from_str(&s).ok());
     if let Some(digest) = fit.as_ref().and_then(|v| v["model_file"]["sha512"].as_str().map(str::to_owned)) {
-        let bytes = std::fs::read(model).map_err(|e| TrainError::io(model, e))?;
+        // Of a signed image, the model's bytes: its fit report is the model's.
+        let (bytes, _) = crate::model_io::read_model(model)?;
         if digest != model_digest(&bytes) {
             crate::note!(
                 "asvm: warning: {} belongs to another model (its model_file.sha512 differs): its fit checks are not used",

@@ -70,7 +70,7 @@ mod sdp;
 pub const MAX_DIM: usize = 8;
 
 /// Which model a fit is.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, schemars::JsonSchema)]
 pub enum BaseDsKind {
     /// `f(x) = A (x − x*)`: one component, `γ ≡ 1` (the component's Gaussian is informational).
     Linear,

@@ -7,8 +7,9 @@
 //!   start where the robot's flange can be and approach each grasp point from its own side along
 //!   a closed-form, stable, curved DS.
 //! - [`pitcher_model`]: that set trained by [`crate::train::train`], with rounds of corrective
-//!   demonstrations where the learned flow misses, cached under `target/asvm-cache/` keyed by a
-//!   hash of the generator and training parameters.
+//!   demonstrations where the learned flow misses, cached in the user's cache folder
+//!   ([`cache_dir`]: `$ASVM_CACHE_DIR`, else `~/.cache/asvm` and the like; never the source tree)
+//!   keyed by a hash of the generator and training parameters.
 //! - [`run_scenario`]: one run; [`write_outputs`]: `summary.json`, `trajectory.csv`, `path.png`.
 
 pub mod plot;
@@ -22,8 +23,9 @@ use firmware_sim::controller::ControllerConfig;
 use firmware_sim::plant::{self, Outcome, Sample, Scenario, SceneConfig, ServoConfig, SplitMix};
 use firmware_sim::robot::{forward_kinematics, IkConfig, JointVector, RobotParams, DOF};
 use nalgebra::Vector3;
-use serde_json::{json, Value};
+use serde_json::Value;
 
+use crate::analysis::figure::Format;
 use crate::analysis::{field_from_trained, model_scale, simulate, SimOptions};
 use crate::data::{ClassData, Dataset, Demo};
 use crate::error::{Result, TrainError};
@@ -214,9 +216,33 @@ fn fnv(s: &str) -> u64 {
     h
 }
 
-/// Where cached models live: `<workspace>/target/asvm-cache/`.
+/// The environment variable naming the folder of cached models ([`cache_dir`]).
+pub const CACHE_ENV: &str = "ASVM_CACHE_DIR";
+
+/// Where cached models live: `$ASVM_CACHE_DIR` when set, else the user's cache folder by the
+/// platform's convention: `$XDG_CACHE_HOME/asvm` or `~/.cache/asvm` (Linux and other Unix
+/// systems), `~/Library/Caches/asvm` (macOS), `%LOCALAPPDATA%\asvm\cache` (Windows); the
+/// system's temporary folder's `asvm-cache` if none of these is set.
 pub fn cache_dir() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("..").join("target").join("asvm-cache")
+    cache_dir_from(&|k| std::env::var_os(k)).unwrap_or_else(|| std::env::temp_dir().join("asvm-cache"))
+}
+
+/// [`cache_dir`] from the environment variables `var` gives (None: no folder is named).
+fn cache_dir_from(var: &dyn Fn(&str) -> Option<std::ffi::OsString>) -> Option<PathBuf> {
+    let set = |k: &str| var(k).filter(|v| !v.is_empty()).map(PathBuf::from);
+    if let Some(p) = set(CACHE_ENV) {
+        return Some(p);
+    }
+    // The platform's variables count only as absolute paths (the XDG convention).
+    let absolute = |k: &str| set(k).filter(|p| p.is_absolute());
+    if cfg!(windows) {
+        return absolute("LOCALAPPDATA").map(|p| p.join("asvm").join("cache"));
+    }
+    let home = absolute("HOME");
+    if cfg!(target_os = "macos") {
+        return home.map(|h| h.join("Library").join("Caches").join("asvm"));
+    }
+    absolute("XDG_CACHE_HOME").map(|p| p.join("asvm")).or_else(|| home.map(|h| h.join(".cache").join("asvm")))
 }
 
 static TRAIN_LOCK: Mutex<()> = Mutex::new(());
@@ -240,6 +266,11 @@ pub fn pitcher_model(p: &PitcherParams) -> Result<(Vec<u8>, PathBuf)> {
             return Ok((bytes, path));
         }
     }
+    crate::progress::info(&format!(
+        "asvm: training the pitcher model once (about a minute); cached in {}",
+        dir.display()
+    ));
+    let b = crate::progress::bar(p.corrections as u64 + 1, "pitcher model", true);
     let mut ds = pitcher_dataset(p);
     let mut opts =
         TrainOptions { sigma: p.sigma, c: p.c, epsilon: p.epsilon, base_ds: p.base_ds, ..TrainOptions::default() };
@@ -249,6 +280,7 @@ pub fn pitcher_model(p: &PitcherParams) -> Result<(Vec<u8>, PathBuf)> {
     let (bytes, warnings) = loop {
         let (model, warnings) = train(&ds, Path::new("<pitcher>"), &opts, &|_, _| {})?;
         let bytes = model.to_bytes(ScalarKind::F32)?;
+        b.inc(1);
         if round == p.corrections {
             break (bytes, warnings);
         }
@@ -267,11 +299,14 @@ pub fn pitcher_model(p: &PitcherParams) -> Result<(Vec<u8>, PathBuf)> {
                 stuck.push(x);
             }
         }
-        crate::note!(
-            "asvm: pitcher model, correction round {round}: the flow misses from {} of {} probe starts; {} demonstrations added",
-            stuck.len(),
-            p.probes,
-            stuck.len().min(p.max_added)
+        crate::progress::info_above(
+            &b,
+            &format!(
+                "asvm: pitcher model, correction round {round}: the flow misses from {} of {} probe starts; {} demonstrations added",
+                stuck.len(),
+                p.probes,
+                stuck.len().min(p.max_added)
+            ),
         );
         if stuck.is_empty() {
             break (bytes, warnings);
@@ -280,6 +315,7 @@ pub fn pitcher_model(p: &PitcherParams) -> Result<(Vec<u8>, PathBuf)> {
             add_demo(&mut ds, x, p.samples);
         }
     };
+    b.finish_and_clear();
     for w in &warnings {
         crate::note!("asvm: warning: pitcher class '{}': {}", w.class, w.msg);
     }
@@ -290,8 +326,7 @@ pub fn pitcher_model(p: &PitcherParams) -> Result<(Vec<u8>, PathBuf)> {
 
 /// Loads a 3-D model file (f32 or f64) as the firmware's f32 model.
 pub fn load_model(bytes: &[u8], path: &Path) -> Result<Box<Standard<f32, 3>>> {
-    let (h, _) = asvm_core::Header::check_framing(bytes)
-        .map_err(|e| TrainError::Dataset { path: path.into(), msg: e.to_string() })?;
+    let (h, _) = asvm_core::Header::check_framing(bytes).map_err(|e| TrainError::model_file(path, e))?;
     if h.dim != 3 {
         return Err(TrainError::Dataset {
             path: path.into(),
@@ -448,32 +483,100 @@ pub fn run_scenario(
     })
 }
 
-/// `summary.json` of a run.
+/// `summary.json` of a run, and the line `asvm robot` prints (schema
+/// `docs/schemas/robot-summary.schema.json`).
+#[derive(Debug, Clone, serde::Serialize, schemars::JsonSchema)]
+pub struct RunSummary {
+    /// The scenario's name.
+    pub scenario: String,
+    /// The seed of the start and the plant.
+    pub seed: u64,
+    /// The grasp point reached (its class label), if any.
+    pub reached: Option<String>,
+    /// Distance to the nearest grasp point at the end (m; null if never measured).
+    #[schemars(with = "Option<f64>")]
+    pub final_error_m: f64,
+    /// Time of the reach, or of the end of the run (s).
+    pub time_s: f64,
+    /// How often the winning class changed.
+    pub winner_changes: u32,
+    /// Object move events.
+    pub object_moves: u32,
+    /// Smallest distance of a position-limited joint to its limit (rad or m; null if no cycle ran).
+    #[schemars(with = "Option<f64>")]
+    pub min_joint_limit_margin_rad: f64,
+    /// Largest |q̇_i| / limit_i of the commands and the servos.
+    #[schemars(with = "Option<f64>")]
+    pub max_velocity_ratio: f64,
+    /// Commands with a non-finite entry.
+    pub nonfinite_commands: u32,
+    /// The winner at the first cycle.
+    pub first_winner: Option<String>,
+    /// The controller's winner after the object settled.
+    pub winner_after_event: Option<String>,
+    /// The region the flange is in after the event.
+    pub region_after_event: Option<String>,
+    /// The controller's final state.
+    pub final_state: String,
+    /// Cycles simulated.
+    pub cycles: u64,
+    /// The start configuration (rad or m per joint).
+    pub start_q: Vec<f64>,
+    /// The model's grasp points in the object frame.
+    pub grasp_points: Vec<GraspPoint>,
+    /// Wall time of the run (s).
+    pub wall_s: f64,
+    /// Simulated time over wall time.
+    pub realtime_factor: f64,
+}
+
+/// A grasp point of a [`RunSummary`].
+#[derive(Debug, Clone, serde::Serialize, schemars::JsonSchema)]
+pub struct GraspPoint {
+    /// Its class label.
+    pub label: String,
+    /// Its position in the object frame (m).
+    pub object_frame: [f64; 3],
+}
+
+impl RunSummary {
+    /// The summary of `run`.
+    pub fn of(run: &Run) -> Self {
+        let o = &run.outcome;
+        let label = |m: Option<usize>| m.and_then(|m| run.labels.get(m).cloned());
+        let sim_s = o.cycles as f64 * run.scene.dt;
+        RunSummary {
+            scenario: run.scenario.name().to_string(),
+            seed: run.seed,
+            reached: label(o.reached),
+            final_error_m: o.final_error_m,
+            time_s: o.time_s,
+            winner_changes: o.winner_changes,
+            object_moves: o.object_moves,
+            min_joint_limit_margin_rad: o.min_joint_limit_margin_rad,
+            max_velocity_ratio: o.max_velocity_ratio,
+            nonfinite_commands: o.nonfinite_commands,
+            first_winner: label(o.first_winner),
+            winner_after_event: label(o.winner_after_event),
+            region_after_event: label(o.region_after_event),
+            final_state: format!("{:?}", o.final_state),
+            cycles: o.cycles,
+            start_q: run.q0.iter().copied().collect(),
+            grasp_points: run
+                .labels
+                .iter()
+                .zip(&run.grasps)
+                .map(|(l, g)| GraspPoint { label: l.clone(), object_frame: *g })
+                .collect(),
+            wall_s: run.wall_s,
+            realtime_factor: if run.wall_s > 0.0 { sim_s / run.wall_s } else { 0.0 },
+        }
+    }
+}
+
+/// `summary.json` of a run ([`RunSummary`]) as JSON.
 pub fn summary_json(run: &Run) -> Value {
-    let o = &run.outcome;
-    let label = |m: Option<usize>| m.and_then(|m| run.labels.get(m).cloned());
-    let sim_s = o.cycles as f64 * run.scene.dt;
-    json!({
-        "scenario": run.scenario.name(),
-        "seed": run.seed,
-        "reached": label(o.reached),
-        "final_error_m": o.final_error_m,
-        "time_s": o.time_s,
-        "winner_changes": o.winner_changes,
-        "object_moves": o.object_moves,
-        "min_joint_limit_margin_rad": o.min_joint_limit_margin_rad,
-        "max_velocity_ratio": o.max_velocity_ratio,
-        "nonfinite_commands": o.nonfinite_commands,
-        "first_winner": label(o.first_winner),
-        "winner_after_event": label(o.winner_after_event),
-        "region_after_event": label(o.region_after_event),
-        "final_state": format!("{:?}", o.final_state),
-        "cycles": o.cycles,
-        "start_q": run.q0.iter().copied().collect::<Vec<f64>>(),
-        "grasp_points": run.labels.iter().zip(&run.grasps).map(|(l, g)| json!({"label": l, "object_frame": g})).collect::<Vec<_>>(),
-        "wall_s": run.wall_s,
-        "realtime_factor": if run.wall_s > 0.0 { sim_s / run.wall_s } else { 0.0 },
-    })
+    serde_json::to_value(RunSummary::of(run)).expect("the summary serialises")
 }
 
 /// `trajectory.csv` of a run.
@@ -509,17 +612,24 @@ pub fn trajectory_csv(run: &Run) -> String {
     s
 }
 
-/// Writes `summary.json`, `trajectory.csv` and `path.png` into `dir`.
-pub fn write_outputs(run: &Run, dir: &Path) -> Result<()> {
+/// Writes `summary.json`, `trajectory.csv` and `path.png` (`path.svg` in SVG) into `dir`.
+pub fn write_outputs(run: &Run, dir: &Path, format: Format) -> Result<()> {
     std::fs::create_dir_all(dir).map_err(|e| TrainError::io(dir, e))?;
     let summary = serde_json::to_string_pretty(&summary_json(run)).expect("serialises");
     write_atomic(&dir.join("summary.json"), summary.as_bytes())?;
     write_atomic(&dir.join("trajectory.csv"), trajectory_csv(run).as_bytes())?;
-    plot::path_png(run, &dir.join("path.png"))
+    plot::path_png(run, &dir.join(format.file_name("path.png")))
 }
 
-/// The `asvm robot` command.
-pub fn robot_cmd(model: Option<&Path>, scenario: &str, seed: u64, start: &str, out: &Path) -> Result<()> {
+/// The `asvm robot` command, its figure in `format`.
+pub fn robot_cmd(
+    model: Option<&Path>,
+    scenario: &str,
+    seed: u64,
+    start: &str,
+    out: &Path,
+    format: Format,
+) -> Result<()> {
     let sc = Scenario::parse(scenario).ok_or_else(|| {
         let names: Vec<&str> = Scenario::ALL.iter().map(|(n, _)| *n).collect();
         TrainError::Parameter(format!("unknown scenario '{scenario}': expected one of {}", names.join(", ")))
@@ -529,7 +639,7 @@ pub fn robot_cmd(model: Option<&Path>, scenario: &str, seed: u64, start: &str, o
     if let Some(p) = model {
         outs.input(p);
     }
-    for name in ["summary.json", "trajectory.csv", "path.png"] {
+    for name in ["summary.json".to_string(), "trajectory.csv".into(), format.file_name("path.png")] {
         outs.output(&out.join(name), "--output");
     }
     outs.check()?;
@@ -540,7 +650,7 @@ pub fn robot_cmd(model: Option<&Path>, scenario: &str, seed: u64, start: &str, o
     let m = load_model(&bytes, &path)?;
     let run = run_scenario(&m, sc, seed, &start, &RunConfig::default(), true)?;
     let stage = outs.staging_dir(out)?;
-    write_outputs(&run, &stage)?;
+    write_outputs(&run, &stage, format)?;
     outs.commit()?;
     let s = summary_json(&run);
     crate::outln!("{}", serde_json::to_string(&s).expect("serialises"));
@@ -551,4 +661,34 @@ pub fn robot_cmd(model: Option<&Path>, scenario: &str, seed: u64, start: &str, o
 pub fn grasp_world(p: &Vector3<f64>, yaw: f64, g: &[f64; 3]) -> Vector3<f64> {
     let (s, c) = yaw.sin_cos();
     Vector3::new(p.x + c * g[0] - s * g[1], p.y + s * g[0] + c * g[1], p.z + g[2])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn env<'a>(vars: &'a [(&'a str, &'a str)]) -> impl Fn(&str) -> Option<std::ffi::OsString> + 'a {
+        move |k: &str| vars.iter().find(|(n, _)| *n == k).map(|(_, v)| v.into())
+    }
+
+    #[test]
+    fn the_override_wins_and_nothing_is_in_the_build_tree() {
+        let d = cache_dir_from(&env(&[(CACHE_ENV, "/tmp/c"), ("HOME", "/home/u"), ("XDG_CACHE_HOME", "/x")]));
+        assert_eq!(d, Some(PathBuf::from("/tmp/c")));
+        // An empty override is unset.
+        let d = cache_dir_from(&env(&[(CACHE_ENV, ""), ("HOME", "/home/u")])).unwrap();
+        assert!(!d.starts_with(env!("CARGO_MANIFEST_DIR")) && d.ends_with("asvm"), "{d:?}");
+    }
+
+    #[cfg(target_os = "linux")]
+    #[test]
+    fn linux_follows_the_xdg_convention() {
+        assert_eq!(cache_dir_from(&env(&[("HOME", "/home/u")])), Some(PathBuf::from("/home/u/.cache/asvm")));
+        let xdg = [("HOME", "/home/u"), ("XDG_CACHE_HOME", "/var/cache/u")];
+        assert_eq!(cache_dir_from(&env(&xdg)), Some(PathBuf::from("/var/cache/u/asvm")));
+        // A relative XDG_CACHE_HOME is ignored, as the specification says.
+        let rel = [("HOME", "/home/u"), ("XDG_CACHE_HOME", "cache")];
+        assert_eq!(cache_dir_from(&env(&rel)), Some(PathBuf::from("/home/u/.cache/asvm")));
+        assert_eq!(cache_dir_from(&env(&[])), None);
+    }
 }

@@ -6,7 +6,7 @@
 #![allow(dead_code)]
 
 use asvm_core::Model;
-use firmware_sim::controller::{Controller, ControllerConfig, JointFeedback, ObjectPose, StepOutput};
+use firmware_sim::controller::{Controller, ControllerConfig, Instant, JointFeedback, ObjectPose, StepOutput};
 use firmware_sim::robot::{forward_kinematics, IkConfig, JointVector, RobotParams};
 use nalgebra::{Rotation3, Vector3};
 
@@ -62,8 +62,8 @@ impl Loop {
     }
 
     /// The inputs of the next step.
-    pub fn inputs(&self) -> (f64, JointFeedback) {
-        (self.k as f64 * 0.001, JointFeedback::fresh(self.q))
+    pub fn inputs(&self) -> (Instant, JointFeedback) {
+        (Instant::from_micros(u64::from(self.k) * 1000), JointFeedback::fresh(self.q))
     }
 
     /// Applies a step's output.

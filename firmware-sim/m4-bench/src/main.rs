@@ -19,7 +19,7 @@ use core::sync::atomic::{compiler_fence, AtomicU32, Ordering};
 use asvm_core::{Evaluation, Model, Scalar};
 use cortex_m_rt::{entry, exception, ExceptionFrame};
 use cortex_m_semihosting::{debug, hprintln};
-use firmware_sim::controller::{Controller, JointFeedback, ObjectPose, State, StepOutput};
+use firmware_sim::controller::{Controller, Instant, JointFeedback, ObjectPose, State, StepOutput};
 use firmware_sim::robot::{
     ik_step_with_jacobian, pose_and_jacobian, IkConfig, IkError, IkOutput, Jacobian, JointVector, Pose, RobotParams, Twist,
 };
@@ -28,6 +28,8 @@ use firmware_sim::robot::{
 mod synth;
 #[path = "../../benches/common/ctl.rs"]
 mod ctl;
+mod worst;
+mod flash;
 
 /// The marker the plugin watches (its address comes from `nm`). In `.uninit`, so that the
 /// start-up code's zeroing of `.bss` is not a marker write.
@@ -94,7 +96,7 @@ fn bench_eval<T: Scalar, const N: usize, const S: usize>(b: &mut Bench, scalar: 
 }
 
 #[inline(never)]
-fn step_call(c: &mut Controller<'_, 3, 34, 1>, now: f64, fb: &JointFeedback, obj: &ObjectPose) -> StepOutput {
+fn step_call(c: &mut Controller<'_, 3, 34, 1>, now: Instant, fb: &JointFeedback, obj: &ObjectPose) -> StepOutput {
     c.step(now, fb, obj)
 }
 
@@ -284,6 +286,8 @@ fn main() -> ! {
     check_kernels(&mut b);
     bench_eval_stack(&mut b);
     bench_sizes_and_parse(&mut b);
+    worst::search(&mut b);
+    flash::run(&mut b);
     hprintln!("done,{},{}", b.k, b.failures);
     debug::exit(if b.failures == 0 { debug::EXIT_SUCCESS } else { debug::EXIT_FAILURE });
     loop {

@@ -31,7 +31,8 @@ OPTIONS:
   --arm-bus IF          CAN FD interface of the arm bus (e.g. vcan0; mtu 72)
   --base-bus IF         CAN FD interface of the base bus (e.g. vcan1)
   --flash-dir DIR       model store: slot-a.bin, slot-b.bin, meta-a.bin, meta-b.bin (created erased)
-  --trusted-key FILE    the 32-byte Ed25519 public key models must be signed with (asvm keygen)
+  --trusted-key FILE    the Ed25519 public key models must be signed with: KEY.pub of asvm keygen
+                        (PEM 'PUBLIC KEY'), or its 32 raw bytes
   --duration S          stop after S seconds (0 < S <= 18446744073709; default: until SIGINT/SIGTERM)
   --no-autostart        wait for an NMT Start addressed to the controller before moving
   --status FILE         write the node's status as JSON every 100 ms (atomically)
@@ -142,6 +143,21 @@ struct Options {
     feedback_lag: u8,
 }
 
+/// The key of `--trusted-key`: the PEM public key (SubjectPublicKeyInfo) `asvm keygen` writes to
+/// KEY.pub, or the 32 raw bytes KEY.pub held before (what `TrustedKey::from_bytes` takes).
+fn trusted_key(bytes: &[u8]) -> Result<[u8; 32], String> {
+    if let Ok(raw) = <[u8; 32]>::try_from(bytes) {
+        return Ok(raw);
+    }
+    match std::str::from_utf8(bytes) {
+        Ok(t) if t.contains("-----BEGIN PUBLIC KEY-----") => ed25519_compact::PublicKey::from_pem(t)
+            .map(|pk| *pk)
+            .map_err(|_| "not an Ed25519 public key (a PEM 'PUBLIC KEY' of another kind)".into()),
+        Ok(t) if t.contains("PRIVATE KEY-----") => Err("a secret key: give KEY.pub, the public key".into()),
+        _ => Err(format!("{} bytes, a public key has 32 (raw) or is a PEM 'PUBLIC KEY' (KEY.pub)", bytes.len())),
+    }
+}
+
 fn options() -> Options {
     let args = Args::checked(
         "asvm-firmware",
@@ -217,10 +233,7 @@ fn main() {
         std::process::exit(1)
     };
     let key_bytes = std::fs::read(&key_path).unwrap_or_else(|e| fatal(format!("{}: {e}", key_path.display())));
-    let key: [u8; 32] = key_bytes
-        .as_slice()
-        .try_into()
-        .unwrap_or_else(|_| fatal(format!("{}: {} bytes, a public key has 32", key_path.display(), key_bytes.len())));
+    let key = trusted_key(&key_bytes).unwrap_or_else(|e| fatal(format!("{}: {e}", key_path.display())));
     let slot_len = (FwModel::MAX_BYTES + SIG_TRAILER_LEN).div_ceil(PAGE) * PAGE;
     let flash = FileFlash::open(&flash_dir, slot_len, PAGE)
         .unwrap_or_else(|e| fatal(format!("flash directory {}: {e}", flash_dir.display())));
@@ -232,10 +245,12 @@ fn main() {
 
     let mut scratch = vec![0u8; slot_len];
     type P = Profile<f32, 3, MAX_CLASSES, MAX_CENTRES, MAX_COMPONENTS>;
-    let store: ModelStore<FileFlash, P> = ModelStore::boot(flash, TrustedKey::from_bytes(key), &mut scratch);
-    let mut a: Box<FwModel> = Box::new(FwModel::new(0.0, 0.0));
-    let mut b: Box<FwModel> = Box::new(FwModel::new(0.0, 0.0));
-    let mut bank = ModelBank::new(&mut a, &mut b);
+    let mut a: Box<FwModel> = FwModel::boxed();
+    let mut b: Box<FwModel> = FwModel::boxed();
+    // Boot decodes the running model into `a` as it checks it.
+    let store: ModelStore<FileFlash, P> = ModelStore::boot(flash, TrustedKey::from_bytes(key), &mut scratch, &mut *a);
+    let booted = store.active_slot().map(|_| 0);
+    let mut bank = ModelBank::with_active(&mut a, &mut b, booted);
     let params = controller_params(&RobotParams::<f64>::lwr4_omnirob());
     let config = FirmwareConfig {
         autostart,
@@ -275,7 +290,7 @@ fn main() {
                 );
             }
             if let Some(p) = &status_path {
-                let _ = write_atomic(p, &status_json(&snap));
+                let _ = write_atomic(p, status_json(&snap));
             }
         }
     });

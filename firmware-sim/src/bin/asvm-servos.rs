@@ -223,7 +223,7 @@ fn main() {
             if let Some(p) = &status_path {
                 if now_us.saturating_sub(last_status) >= 100_000 {
                     last_status = now_us;
-                    let _ = replace_atomic(p, &status_json(&rig, now_us));
+                    let _ = replace_atomic(p, status_json(&rig, now_us));
                 }
             }
             continue;
@@ -236,7 +236,7 @@ fn main() {
     base.flush();
     let now_us = sched.now_us();
     if let Some(p) = &status_path {
-        let _ = write_atomic(p, &status_json(&rig, now_us));
+        let _ = write_atomic(p, status_json(&rig, now_us));
     }
     println!(
         "{{\"program\":\"asvm-servos\",\"ticks\":{},\"late\":{},\"missed\":{},\"latency_us\":{},\"status\":{}}}",

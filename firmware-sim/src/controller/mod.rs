@@ -12,41 +12,41 @@
 //! 4. plus the object's velocity at the flange (feed-forward), estimated from successive poses:
 //!    `v_obj + ω_obj × (x_ee − p_obj)`; a pose that jumps faster than
 //!    [`ControllerConfig::jump_speed`] is a relocation, not a motion, and adds nothing;
-//! 5. the orientation is held at the flange orientation latched by [`Controller::start`];
+//! 5. the orientation is held at the flange orientation latched by [`ControlLoop::start`];
 //! 6. the velocity IK ([`crate::robot::ik_step_with_jacobian`]) applies the position, velocity
 //!    and acceleration limits.
 //!
 //! Stopping: every `q̇` is scaled to zero by one common factor that falls linearly over
 //! [`ControllerConfig::stop_time`] (longer if the acceleration limits need it), so the joint-space
 //! path and hence the flange path are kept. A fault-triggered stop latches [`State::Fault`];
-//! only [`Controller::reset`] leaves it. Nothing here reads a clock or allocates: time is the
-//! `now` argument.
+//! only [`ControlLoop::reset`] leaves it. Nothing here reads a clock or allocates: time is the
+//! `now` argument, an integer [`Instant`] (no f64 on the step's path).
+//!
+//! The step's work is bounded: the IK's iterations are capped ([`crate::robot::ik::SWEEP_BUDGET`],
+//! [`crate::robot::ik::MAX_HELD`]) and [`StepOutput::ik`] says when a cap was hit.
+//! BENCHMARKS.md gives the worst case on the Cortex-M4F and how it was searched.
 
 use asvm_core::{modulate, Model};
 use nalgebra::{Rotation3, Vector3};
 
+use crate::robot::ik::{check_time_step, ik_step_prechecked};
 use crate::robot::orientation::{hold_orientation_twist, log_map};
-use crate::robot::{ik_step_with_jacobian, pose_and_jacobian, IkConfig, IkError, JointVector, RobotParams, DOF};
+use crate::robot::{pose_and_jacobian, IkConfig, IkError, IkWork, JointVector, RobotParams, DOF};
+pub use crate::time::{Duration, Instant};
 
 /// The firmware scalar.
 pub type Real = f32;
 
-/// Time (s) on the caller's monotonic clock. f64, not [`Real`]: in f32 consecutive 1 ms steps
-/// stop being distinct after about 4.6 hours of operation (the spacing of f32 at 16 384 s is
-/// 2 ms), while f64 resolves a microsecond for centuries. Only differences of times are used, as
-/// [`Real`] durations.
-pub type Time = f64;
-
 /// The controller's state.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum State {
-    /// Not moving; commands are zero. [`Controller::start`] → Running.
+    /// Not moving; commands are zero. [`ControlLoop::start`] → Running.
     Idle,
     /// Following the DS.
     Running,
     /// The coordinated stop ramp; ends in Idle (requested stop) or Fault (fault stop).
     Stopping,
-    /// Latched after a fault stop; commands are zero until [`Controller::reset`].
+    /// Latched after a fault stop; commands are zero until [`ControlLoop::reset`].
     Fault,
 }
 
@@ -57,7 +57,7 @@ pub enum FaultReason {
     StaleFeedback(usize),
     /// E-stop.
     EStop,
-    /// A joint position, the object pose or the time is NaN or infinite.
+    /// A joint position or the object pose is NaN or infinite.
     NonFiniteInput,
     /// The time did not advance.
     BadTime,
@@ -101,8 +101,9 @@ pub struct ObjectPose {
 /// Controller settings.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ControllerConfig {
-    /// Cycle time used by the IK's limits (s), default 0.001.
-    pub dt: Real,
+    /// The cycle period (default 1 ms): the IK's time step, and how far the clock is taken to
+    /// have moved when a `now` does not advance.
+    pub period: Duration,
     /// Consecutive cycles without fresh feedback of one joint that trigger the stop (default 3).
     pub stale_cycles: u8,
     /// Duration of the coordinated stop ramp (s, default 0.2); longer if the acceleration limits
@@ -126,7 +127,7 @@ pub struct ControllerConfig {
 impl Default for ControllerConfig {
     fn default() -> Self {
         Self {
-            dt: 0.001,
+            period: Duration::from_millis(1),
             stale_cycles: 3,
             stop_time: 0.2,
             max_speed: 0.4,
@@ -152,6 +153,11 @@ pub struct StepOutput {
     pub x_rel: [Real; 3],
     /// The world-frame flange velocity asked of the IK (m/s; Running only).
     pub xdot: [Real; 3],
+    /// The IK's iterative work (Running only): solves, Jacobi sweeps, and whether a cap was hit
+    /// ([`IkWork::capped`]: the command is then more damped than the uncapped one, never less).
+    pub ik: Option<IkWork>,
+    /// Joints the IK held at a position limit (bit i = joint i; Running only).
+    pub held: u16,
 }
 
 /// The controller's state without its model: every step takes the model as an argument, so the
@@ -161,16 +167,19 @@ pub struct ControlLoop {
     params: RobotParams<Real>,
     ik: IkConfig<Real>,
     config: ControllerConfig,
+    /// Why the parameters, the IK settings or the period cannot be used (checked once, in
+    /// [`ControlLoop::new`]): every running step then faults with it.
+    setup_error: Option<IkError>,
     state: State,
     fault: Option<FaultReason>,
     /// A fault stop latches Fault at the end of the ramp; a requested stop goes to Idle.
     stop_faulted: bool,
     prev_qdot: JointVector<Real>,
     stop_from: JointVector<Real>,
-    stop_start: Time,
+    stop_start: Instant,
     stop_duration: Real,
     stale: [u8; DOF],
-    last_now: Option<Time>,
+    last_now: Option<Instant>,
     last_object: Option<ObjectPose>,
     object_velocity: Vector3<Real>,
     object_omega: Vector3<Real>,
@@ -180,22 +189,29 @@ pub struct ControlLoop {
 }
 
 fn finite3(v: &Vector3<Real>) -> bool {
-    v.iter().all(|x| x.is_finite())
+    v.as_slice().iter().all(|x| x.is_finite())
 }
 
 impl ControlLoop {
     /// A control loop in Idle.
     pub fn new(params: RobotParams<Real>, ik: IkConfig<Real>, config: ControllerConfig) -> Self {
+        let setup_error = params
+            .validate()
+            .map_err(IkError::from)
+            .and_then(|()| ik.validate())
+            .and_then(|()| check_time_step(config.period.as_secs_f32()))
+            .err();
         Self {
             params,
             ik,
             config,
+            setup_error,
             state: State::Idle,
             fault: None,
             stop_faulted: false,
             prev_qdot: JointVector::zeros(),
             stop_from: JointVector::zeros(),
-            stop_start: 0.0,
+            stop_start: Instant::ZERO,
             stop_duration: 0.0,
             stale: [0; DOF],
             last_now: None,
@@ -248,7 +264,7 @@ impl ControlLoop {
     }
 
     /// Running → Stopping (ramp, then Idle). Returns whether the state changed.
-    pub fn request_stop(&mut self, now: Time) -> bool {
+    pub fn request_stop(&mut self, now: Instant) -> bool {
         if self.state == State::Running {
             self.begin_stop(now, false);
             true
@@ -258,17 +274,17 @@ impl ControlLoop {
     }
 
     /// E-stop: from any state but Fault, a fault stop (latched).
-    pub fn estop(&mut self, now: Time) {
+    pub fn estop(&mut self, now: Instant) {
         self.trigger_fault(now, FaultReason::EStop);
     }
 
     /// A fault found outside the controller (a drive fault, the transport, the object pose):
     /// the coordinated stop, then Fault latched. No effect if a fault is already latched.
-    pub fn fault_stop(&mut self, now: Time, reason: FaultReason) {
+    pub fn fault_stop(&mut self, now: Instant, reason: FaultReason) {
         self.trigger_fault(now, reason);
     }
 
-    /// Fault → Idle (commands stay zero until [`Controller::start`]). Returns whether the state
+    /// Fault → Idle (commands stay zero until [`ControlLoop::start`]). Returns whether the state
     /// changed; a stop ramp in progress is not cut short.
     pub fn reset(&mut self) -> bool {
         if self.state == State::Fault {
@@ -285,7 +301,7 @@ impl ControlLoop {
         }
     }
 
-    fn trigger_fault(&mut self, now: Time, reason: FaultReason) {
+    fn trigger_fault(&mut self, now: Instant, reason: FaultReason) {
         match self.state {
             State::Fault => {}
             State::Stopping if self.stop_faulted => {}
@@ -306,10 +322,9 @@ impl ControlLoop {
         }
     }
 
-    fn begin_stop(&mut self, now: Time, faulted: bool) {
+    fn begin_stop(&mut self, now: Instant, faulted: bool) {
         self.state = State::Stopping;
         self.stop_faulted = faulted;
-        let now = if now.is_finite() { now } else { self.last_now.unwrap_or(0.0) };
         self.stop_start = now;
         self.stop_from = self.prev_qdot;
         // Linear ramp: the deceleration of joint i is |q̇_i|/T; T covers every joint's limit.
@@ -324,8 +339,8 @@ impl ControlLoop {
         self.winner = None;
     }
 
-    fn stop_command(&mut self, now: Time) -> JointVector<Real> {
-        let elapsed = if now.is_finite() { (now - self.stop_start) as Real } else { self.stop_duration };
+    fn stop_command(&mut self, now: Instant) -> JointVector<Real> {
+        let elapsed = now.saturating_duration_since(self.stop_start).as_secs_f32();
         let f = if self.stop_duration > 0.0 { 1.0 - elapsed / self.stop_duration } else { 0.0 };
         if f.is_nan() || f <= 0.0 {
             self.state = if self.stop_faulted { State::Fault } else { State::Idle };
@@ -337,13 +352,13 @@ impl ControlLoop {
 
     fn output(&mut self, qdot: JointVector<Real>) -> StepOutput {
         self.prev_qdot = qdot;
-        StepOutput { qdot, state: self.state, winner: None, x_rel: [0.0; 3], xdot: [0.0; 3] }
+        StepOutput { qdot, state: self.state, winner: None, x_rel: [0.0; 3], xdot: [0.0; 3], ik: None, held: 0 }
     }
 
     /// Updates the object-velocity estimate from a new pose.
-    fn track_object(&mut self, now: Time, object: &ObjectPose) {
+    fn track_object(&mut self, now: Instant, object: &ObjectPose) {
         if let (Some(prev), Some(t0)) = (self.last_object, self.last_now) {
-            let dt = (now - t0) as Real;
+            let dt = now.saturating_duration_since(t0).as_secs_f32();
             if dt > 0.0 {
                 let v = (object.position - prev.position) / dt;
                 let w = log_map(&(object.rotation * prev.rotation.inverse())) / dt;
@@ -404,23 +419,20 @@ impl ControlLoop {
         Some((m, modulate(&v0, &grad, eps)))
     }
 
-    /// One control cycle at time `now` (s) with `model`.
+    /// One control cycle at time `now` with `model`.
     ///
-    /// A `now` that is not finite or does not advance is a fault; the stop ramp then assumes
-    /// that one cycle ([`ControllerConfig::dt`]) has passed.
+    /// A `now` that does not advance is a fault; the stop ramp then assumes that one cycle
+    /// ([`ControllerConfig::period`]) has passed.
     pub fn step<const M: usize, const S: usize, const K: usize>(
         &mut self,
         model: &Model<Real, 3, M, S, K>,
-        now: Time,
+        now: Instant,
         feedback: &JointFeedback,
         object: &ObjectPose,
     ) -> StepOutput {
         // Time and inputs.
-        let assumed = self.last_now.map_or(0.0, |t| t + Time::from(self.config.dt));
-        let now = if !now.is_finite() {
-            self.trigger_fault(assumed, FaultReason::NonFiniteInput);
-            assumed
-        } else if self.last_now.is_some_and(|t0| now <= t0) {
+        let assumed = self.last_now.map_or(Instant::ZERO, |t| t + self.config.period);
+        let now = if self.last_now.is_some_and(|t0| now <= t0) {
             self.trigger_fault(assumed, FaultReason::BadTime);
             assumed
         } else {
@@ -436,8 +448,8 @@ impl ControlLoop {
                 }
             }
         }
-        let inputs_finite = feedback.q.iter().all(|v| v.is_finite())
-            && object.rotation.matrix().iter().all(|v| v.is_finite())
+        let inputs_finite = feedback.q.as_slice().iter().all(|v| v.is_finite())
+            && object.rotation.matrix().as_slice().iter().all(|v| v.is_finite())
             && finite3(&object.position);
         if !inputs_finite {
             self.trigger_fault(now, FaultReason::NonFiniteInput);
@@ -460,7 +472,7 @@ impl ControlLoop {
     fn run<const M: usize, const S: usize, const K: usize>(
         &mut self,
         model: &Model<Real, 3, M, S, K>,
-        now: Time,
+        now: Instant,
         feedback: &JointFeedback,
         object: &ObjectPose,
     ) -> StepOutput {
@@ -486,10 +498,23 @@ impl ControlLoop {
         }
         v += self.object_velocity + self.object_omega.cross(&d);
         let twist = hold_orientation_twist(&v, &self.hold, &pose.rotation, self.config.orientation_gain);
-        match ik_step_with_jacobian(&self.params, &self.ik, &q, &j, &twist, &self.prev_qdot, self.config.dt) {
+        let dt = self.config.period.as_secs_f32();
+        let ik = match self.setup_error {
+            Some(e) => Err(e),
+            None => ik_step_prechecked(&self.params, &self.ik, &q, &j, &twist, &self.prev_qdot, dt),
+        };
+        match ik {
             Ok(o) => {
                 self.prev_qdot = o.qdot;
-                StepOutput { qdot: o.qdot, state: self.state, winner: Some(winner), x_rel: x, xdot: [v.x, v.y, v.z] }
+                StepOutput {
+                    qdot: o.qdot,
+                    state: self.state,
+                    winner: Some(winner),
+                    x_rel: x,
+                    xdot: [v.x, v.y, v.z],
+                    ik: Some(o.work),
+                    held: o.held,
+                }
             }
             Err(e) => {
                 self.trigger_fault(now, FaultReason::Ik(e));
@@ -518,8 +543,8 @@ impl<'m, const M: usize, const S: usize, const K: usize> Controller<'m, M, S, K>
         Self { model, inner: ControlLoop::new(params, ik, config) }
     }
 
-    /// One control cycle at time `now` (s); see [`ControlLoop::step`].
-    pub fn step(&mut self, now: Time, feedback: &JointFeedback, object: &ObjectPose) -> StepOutput {
+    /// One control cycle at time `now`; see [`ControlLoop::step`].
+    pub fn step(&mut self, now: Instant, feedback: &JointFeedback, object: &ObjectPose) -> StepOutput {
         self.inner.step(self.model, now, feedback, object)
     }
 }

@@ -5,22 +5,31 @@
 //!
 //! - [`storage`]: the [`FlashStorage`] trait (pages, write steps), [`MemFlash`] with power-cut
 //!   injection; `file::FileFlash` (feature `std`) keeps the slots in files.
-//! - [`image`]: the signed image format, [`TrustedKey`], [`verify_image`], [`ModelProfile`].
+//! - [`image`]: the signed image format, [`TrustedKey`], [`verify_image`] and [`ImageCheck`] (the
+//!   same check in slices), [`ModelProfile`].
+//! - [`ed25519`], [`sha512`]: the signature check and its hash, resumable between any two field
+//!   operations or rounds, so that a check spreads over control cycles.
 //! - [`store`]: [`ModelStore`], the slot metadata and the boot selection.
-//! - [`receiver`]: [`FlashReceiver`], the transfer state machine answering with `FlashStatus`.
+//! - [`receiver`]: [`FlashReceiver`], the transfer state machine answering with `FlashStatus`;
+//!   it checks a received image in slices ([`FlashReceiver::work`]), decoding the model into the
+//!   standby model, so that activating it is a metadata write and a pointer flip.
 //!
 //! `no_std`, allocation-free; no input (frames or flash contents) makes it panic.
 
+pub mod ed25519;
 #[cfg(feature = "std")]
 pub mod file;
 pub mod image;
 pub mod receiver;
+pub mod sha512;
 pub mod storage;
 pub mod store;
 
 #[cfg(feature = "std")]
 pub use file::FileFlash;
-pub use image::{split_signed, verify_image, ModelProfile, Profile, StandardProfile, TrustedKey, SIG_TRAILER_LEN};
+pub use image::{
+    split_signed, verify_image, ImageCheck, ModelProfile, Profile, StandardProfile, TrustedKey, SIG_TRAILER_LEN,
+};
 pub use receiver::FlashReceiver;
 pub use storage::{FlashStorage, MemFlash, Region, StorageError};
 pub use store::{ModelStore, SlotMeta, SlotState};

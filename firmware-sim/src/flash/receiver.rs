@@ -3,8 +3,17 @@
 //! the inactive slot as it arrives, verifies the complete image and stages it; the controller
 //! switches to it with [`FlashReceiver::activate`] between two control cycles. Every answer is a
 //! [`FlashStatusRepr`]; the running model is never touched by a refused or interrupted transfer.
+//!
+//! The verification after `FlashEnd` (reading the image back from flash with its CRC, the
+//! Ed25519 signature, the decode of the model with every check into the standby model) is
+//! long: [`FlashReceiver::on_message`] answers the end with phase Verifying and
+//! [`FlashReceiver::work`], called once per control cycle with a [`Budget`], does it in slices;
+//! when it is done it returns the result to send. [`FlashReceiver::on_end`] does it all in one
+//! call (for tools and tests).
 
-use super::image::{check_prefix, verify_image, ModelProfile};
+use asvm_core::Budget;
+
+use super::image::{check_prefix, ImageCheck, ModelProfile};
 use super::storage::FlashStorage;
 use super::store::{ModelStore, SlotState};
 use crate::can::message::Message;
@@ -15,6 +24,11 @@ use crate::can::msg::flash::{
 
 /// A transfer is dropped after this long without a flash frame (ms).
 pub const SESSION_TIMEOUT_MS: u64 = 1000;
+
+/// Work units per byte read back from flash (the copy and its CRC-32).
+pub const READ_BYTE_COST: u32 = 9;
+/// Most bytes read back per flash read.
+const READ_CHUNK: usize = 512;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 struct Session {
@@ -40,6 +54,13 @@ impl Session {
 enum State {
     Idle,
     Receiving(Session),
+    /// The image is complete and being checked ([`FlashReceiver::work`]).
+    Verifying {
+        slot: Slot,
+        size: u32,
+        crc: u32,
+        activate: bool,
+    },
     /// Verified and written to `slot`; `activate` = waiting for the cycle boundary.
     Verified {
         slot: Slot,
@@ -54,6 +75,11 @@ enum State {
 #[derive(Clone, Debug)]
 pub struct FlashReceiver {
     state: State,
+    /// The check of the image being verified: bytes read back from flash into the scratch
+    /// buffer and their CRC, then the signature and the model.
+    read: usize,
+    read_crc: Crc32,
+    check: ImageCheck,
 }
 
 impl Default for FlashReceiver {
@@ -66,7 +92,7 @@ impl FlashReceiver {
     /// Idle.
     #[must_use]
     pub const fn new() -> Self {
-        FlashReceiver { state: State::Idle }
+        FlashReceiver { state: State::Idle, read: 0, read_crc: Crc32::new(), check: ImageCheck::new() }
     }
 
     /// The current phase.
@@ -75,6 +101,7 @@ impl FlashReceiver {
         match self.state {
             State::Idle => FlashPhase::Idle,
             State::Receiving(_) => FlashPhase::Receiving,
+            State::Verifying { .. } => FlashPhase::Verifying,
             State::Verified { .. } => FlashPhase::Verified,
             State::Activated => FlashPhase::Activated,
         }
@@ -96,6 +123,12 @@ impl FlashReceiver {
             State::Verified { slot, activate: true, .. } => Some(slot),
             _ => None,
         }
+    }
+
+    /// True while a received image is being checked ([`work`](Self::work) has work to do).
+    #[must_use]
+    pub fn verifying(&self) -> bool {
+        matches!(self.state, State::Verifying { .. })
     }
 
     /// True if the controller should call [`activate`](Self::activate) at the next cycle boundary.
@@ -122,18 +155,19 @@ impl FlashReceiver {
         self.status(store, reason)
     }
 
-    /// Handles any decoded CAN message; `None` for messages that are not flash requests.
+    /// Handles any decoded CAN message; `None` for messages that are not flash requests. A
+    /// `FlashEnd` that completes a transfer starts its verification ([`begin_end`](Self::begin_end)):
+    /// [`work`](Self::work) then carries it out.
     pub fn on_message<F: FlashStorage, P: ModelProfile>(
         &mut self,
         store: &mut ModelStore<F, P>,
         msg: &Message,
-        scratch: &mut [u8],
         now_ms: u64,
     ) -> Option<FlashStatusRepr> {
         Some(match msg {
             Message::FlashBegin(b) => self.on_begin(store, b, now_ms),
             Message::FlashData(d) => self.on_data(store, d, now_ms),
-            Message::FlashEnd(e) => self.on_end(store, e, scratch, now_ms),
+            Message::FlashEnd(e) => self.begin_end(store, e, now_ms),
             _ => return None,
         })
     }
@@ -158,7 +192,9 @@ impl FlashReceiver {
                 self.state = State::Receiving(s);
                 return self.status(store, FlashReason::Ok);
             }
-            State::Verified { activate: true, .. } => return self.status(store, FlashReason::Busy),
+            State::Verified { activate: true, .. } | State::Verifying { .. } => {
+                return self.status(store, FlashReason::Busy)
+            }
             _ => {}
         }
         if b.format_version != asvm_core::format::FORMAT_VERSION {
@@ -234,17 +270,54 @@ impl FlashReceiver {
         self.status(store, FlashReason::Ok)
     }
 
-    /// `FlashEnd`: verify the image (reading it back from flash into `scratch`, which must hold a
-    /// whole image), write the slot's metadata, and stage it for activation if asked.
+    /// `FlashEnd`, verified in one call: [`begin_end`](Self::begin_end), then [`work`](Self::work)
+    /// without a budget (`scratch` must hold a whole image; the model is decoded into `standby`).
+    /// The answer is the result: `Ok` with phase Verified, or the refusal.
     pub fn on_end<F: FlashStorage, P: ModelProfile>(
         &mut self,
         store: &mut ModelStore<F, P>,
         e: &FlashEndRepr,
         scratch: &mut [u8],
+        standby: &mut P::Model,
+        now_ms: u64,
+    ) -> FlashStatusRepr {
+        let st = self.begin_end(store, e, now_ms);
+        if st.reason != FlashReason::Ok || !self.verifying() {
+            return st;
+        }
+        loop {
+            if let Some(st) = self.work(store, scratch, standby, &mut Budget::unlimited()) {
+                return st;
+            }
+        }
+    }
+
+    /// `FlashEnd`: the checks of the transfer itself (action, CRC and segment count against the
+    /// begin, the CRC of the segments received); then the image's verification starts and the
+    /// answer is `Ok`, phase Verifying. During the verification an end with the same CRC and
+    /// count is answered the same way (it may change the action), an `Abort` stops it.
+    pub fn begin_end<F: FlashStorage, P: ModelProfile>(
+        &mut self,
+        store: &mut ModelStore<F, P>,
+        e: &FlashEndRepr,
         now_ms: u64,
     ) -> FlashStatusRepr {
         let s = match self.state {
             State::Receiving(s) => s,
+            State::Verifying { slot, size, crc, .. } => {
+                let count = size.div_ceil(SEGMENT_PAYLOAD as u32);
+                return match e.action {
+                    FlashAction::Abort => self.refuse(store, FlashReason::Aborted),
+                    _ if e.image_crc != crc || u32::from(e.segment_count) != count => {
+                        self.status(store, FlashReason::BadHeader)
+                    }
+                    action => {
+                        let activate = action == FlashAction::VerifyAndActivate;
+                        self.state = State::Verifying { slot, size, crc, activate };
+                        self.status(store, FlashReason::Ok)
+                    }
+                };
+            }
             State::Verified { slot, size, crc, .. } => {
                 // A verified image may be activated (or discarded) by a second end.
                 let count = size.div_ceil(SEGMENT_PAYLOAD as u32);
@@ -275,30 +348,64 @@ impl FlashReceiver {
         if s.crc.finish() != s.announced_crc {
             return self.refuse(store, FlashReason::BadCrc);
         }
-        let size = s.size as usize;
-        if scratch.len() < size {
-            return self.refuse(store, FlashReason::OverCapacity);
-        }
-        let image = &mut scratch[..size];
-        if let Err(r) = store.read_raw(s.slot, 0, image) {
-            return self.refuse(store, r);
-        }
-        if Crc32::of(image) != s.announced_crc {
-            return self.refuse(store, FlashReason::WriteFailed); // flash does not hold what was sent
-        }
-        if let Err(r) = verify_image::<P>(image, store.key()) {
-            return self.refuse(store, r);
-        }
-        if let Err(r) = store.commit_written(s.slot, s.size, s.announced_crc) {
-            return self.refuse(store, r);
-        }
-        self.state = State::Verified {
+        self.state = State::Verifying {
             slot: s.slot,
             size: s.size,
             crc: s.announced_crc,
             activate: e.action == FlashAction::VerifyAndActivate,
         };
+        self.read = 0;
+        self.read_crc = Crc32::new();
+        self.check.restart();
         self.status(store, FlashReason::Ok)
+    }
+
+    /// Advances the verification of the received image as far as `budget` allows: reads it back
+    /// from flash into `scratch` (which must hold a whole image and be the same buffer on every
+    /// call) checking its CRC, then [`ImageCheck`] (signature, then the model decoded with every
+    /// check into `standby`, the same model on every call), then writes the slot's written
+    /// record. Returns the status to send once it is done: `Ok`, phase Verified (with
+    /// `VerifyAndActivate` the switch is then pending), or the refusal. `None` while work is
+    /// left, and when nothing is being verified.
+    pub fn work<F: FlashStorage, P: ModelProfile>(
+        &mut self,
+        store: &mut ModelStore<F, P>,
+        scratch: &mut [u8],
+        standby: &mut P::Model,
+        budget: &mut Budget,
+    ) -> Option<FlashStatusRepr> {
+        let State::Verifying { slot, size, crc, activate } = self.state else { return None };
+        let len = size as usize;
+        let result = 'run: {
+            let Some(image) = scratch.get_mut(..len) else { break 'run Err(FlashReason::OverCapacity) };
+            while self.read < len {
+                let n = budget.items(READ_BYTE_COST, (len - self.read).min(READ_CHUNK));
+                if n == 0 {
+                    return None;
+                }
+                let chunk = &mut image[self.read..self.read + n];
+                if let Err(r) = store.read_raw(slot, self.read, chunk) {
+                    break 'run Err(r);
+                }
+                self.read_crc.update(chunk);
+                self.read += n;
+                if self.read == len && self.read_crc.finish() != crc {
+                    // The flash does not hold what was sent.
+                    break 'run Err(FlashReason::WriteFailed);
+                }
+            }
+            match self.check.step::<P>(image, store.key(), standby, budget)? {
+                Ok(_) => store.commit_written(slot, size, crc).map(drop),
+                Err(r) => Err(r),
+            }
+        };
+        Some(match result {
+            Ok(()) => {
+                self.state = State::Verified { slot, size, crc, activate };
+                self.status(store, FlashReason::Ok)
+            }
+            Err(r) => self.refuse(store, r),
+        })
     }
 
     /// Call once per control cycle: drops a stalled transfer after [`SESSION_TIMEOUT_MS`] and

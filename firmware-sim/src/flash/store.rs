@@ -23,7 +23,8 @@
 //!
 //! A slot is *empty* without a valid written record, *written* with one, *confirmed* with both.
 //! At boot the store runs the newest confirmed slot whose image verifies (CRC, signature, every
-//! model check) and falls back to the other confirmed slot.
+//! model check, decoding the model into the caller's model) and falls back to the other
+//! confirmed slot.
 
 use core::marker::PhantomData;
 
@@ -148,10 +149,11 @@ pub struct ModelStore<F, P> {
 
 impl<F: FlashStorage, P: ModelProfile> ModelStore<F, P> {
     /// Boot selection: reads both slots' metadata and runs the newest confirmed slot whose image
-    /// verifies completely; the other confirmed slot is the fallback. `scratch` must hold a whole
-    /// image (a slot whose image is longer is refused with `OverCapacity`). Never panics, whatever
-    /// the flash holds.
-    pub fn boot(flash: F, key: TrustedKey, scratch: &mut [u8]) -> Self {
+    /// verifies completely; the other confirmed slot is the fallback. The check decodes the
+    /// model: afterwards `model` holds the running one, if one runs. `scratch` must
+    /// hold a whole image (a slot whose image is longer is refused with `OverCapacity`). Never
+    /// panics, whatever the flash holds.
+    pub fn boot(flash: F, key: TrustedKey, scratch: &mut [u8], model: &mut P::Model) -> Self {
         let mut s = ModelStore {
             flash,
             key,
@@ -182,7 +184,7 @@ impl<F: FlashStorage, P: ModelProfile> ModelStore<F, P> {
             if s.meta[idx(slot)].state != SlotState::Confirmed {
                 continue;
             }
-            match s.verify_slot(slot, scratch) {
+            match s.verify_slot(slot, scratch, model) {
                 Ok(()) => {
                     s.active = Some(slot);
                     break;
@@ -194,14 +196,14 @@ impl<F: FlashStorage, P: ModelProfile> ModelStore<F, P> {
     }
 
     /// Reads a slot's image into `scratch` and checks its CRC against the metadata, its signature
-    /// and the model.
-    pub fn verify_slot(&mut self, slot: Slot, scratch: &mut [u8]) -> Result<(), FlashReason> {
+    /// and the model, decoding the model into `model`.
+    pub fn verify_slot(&mut self, slot: Slot, scratch: &mut [u8], model: &mut P::Model) -> Result<(), FlashReason> {
         let m = self.meta[idx(slot)];
         let image = self.read_image(slot, scratch)?;
         if Crc32::of(image) != m.crc {
             return Err(FlashReason::BadCrc);
         }
-        verify_image::<P>(image, &self.key).map(drop)
+        verify_image::<P>(image, &self.key, model).map(drop)
     }
 
     /// The slot of the running model; `None` = no valid model.
@@ -262,7 +264,7 @@ impl<F: FlashStorage, P: ModelProfile> ModelStore<F, P> {
     }
 
     /// The running model's model file (the signed image without its signature trailer), for
-    /// `Model::from_bytes`.
+    /// `Model::read_into`.
     pub fn active_model_file<'a>(&mut self, scratch: &'a mut [u8]) -> Option<&'a [u8]> {
         let image = self.active_image(scratch)?;
         super::image::split_signed(image).map(|(m, _)| m)

@@ -6,7 +6,7 @@
 //! it), the quick-stop ramp, E-stop latch, fault reset, EMCY on every fault transition and a
 //! 100 ms heartbeat. A command frame is answered at once by every drive of its bus with a feedback
 //! frame sampled at that instant. [`DriveRig::tick`] advances the servo physics
-//! ([`Servos`](crate::plant::Servos)), the object ([`ObjectSim`]) and sends the object pose every
+//! ([`Servos`]), the object ([`ObjectSim`]) and sends the object pose every
 //! 10 ms. [`DriveFaults`] injects the faults real drives have: a joint that stops answering, a
 //! stuck echoed sequence number, garbage frames.
 
@@ -691,7 +691,7 @@ impl DriveRig {
         }
 
         // Garbage.
-        if self.faults.garbage_every > 0 && self.ticks % u64::from(self.faults.garbage_every) == 0 {
+        if self.faults.garbage_every > 0 && self.ticks.is_multiple_of(u64::from(self.faults.garbage_every)) {
             let frame = self.garbage();
             self.stats.garbage += 1;
             let _ = send(arm, &frame, &mut self.stats.tx_errors);

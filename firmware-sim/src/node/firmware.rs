@@ -1,8 +1,9 @@
 //! The firmware as one CAN node: what `asvm-firmware` runs at 1 kHz and a microcontroller would.
 //!
 //! [`Firmware::cycle`] is one control cycle (`docs/can-protocol.md` §5-7):
-//! 1. at the cycle boundary, switch to a verified model waiting for activation (one metadata
-//!    write, then the new model is decoded into the standby half of the [`ModelBank`]);
+//! 1. at the cycle boundary, switch to a verified model waiting for activation: one metadata
+//!    write, and the standby half of the [`ModelBank`], into which the verification decoded the
+//!    model, becomes the active one;
 //! 2. drain both buses: feedback (fresh if its `CmdSeq` echoes the last command), drive EMCY,
 //!    object pose, E-stop, NMT addressed to the controller, flash frames; frames that do not
 //!    decode are counted by kind and ignored;
@@ -12,12 +13,16 @@
 //!    EMCY with the code and detail; NMT fault reset clears it once the cause is gone;
 //! 5. the controller step ([`ControlLoop`]) with the active model; the drives are brought to
 //!    Operation enabled through the controlwords first;
-//! 6. `ArmCommand` and `BaseCommand` with the next `Seq`, heartbeats every 100 ms.
+//! 6. `ArmCommand` and `BaseCommand` with the next `Seq`, heartbeats every 100 ms;
+//! 7. a slice of the verification of a received image ([`FlashReceiver::work`], at most
+//!    [`FirmwareConfig::flash_budget`] work units: read-back and CRC, SHA-512 and Ed25519, the
+//!    model decoded into the standby half of the bank), after the commands are out, in every
+//!    cycle that handled no flash frame.
 //!
 //! Time is the `now_us` argument, the buses and the flash are arguments or owned values: nothing
 //! here reads a clock, sleeps or allocates.
 
-use asvm_core::Model;
+use asvm_core::{Budget, Model};
 use nalgebra::{Rotation3, UnitQuaternion, Vector3};
 
 use crate::can::cia402::{ControlWord, DriveCommand, DriveState};
@@ -27,13 +32,15 @@ use crate::can::msg::command::{ArmCommandRepr, BaseCommandRepr};
 use crate::can::msg::emcy::EmcyRepr;
 use crate::can::msg::estop::EStopAction;
 use crate::can::msg::feedback::FeedbackRepr;
+use crate::can::msg::flash::FlashReason;
 use crate::can::msg::heartbeat::HeartbeatRepr;
 use crate::can::msg::nmt::NmtRepr;
-use crate::can::units::CmdVelocity;
+use crate::can::units::{CmdVelocity, PoseCoord, QuatComponent};
 use crate::can::{Bus, BusError, CanBus, DecodeError, Joint, Node};
-use crate::controller::{ControlLoop, ControllerConfig, FaultReason, JointFeedback, ObjectPose, Real, State, Time};
+use crate::controller::{ControlLoop, ControllerConfig, FaultReason, JointFeedback, ObjectPose, Real, State};
 use crate::flash::{FlashReceiver, FlashStorage, ModelStore, Profile};
 use crate::robot::{IkConfig, JointVector, RobotParams, DOF};
+use crate::time::Instant;
 
 use super::send;
 
@@ -60,6 +67,11 @@ pub struct FirmwareConfig {
     /// only the last command's, as the protocol says). Only for links slower than the protocol's
     /// timing, e.g. an emulated machine.
     pub feedback_lag: u8,
+    /// Work units per cycle for the verification of a flashed image ([`Budget`]: about one
+    /// Cortex-M4F instruction each; default 4,000, which keeps every cycle of a flash within
+    /// 1.25× the median cycle on the emulated M4, see BENCHMARKS.md). A 25 kB image then takes
+    /// about 1.5 s to check.
+    pub flash_budget: u32,
 }
 
 impl Default for FirmwareConfig {
@@ -71,6 +83,7 @@ impl Default for FirmwareConfig {
             heartbeat_consumer_us: 250_000,
             max_rx_per_cycle: 256,
             feedback_lag: 0,
+            flash_budget: 4_000,
         }
     }
 }
@@ -162,17 +175,31 @@ impl<'a, const M: usize, const S: usize, const K: usize> ModelBank<'a, M, S, K> 
         self.active.map(|i| &*self.slots[i])
     }
 
-    /// Decodes `file` into the standby buffer and makes it active.
+    fn standby_index(&self) -> usize {
+        match self.active {
+            Some(i) => 1 - i,
+            None => 0,
+        }
+    }
+
+    /// The standby buffer (the one not running), where a flashed model is decoded.
+    pub fn standby_mut(&mut self) -> &mut Model<Real, 3, M, S, K> {
+        let i = self.standby_index();
+        self.slots[i]
+    }
+
+    /// Makes the standby buffer the active one (the switch: nothing is copied or decoded).
+    pub fn activate_standby(&mut self) {
+        self.active = Some(self.standby_index());
+    }
+
+    /// Decodes `file` into the standby buffer ([`Model::read_into`]) and makes it active.
     ///
     /// # Errors
     /// Any [`asvm_core::FormatError`]; the active model is kept.
     pub fn load(&mut self, file: &[u8]) -> Result<(), asvm_core::FormatError> {
-        let standby = match self.active {
-            Some(i) => 1 - i,
-            None => 0,
-        };
-        *self.slots[standby] = Model::from_bytes(file)?;
-        self.active = Some(standby);
+        self.standby_mut().read_into(file)?;
+        self.activate_standby();
         Ok(())
     }
 }
@@ -226,8 +253,10 @@ fn joint_mask(mask_of: impl Fn(usize) -> bool) -> u32 {
 }
 
 impl<F: FlashStorage, const M: usize, const S: usize, const K: usize> Firmware<F, M, S, K> {
-    /// The node after boot: `store` from [`ModelStore::boot`]; the bank gets the active model
-    /// (if the store has one) with `scratch` holding a whole image.
+    /// The node after boot: `store` from [`ModelStore::boot`]. If the bank has no active model
+    /// and the store has one, the bank gets it (decoded from the store with `scratch` holding a
+    /// whole image); a bank whose active buffer already holds the store's model (the one
+    /// [`ModelStore::boot`] decoded into) is taken as it is.
     pub fn new(
         config: FirmwareConfig,
         params: RobotParams<Real>,
@@ -238,9 +267,11 @@ impl<F: FlashStorage, const M: usize, const S: usize, const K: usize> Firmware<F
         scratch: &mut [u8],
     ) -> Self {
         let mut latched = None;
-        if let Some(file) = store.active_model_file(scratch) {
-            if bank.load(file).is_err() {
-                latched = Some(FaultCode::ModelFault);
+        if bank.active().is_none() {
+            if let Some(file) = store.active_model_file(scratch) {
+                if bank.load(file).is_err() {
+                    latched = Some(FaultCode::ModelFault);
+                }
             }
         }
         Self {
@@ -305,6 +336,12 @@ impl<F: FlashStorage, const M: usize, const S: usize, const K: usize> Firmware<F
         self.seq
     }
 
+    /// Where a model flash is (Idle, Receiving, Verifying, Verified, Activated).
+    #[must_use]
+    pub fn flash_phase(&self) -> crate::can::msg::flash::FlashPhase {
+        self.flash_rx.phase()
+    }
+
     /// The model store (active slot, metadata).
     pub fn store(&self) -> &ModelStore<F, Profile<Real, 3, M, S, K>> {
         &self.store
@@ -359,13 +396,14 @@ impl<F: FlashStorage, const M: usize, const S: usize, const K: usize> Firmware<F
     }
 
     /// A fault found by the node: the controller's coordinated stop, and the latch.
-    fn latch(&mut self, code: FaultCode, detail: u32, now_s: Time, reason: FaultReason) -> Option<EmcyRepr> {
+    fn latch(&mut self, code: FaultCode, detail: u32, now_s: Instant, reason: FaultReason) -> Option<EmcyRepr> {
         self.ctl.fault_stop(now_s, reason);
         self.record(code, detail)
     }
 
     /// One control cycle at `now_us` on the two buses, with the models in `bank` and `scratch`
-    /// (a whole image) for the flash checks and the model switch.
+    /// (a whole image) for the flash checks. Both must be the same on every cycle: a flashed
+    /// image is checked in `scratch` and decoded into the bank's standby buffer over many cycles.
     pub fn cycle<A: CanBus + ?Sized, B: CanBus + ?Sized>(
         &mut self,
         now_us: u64,
@@ -377,23 +415,20 @@ impl<F: FlashStorage, const M: usize, const S: usize, const K: usize> Firmware<F
         let t0 = *self.start_us.get_or_insert(now_us);
         let rel_us = now_us.saturating_sub(t0);
         // The controller's clock starts at one cycle so that the first step is "after" nothing.
-        let now_s: Time = rel_us as f64 * 1e-6 + Time::from(self.ctl.config().dt);
+        let now_s = Instant::from_micros(rel_us) + self.ctl.config().period;
         let now_ms = rel_us / 1000;
         self.now_us = now_us;
         self.stats.cycles += 1;
         let tx_failed_before = core::mem::replace(&mut self.tx_failed, false);
         let mut emcy: Option<EmcyRepr> = None;
 
-        // 1. Model switch at the cycle boundary.
+        // 1. Model switch at the cycle boundary: the verification decoded the model into the
+        // standby buffer; one metadata write, then the buffers trade places.
         if self.flash_rx.activation_pending() {
             if let Some(status) = self.flash_rx.activate(&mut self.store) {
-                if let Some(file) = self.store.active_model_file(scratch) {
-                    match bank.load(file) {
-                        Ok(()) => self.stats.model_switches += 1,
-                        Err(_) => {
-                            emcy = emcy.or(self.latch(FaultCode::ModelFault, 0, now_s, FaultReason::Model));
-                        }
-                    }
+                if status.reason == FlashReason::Ok {
+                    bank.activate_standby();
+                    self.stats.model_switches += 1;
                 }
                 self.transmit(base, Bus::Base, &Message::FlashStatus(status), now_s, &mut emcy);
             }
@@ -408,9 +443,10 @@ impl<F: FlashStorage, const M: usize, const S: usize, const K: usize> Firmware<F
         self.receive(base, Bus::Base, expected, now_s, &mut emcy);
 
         // 3. Flash: one frame per cycle, then the session timeout.
+        let flash_frame = self.flash_pending.is_some();
         if let Some(msg) = self.flash_pending.take() {
             self.stats.flash_frames += 1;
-            if let Some(status) = self.flash_rx.on_message(&mut self.store, &msg, scratch, now_ms) {
+            if let Some(status) = self.flash_rx.on_message(&mut self.store, &msg, now_ms) {
                 self.transmit(base, Bus::Base, &Message::FlashStatus(status), now_s, &mut emcy);
             }
         }
@@ -581,6 +617,15 @@ impl<F: FlashStorage, const M: usize, const S: usize, const K: usize> Firmware<F
             self.transmit(arm, Bus::Arm, &hb, now_s, &mut None);
             self.transmit(base, Bus::Base, &hb, now_s, &mut None);
         }
+
+        // 7. A slice of the verification of a received image, the commands being out (not in a
+        // cycle that handled a flash frame: the host's poll during the check).
+        if self.flash_rx.verifying() && !flash_frame {
+            let mut budget = Budget::new(self.config.flash_budget);
+            if let Some(status) = self.flash_rx.work(&mut self.store, scratch, bank.standby_mut(), &mut budget) {
+                self.transmit(base, Bus::Base, &Message::FlashStatus(status), now_s, &mut None);
+            }
+        }
     }
 
     fn transmit<T: CanBus + ?Sized>(
@@ -588,7 +633,7 @@ impl<F: FlashStorage, const M: usize, const S: usize, const K: usize> Firmware<F
         bus: &mut T,
         which: Bus,
         msg: &Message,
-        now_s: Time,
+        now_s: Instant,
         emcy: &mut Option<EmcyRepr>,
     ) {
         self.stats.tx_frames += 1;
@@ -610,7 +655,7 @@ impl<F: FlashStorage, const M: usize, const S: usize, const K: usize> Firmware<F
         bus: &mut T,
         which: Bus,
         expected: u8,
-        now_s: Time,
+        now_s: Instant,
         emcy: &mut Option<EmcyRepr>,
     ) {
         let mut ok = true;
@@ -669,15 +714,18 @@ impl<F: FlashStorage, const M: usize, const S: usize, const K: usize> Firmware<F
             Message::ObjectPose(p) => {
                 self.pose_valid = p.valid;
                 if p.valid {
-                    let [x, y, z] = p.position_m();
-                    let [w, i, jq, k] = p.orientation_unit();
-                    let q = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(w, i, jq, k));
-                    let rotation: Rotation3<f64> = q.to_rotation_matrix();
-                    let pose = ObjectPose {
-                        rotation: nalgebra::convert(rotation),
-                        position: Vector3::new(x as Real, y as Real, z as Real),
+                    // In single precision from the raw integers (f64 is soft float on an M4F).
+                    let [x, y, z] = p.position().map(|c| c.raw() as Real / PoseCoord::RAW_PER_UNIT as Real);
+                    let q = p.orientation().map(|c| Real::from(c.raw()));
+                    // Renormalised, the identity if (near) zero, as `orientation_unit` does.
+                    let half = 0.5 * QuatComponent::RAW_PER_UNIT as Real;
+                    let rotation = if q.iter().map(|c| c * c).sum::<Real>() > half * half {
+                        UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(q[0], q[1], q[2], q[3]))
+                            .to_rotation_matrix()
+                    } else {
+                        Rotation3::identity()
                     };
-                    self.pose = Some((pose, self.now_us));
+                    self.pose = Some((ObjectPose { rotation, position: Vector3::new(x, y, z) }, self.now_us));
                 }
             }
             Message::Heartbeat(h) => match h.node {

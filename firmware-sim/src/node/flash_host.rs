@@ -1,7 +1,10 @@
 //! The host side of the model flash (`docs/can-protocol.md` §7): sends a signed image as
 //! `FlashBegin`, `FlashData` segments and `FlashEnd`, stop-and-wait, each frame retried after
-//! [`ACK_TIMEOUT_US`] up to [`RETRIES`] times, and follows the firmware's `NextSeq`. `asvm flash`
-//! runs it on SocketCAN; the lock-step tests run it on the in-process bus.
+//! [`ACK_TIMEOUT_US`] up to [`RETRIES`] times, and follows the firmware's `NextSeq`. While the
+//! firmware checks the image (phase Verifying, in slices between its control cycles: seconds for
+//! a large model) the end is repeated after each acknowledgement timeout as a poll, answered
+//! Verifying until the result comes. `asvm flash` runs it on SocketCAN; the lock-step tests run
+//! it on the in-process bus.
 
 use crate::can::message::Message;
 use crate::can::msg::flash::{
@@ -245,6 +248,12 @@ impl<'a> FlashSender<'a> {
             }
             Stage::End | Stage::Activation => match (st.phase, self.action) {
                 (FlashPhase::Activated, _) => self.finish(FlashOutcome::Activated { slot: st.active_slot }),
+                (FlashPhase::Verifying, _) if stage == Stage::End => {
+                    // Still checking: poll again (the end) after the acknowledgement timeout.
+                    self.last_us = now_us;
+                    self.tries = 0;
+                    SenderStep::Wait
+                }
                 (FlashPhase::Verified, FlashAction::VerifyOnly) => self.finish(FlashOutcome::Verified),
                 (FlashPhase::Verified, _) => {
                     self.stage = Stage::Activation;

@@ -2,7 +2,7 @@
 //! ten simulated joint drives with the object tracker, and the host side of the model flash.
 //!
 //! Every node takes time (`now_us`, microseconds on any monotonic clock) and its buses
-//! ([`CanBus`](crate::can::CanBus)) as arguments and never reads a clock, sleeps or allocates, so
+//! ([`CanBus`]) as arguments and never reads a clock, sleeps or allocates, so
 //! the same code runs in a lock-step test on [`SimBus`](crate::can::SimBus), in the Linux programs
 //! on SocketCAN (`asvm-firmware`, `asvm-servos`, `asvm flash`) and on a microcontroller.
 //!

@@ -14,7 +14,7 @@
 use asvm_core::Model;
 use nalgebra::{Rotation3, Vector3};
 
-use crate::controller::{Controller, ControllerConfig, JointFeedback, ObjectPose, Real, State};
+use crate::controller::{Controller, ControllerConfig, Instant, JointFeedback, ObjectPose, Real, State};
 use crate::robot::{forward_kinematics, IkConfig, JointVector, RobotParams, DOF};
 
 /// Servo model settings.
@@ -347,6 +347,10 @@ pub struct Outcome {
     pub max_velocity_ratio: f64,
     /// Commands with a non-finite entry.
     pub nonfinite_commands: u32,
+    /// Steps in which the IK hit an iteration cap ([`crate::robot::IkWork::capped`]).
+    pub ik_capped_steps: u32,
+    /// The most Jacobi sweeps ([`crate::robot::IkWork::sweeps`]) and solves of any one step.
+    pub ik_max_work: (u8, u8),
     /// The controller's winner at the first cycle after the object settled (for
     /// moved/rotated/falling); it keeps its last winner within the hysteresis band.
     pub winner_after_event: Option<usize>,
@@ -428,6 +432,8 @@ pub fn simulate<const M: usize, const S: usize, const K: usize>(
         min_joint_limit_margin_rad: f64::INFINITY,
         max_velocity_ratio: 0.0,
         nonfinite_commands: 0,
+        ik_capped_steps: 0,
+        ik_max_work: (0, 0),
         winner_after_event: None,
         region_after_event: None,
         first_winner: None,
@@ -460,7 +466,11 @@ pub fn simulate<const M: usize, const S: usize, const K: usize>(
             }
         }
         let fb = JointFeedback::fresh(servos.measured().cast::<Real>());
-        let step = ctl.step(t, &fb, &object.pose());
+        let step = ctl.step(Instant::from_micros(libm::round(t * 1e6) as u64), &fb, &object.pose());
+        if let Some(w) = step.ik {
+            out.ik_capped_steps += u32::from(w.capped);
+            out.ik_max_work = (out.ik_max_work.0.max(w.sweeps), out.ik_max_work.1.max(w.solves));
+        }
         let cmd: JointVector<f64> = step.qdot.cast();
         if cmd.iter().any(|v| !v.is_finite()) {
             out.nonfinite_commands += 1;

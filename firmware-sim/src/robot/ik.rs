@@ -50,7 +50,7 @@ impl<T: RealField + Copy> IkConfig<T> {
     /// Checks the DLS settings and that the null-space gains are finite and ≥ 0.
     pub fn validate(&self) -> Result<(), IkError> {
         self.dls.validate()?;
-        if self.null_space_gain.iter().all(|k| k.is_finite() && *k >= T::zero()) {
+        if self.null_space_gain.as_slice().iter().all(|k| k.is_finite() && *k >= T::zero()) {
             Ok(())
         } else {
             Err(IkError::BadConfig)
@@ -63,6 +63,20 @@ impl<T: RealField + Copy> Default for IkConfig<T> {
     fn default() -> Self {
         Self::lwr4_omnirob()
     }
+}
+
+/// The iterative work of one IK step, and whether a cap cut it short.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct IkWork {
+    /// DLS solves: 1, plus one per joint the step tried to hold (at most `1 +` [`MAX_HELD`]).
+    pub solves: u8,
+    /// Jacobi sweeps for σ_min, over all the solves (at most [`SWEEP_BUDGET`]).
+    pub sweeps: u8,
+    /// A σ_min iteration stopped at its cap ([`crate::robot::dls::MAX_SWEEPS`] or what was left
+    /// of [`SWEEP_BUDGET`]) before converging. Its solve then used a lower bound of σ_min, so
+    /// more damping than the true σ_min asks for, never less: for the command itself when
+    /// [`IkOutput::sigma_min`] came from it, else for a re-solve that holding a joint tried.
+    pub capped: bool,
 }
 
 /// A joint-velocity command and how it was made.
@@ -83,6 +97,8 @@ pub struct IkOutput<T> {
     /// Joints held near a position limit (bit i = joint i): the task would have driven them into
     /// it, so it was solved without them and they move at their mid-range pull only.
     pub held: u16,
+    /// The solves and sweeps it took, and whether a cap was hit.
+    pub work: IkWork,
 }
 
 impl<T> IkOutput<T> {
@@ -93,11 +109,11 @@ impl<T> IkOutput<T> {
     }
 }
 
-fn all_finite<'a, T: RealField + Copy>(mut v: impl Iterator<Item = &'a T>) -> bool {
-    v.all(|x| x.is_finite())
+fn all_finite<T: RealField + Copy>(v: &[T]) -> bool {
+    v.iter().all(|x| x.is_finite())
 }
 
-fn check_time_step<T: RealField + Copy>(dt: T) -> Result<(), IkError> {
+pub(crate) fn check_time_step<T: RealField + Copy>(dt: T) -> Result<(), IkError> {
     if !dt.is_finite() {
         Err(IkError::NonFiniteInput)
     } else if dt <= T::zero() {
@@ -125,7 +141,7 @@ pub fn ik_step<T: RealField + Copy>(
     dt: T,
 ) -> Result<IkOutput<T>, IkError> {
     params.validate()?;
-    if !all_finite(q.iter()) {
+    if !all_finite(q.as_slice()) {
         return Err(IkError::NonFiniteInput);
     }
     let (_, j) = pose_and_jacobian(params, q);
@@ -146,14 +162,34 @@ pub fn ik_step_with_jacobian<T: RealField + Copy>(
     params.validate()?;
     config.validate()?;
     check_time_step(dt)?;
-    if !(all_finite(q.iter()) && all_finite(j.iter()) && all_finite(twist.iter()) && all_finite(previous_qdot.iter())) {
+    ik_step_prechecked(params, config, q, j, twist, previous_qdot, dt)
+}
+
+/// [`ik_step_with_jacobian`] for `params`, `config` and `dt` already checked (the controller
+/// checks them once, when it is made): about 1,300 instructions less per step on the target.
+pub(crate) fn ik_step_prechecked<T: RealField + Copy>(
+    params: &RobotParams<T>,
+    config: &IkConfig<T>,
+    q: &JointVector<T>,
+    j: &Jacobian<T>,
+    twist: &Twist<T>,
+    previous_qdot: &JointVector<T>,
+    dt: T,
+) -> Result<IkOutput<T>, IkError> {
+    let finite = all_finite(q.as_slice())
+        && all_finite(j.as_slice())
+        && all_finite(twist.as_slice())
+        && all_finite(previous_qdot.as_slice());
+    if !finite {
         return Err(IkError::NonFiniteInput);
     }
 
     let mid = params.mid_range();
     let mut z = JointVector::from_fn(|i, _| -config.null_space_gain[i] * (q[i] - mid[i]) / config.dls.weights[i]);
     let bounds = limits::velocity_box(&params.limits, q, dt);
-    let mut sol = dls::solve_with_null_space(j, twist, &z, &config.dls)?;
+    let mut grams = dls::Grams::new(j, &config.dls, 0)?;
+    let mut sol = dls::solve_grams(&grams, j, twist, &z, &config.dls, dls::MAX_SWEEPS)?;
+    let mut work = IkWork { solves: 1, sweeps: sol.sweeps, capped: sol.sigma_capped };
     let (mut scale, mut by) = limits::limiting(&sol.qdot, &bounds);
 
     // A joint that the task drives into a position limit would scale every joint down to its
@@ -171,24 +207,36 @@ pub fn ik_step_with_jacobian<T: RealField + Copy>(
         let mut z_try = z;
         z_try[i] = z[i].max(bounds.lower[i]).min(bounds.upper[i]);
         let try_held = held | (1 << i);
-        let Ok(s_try) = dls::solve_holding(j, twist, &z_try, &config.dls, try_held) else { break };
+        let sweeps_left = SWEEP_BUDGET.saturating_sub(work.sweeps).min(dls::MAX_SWEEPS);
+        let grams_try = grams.without(j, &config.dls, i);
+        let attempt = dls::solve_grams(&grams_try, j, twist, &z_try, &config.dls, sweeps_left);
+        work.solves += 1;
+        let Ok(s_try) = attempt else { break };
+        work.sweeps += s_try.sweeps;
+        work.capped |= s_try.sigma_capped;
         let (scale_try, by_try) = limits::limiting(&s_try.qdot, &bounds);
         if scale_try <= scale {
             break;
         }
-        (sol, scale, by, held, z) = (s_try, scale_try, by_try, try_held, z_try);
+        (sol, scale, by, held, z, grams) = (s_try, scale_try, by_try, try_held, z_try, grams_try);
     }
     let (qdot, accel) = limits::shape_acceleration(&sol.qdot, scale, previous_qdot, &bounds, &params.limits, dt);
 
-    if !all_finite(qdot.iter()) {
+    if !all_finite(qdot.as_slice()) {
         return Err(IkError::NonFiniteResult);
     }
-    Ok(IkOutput { qdot, sigma_min: sol.sigma_min, lambda2: sol.lambda2, scale, accel, held })
+    Ok(IkOutput { qdot, sigma_min: sol.sigma_min, lambda2: sol.lambda2, scale, accel, held, work })
 }
 
 /// At most this many joints are held at a position limit in one step: 10 joints less the 6 of
 /// the task.
 pub const MAX_HELD: usize = DOF - 6;
+
+/// Jacobi sweeps one step may run for σ_min in all its solves together. The first solve may
+/// take [`dls::MAX_SWEEPS`]; a re-solve that holds a joint gets what is left, at most that
+/// many. With [`MAX_HELD`] this bounds the step's work: at most `1 + MAX_HELD` solves and this
+/// many sweeps (BENCHMARKS.md gives the instructions on the Cortex-M4F).
+pub const SWEEP_BUDGET: u8 = 8;
 
 /// A path-keeping stop step: the previous command scaled toward zero by one common factor, as
 /// fast as the acceleration limits allow, so every joint reaches zero in the same cycle.
@@ -199,7 +247,7 @@ pub fn stop_step<T: RealField + Copy>(
 ) -> Result<JointVector<T>, IkError> {
     params.validate()?;
     check_time_step(dt)?;
-    if !all_finite(previous_qdot.iter()) {
+    if !all_finite(previous_qdot.as_slice()) {
         return Err(IkError::NonFiniteInput);
     }
     // (1 − keep)·|q̇_i| ≤ a_i·dt for every joint: the joint with the least margin decelerates at
@@ -214,7 +262,7 @@ pub fn stop_step<T: RealField + Copy>(
     }
     let keep = T::one() - fraction;
     let out = previous_qdot * keep;
-    if all_finite(out.iter()) {
+    if all_finite(out.as_slice()) {
         Ok(out)
     } else {
         Err(IkError::NonFiniteResult)

@@ -7,6 +7,7 @@
 
 use nalgebra::RealField;
 
+use super::fsqrt::sqrt;
 use super::{real, JointLimits, JointVector, DOF};
 
 /// Per-joint velocity interval `[lower, upper]` (always containing 0) plus the base's planar
@@ -70,7 +71,7 @@ fn clamp<T: PartialOrd>(v: T, lo: T, hi: T) -> T {
 ///   few cycles before the limit, or very large `a`).
 pub fn braking_speed<T: RealField + Copy>(distance: T, accel: T, dt: T) -> T {
     let d = max(distance, T::zero());
-    let continuous = (real::<T>(2.0) * accel * d).sqrt() - accel * dt / real(2.0);
+    let continuous = sqrt(real::<T>(2.0) * accel * d) - accel * dt / real(2.0);
     let one_cycle = min(d / dt, accel * dt);
     max(T::zero(), max(continuous, one_cycle))
 }
@@ -90,7 +91,7 @@ pub fn velocity_box<T: RealField + Copy>(limits: &JointLimits<T>, q: &JointVecto
 }
 
 fn planar_norm<T: RealField + Copy>(v: &JointVector<T>) -> T {
-    (v[0] * v[0] + v[1] * v[1]).sqrt()
+    sqrt(v[0] * v[0] + v[1] * v[1])
 }
 
 /// What limits the common factor of a command (see [`limiting`]).

@@ -8,6 +8,7 @@
 //! - [`ik`]: the controller's velocity-IK step that puts these together.
 //! - [`orientation`]: rotation error and the orientation-hold part of the task twist.
 //! - [`trig`]: sin and cos of joint angles in single precision (no f64 on the target).
+//! - [`fsqrt`]: square roots on the FPU (`vsqrt.f32`) on the target.
 //!
 //! Everything is generic over the scalar (`f32` on the target, `f64` in tests), uses fixed-size
 //! nalgebra types only and takes time as an argument.
@@ -15,6 +16,7 @@
 pub mod dls;
 mod eigen;
 pub mod error;
+pub mod fsqrt;
 pub mod ik;
 pub mod kinematics;
 pub mod limits;
@@ -26,7 +28,7 @@ use nalgebra::{RealField, SMatrix, SVector};
 
 pub use dls::{DlsParams, DlsSolution};
 pub use error::IkError;
-pub use ik::{ik_step, ik_step_with_jacobian, stop_step, IkConfig, IkOutput};
+pub use ik::{ik_step, ik_step_with_jacobian, stop_step, IkConfig, IkOutput, IkWork};
 pub use kinematics::{forward_kinematics, jacobian, pose_and_jacobian, Pose};
 pub use limits::AccelShaping;
 pub use params::{DhLink, JointLimits, ParamError, RobotParams};

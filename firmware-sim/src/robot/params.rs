@@ -155,7 +155,7 @@ impl<T: RealField + Copy> RobotParams<T> {
             .dh
             .iter()
             .all(|l| l.a.is_finite() && l.alpha.is_finite() && l.d.is_finite() && l.theta_offset.is_finite())
-            && self.mount_position.iter().all(|v| v.is_finite())
+            && self.mount_position.as_slice().iter().all(|v| v.is_finite())
             && self.mount_yaw.is_finite();
         if !geometry_finite {
             return Err(ParamError::NonFiniteGeometry);

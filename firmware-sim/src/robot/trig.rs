@@ -5,7 +5,10 @@
 //! f32, [`sin_cos`] reduces the angle by π/2 with a three-part Cody–Waite constant and evaluates
 //! minimax polynomials on [−π/4, π/4] (the Cephes `sinf`/`cosf` coefficients): about 40
 //! instructions, within 1.2e−7 of the true values (asserted in the tests over ±[`F32_RANGE`]).
-//! Beyond that range, and for every other scalar type, it is `RealField::sin_cos` (libm).
+//! Beyond that range the angle is first reduced by `x mod 2π_f32` (an exact `fmodf`), whose
+//! error against the true reduction, `n·(2π_f32 − 2π)`, stays below half the spacing of f32 at
+//! `x`: no f64 on any path (the M4 benchmark checks the step's call graph). For every other
+//! scalar type it is `RealField::sin_cos` (libm).
 
 use core::any::Any;
 
@@ -27,12 +30,14 @@ pub fn sin_cos<T: RealField + Copy>(x: T) -> (T, T) {
     x.sin_cos()
 }
 
-/// `(sin x, cos x)` in f32: polynomial for |x| ≤ [`F32_RANGE`], libm beyond (and for NaN).
+/// `(sin x, cos x)` in f32: polynomial for |x| ≤ [`F32_RANGE`], after an exact reduction by
+/// 2π_f32 beyond; NaN for NaN and ±∞.
 pub fn sin_cos_f32(x: f32) -> (f32, f32) {
-    let a = x.abs();
-    if !(a <= F32_RANGE) {
-        return libm::sincosf(x);
+    if !x.is_finite() {
+        return (f32::NAN, f32::NAN);
     }
+    let x = if x.abs() > F32_RANGE { libm::fmodf(x, core::f32::consts::TAU) } else { x };
+    let a = x.abs();
     // j = the nearest even multiple of π/4 at or below…above |x|: |x| − j·π/4 ∈ [−π/4, π/4].
     const FOUR_OVER_PI: f32 = 1.273_239_5;
     const DP1: f32 = 0.785_156_25;
@@ -88,8 +93,14 @@ mod tests {
         {
             assert!(check(x) < 1.2e-7, "{x}");
         }
-        // Beyond the range and non-finite input: libm's answer.
-        assert_eq!(sin_cos_f32(1e6), libm::sincosf(1e6));
+        // Beyond the range: within half the spacing of f32 at x (plus the polynomial's error).
+        for x in [8192.5f32, -1e4, 1e5, 1e6, -3.3e7, 1e9, 3e38] {
+            let half_ulp = (f32::from_bits(x.abs().to_bits() + 1) - x.abs()) as f64 / 2.0;
+            let (s, c) = sin_cos_f32(x);
+            let (rs, rc) = (x as f64).sin_cos();
+            assert!((s as f64 - rs).abs() <= half_ulp + 2e-7, "sin {x}: {s} vs {rs}");
+            assert!((c as f64 - rc).abs() <= half_ulp + 2e-7, "cos {x}: {c} vs {rc}");
+        }
         let (s, c) = sin_cos_f32(f32::NAN);
         assert!(s.is_nan() && c.is_nan());
         let (s, c) = sin_cos_f32(f32::INFINITY);

@@ -18,9 +18,16 @@ pub type Flash = MemFlash<SLOT, PAGE>;
 /// The firmware's store on it.
 pub type Store = ModelStore<Flash, StandardProfile>;
 
-/// Runs `f` on a thread with a large stack (a `Standard<f32, 3>` model is ~270 kB by value).
-pub fn big_stack<R: Send + 'static>(f: impl FnOnce() -> R + Send + 'static) -> R {
-    std::thread::Builder::new().stack_size(64 << 20).spawn(f).unwrap().join().unwrap()
+/// Runs `f` on a thread with Rust's default stack (2 MiB): the firmware's models
+/// (`Standard<f32, 3>`, 367 kB) are decoded in place and never pass through the stack.
+pub fn on_default_stack<R: Send + 'static>(f: impl FnOnce() -> R + Send + 'static) -> R {
+    std::thread::Builder::new().spawn(f).unwrap().join().unwrap()
+}
+
+/// An empty model of the firmware's type, on the heap: the standby model a verification decodes
+/// into.
+pub fn standby() -> Box<asvm_core::profile::Standard<f32, 3>> {
+    asvm_core::profile::Standard::<f32, 3>::boxed()
 }
 
 /// The signing key the firmware trusts in these tests.
@@ -159,7 +166,7 @@ pub fn transfer_with(
         }
         assert_eq!(st.next_seq as usize, seq + 1);
     }
-    let st = rx.on_end(store, &end, scratch, 0);
+    let st = rx.on_end(store, &end, scratch, &mut *standby(), 0);
     if st.reason != FlashReason::Ok || !rx.activation_pending() {
         return st;
     }
@@ -173,7 +180,7 @@ pub fn transfer(store: &mut Store, rx: &mut FlashReceiver, image: &[u8], scratch
 
 /// Boots a store from `flash`.
 pub fn boot(flash: Flash, scratch: &mut [u8]) -> Box<Store> {
-    Box::new(Store::boot(flash, trusted(), scratch))
+    Box::new(Store::boot(flash, trusted(), scratch, &mut *standby()))
 }
 
 /// The running image's bytes.
@@ -184,6 +191,6 @@ pub fn active_image(store: &mut Store, scratch: &mut [u8]) -> Option<Vec<u8>> {
 /// Asserts the running model decodes as the firmware's model type.
 pub fn assert_decodes(store: &mut Store, scratch: &mut [u8]) {
     let file = store.active_model_file(scratch).expect("a model runs");
-    let m = asvm_core::profile::Standard::<f32, 3>::from_bytes(file);
+    let m = standby().read_into(file);
     assert!(m.is_ok(), "running model does not decode: {:?}", m.err());
 }

@@ -30,7 +30,7 @@ pub fn test_image(shift: f32) -> Vec<u8> {
     let mut m = ctl_common::model();
     for c in m.classes.iter_mut() {
         c.attractor[1] += shift;
-        let mut cs: Vec<_> = c.centres().iter().copied().collect();
+        let mut cs: Vec<_> = c.centres().to_vec();
         for x in cs.iter_mut() {
             x.x[1] += shift;
         }
@@ -45,7 +45,7 @@ pub fn test_image(shift: f32) -> Vec<u8> {
 /// A device that already holds `image`, activated.
 pub fn flash_with(image: &[u8]) -> Flash {
     let mut scratch = vec![0u8; SLOT];
-    let mut store = Box::new(TestStore::boot(Flash::new(), trusted(), &mut scratch));
+    let mut store = Box::new(TestStore::boot(Flash::new(), trusted(), &mut scratch, &mut *flash_support::standby()));
     let mut rx = firmware_sim::flash::FlashReceiver::new();
     let st = flash_support::transfer(&mut store, &mut rx, image, &mut scratch);
     assert_eq!(st.reason, firmware_sim::can::msg::flash::FlashReason::Ok, "{st:?}");
@@ -96,12 +96,14 @@ impl<'b> Bench<'b> {
     /// Firmware booted from `flash`, rig at `q0`, object in `scenario`.
     pub fn new(arm: &'b TestBus, base: &'b TestBus, flash: Flash, scenario: Scenario, q0: JointVector<f64>) -> Self {
         let mut scratch = vec![0u8; SLOT];
-        let store = TestStore::boot(flash, trusted(), &mut scratch);
-        let mut bank_a = Box::new(FwModel::new(0.0, 0.0));
-        let mut bank_b = Box::new(FwModel::new(0.0, 0.0));
+        let mut bank_a = FwModel::boxed();
+        let mut bank_b = FwModel::boxed();
+        // Boot decodes the running model into `bank_a`; the firmware takes it as it is.
+        let store = TestStore::boot(flash, trusted(), &mut scratch, &mut *bank_a);
+        let booted = store.active_slot().map(|_| 0);
         let params = RobotParams::<f64>::lwr4_omnirob();
         let (fw, active) = {
-            let mut bank = ModelBank::new(&mut bank_a, &mut bank_b);
+            let mut bank = ModelBank::with_active(&mut bank_a, &mut bank_b, booted);
             let fw = Box::new(Firmware::new(
                 FirmwareConfig::default(),
                 controller_params(&params),
