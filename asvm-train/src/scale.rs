@@ -25,19 +25,20 @@
 //! Every term is a distance between positions, so σ follows the data's units: the same
 //! demonstrations in mm get 1000 times the σ they get in m (`asvm-train/tests/data_scaled_sigma.rs`).
 //!
-//! On the built-in sets (`asvm example NAME`; certified fits with `asvm fit`, 41² starts in 2-D,
-//! 13³ in 3-D, over 1.5 times the data's box):
+//! On the built-in sets (`asvm example NAME`; certified fits by `asvm fit`, 41² starts in 2-D,
+//! 13³ in 3-D, over 1.5 times the data's box; the share of each class's starts whose flow
+//! reaches its attractor):
 //!
 //! | set | D | R | L | σ | the flow converges from (per class) |
 //! |---|---|---|---|---|---|
-//! | curved-2d, straight-2d | 1.41 | 0.87 | 0.30 | 0.71 (D/2) | 100 / 100 / 100 / 100 %, certified |
-//! | curved-3d | 1.39 | 0.86 | 0.28 | 0.69 (D/2) | 98.8 / 99.5 / 99.4 % (σ = 0.8: 99.1 / 100 / 99.5 %) |
-//! | recorded (m) | 0.12 | 0.061 | 0.0015 | 0.06 (D/2) | 96 / 90 / 96 / 96 % (σ = 0.01: 85 / 100 / 100 / 21 %) |
-//! | the robot's pitcher scene | 0.16 | 0.79 | 0.14 | 0.14 (L) | (its model is trained at σ = 0.25) |
+//! | curved-2d, straight-2d | 1.41 | 0.78 | 0.30 | 0.71 (D/2) | 100 / 100 / 100 / 100 %, certified; `asvm demo`'s search selects it for curved-2d |
+//! | curved-3d | 1.39 | 0.76 | 0.28 | 0.69 (D/2) | 98.8 / 99.5 / 99.4 % (σ = 0.8, which `asvm demo` selects: 99.1 / 100 / 99.5 %) |
+//! | recorded, 1372 points (m) | 0.12 | 0.054 | 0.0015 | 0.054 (R) | 93 / 88 / 96 / 98 % (σ = 0.01: 85 / 100 / 100 / 21 %, the `Loop` class winning most of the box) |
+//! | the robot's pitcher scene | 0.16 | 0.59 | 0.14 | 0.14 (L) | (its model is trained at σ = 0.25) |
 //!
-//! On the recorded set the velocity error e_m is the same at σ = 0.01 and 0.06 (235 / 314 / 269 /
-//! 519 % per class), while σ = 0.06 needs 167 support vectors instead of 394 and trains 5 times
-//! faster. The rule is a starting point, not a replacement for `asvm gridsearch`, which searches
+//! On the recorded set the velocity error e_m is the same at σ = 0.01 and 0.054 (235 / 314 / 269
+//! / 519 % per class), while σ = 0.054 needs 174 support vectors instead of 394 and trains about 5
+//! times faster. The rule is a starting point, not a replacement for `asvm gridsearch`, which searches
 //! [`sigma_grid`] around it by default.
 
 use std::path::Path;

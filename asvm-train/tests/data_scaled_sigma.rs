@@ -188,10 +188,3 @@ fn the_command_line_prints_the_sigma_it_takes() {
     assert!(!err.contains("sigma ="), "{err}");
     assert_eq!(std::fs::read(d.join("q.asvm")).unwrap(), std::fs::read(d.join("m.asvm")).unwrap());
 }
-
-#[test]
-#[ignore]
-fn tmp_pitcher_stats() {
-    let d = asvm_train::robot::pitcher_dataset(&asvm_train::robot::PitcherParams::default());
-    println!("PITCHER {:?}", default_sigma(&d, &[], Path::new("p")).unwrap());
-}
