@@ -6,8 +6,10 @@
 //! stack of the caller (certainly so in an unoptimised build).
 //!
 //! Every field is written through a raw pointer into the uninitialised memory; the fixed-capacity
-//! vectors are written as empty vectors, whose element storage stays uninitialised (an optimised
-//! build stores their length only).
+//! vectors are written as empty vectors, whose element storage stays uninitialised: any optimised
+//! build (opt-level 1, this workspace's dev and test profiles, and above) stores their length
+//! only. At opt-level 0 the compiler may first build such an empty vector in a temporary of its
+//! full size (M classes for `boxed`, a class's centres for an appended class).
 #![allow(unsafe_code)]
 
 use core::mem::MaybeUninit;

@@ -111,7 +111,7 @@ pub mod cost {
     pub const COMPONENT: u32 = 2_200;
 }
 
-/// Bytes per call of the CRC pass at most (keeps a slice short when the budget is unlimited too).
+/// Bytes of one CRC operation at most.
 const CRC_CHUNK: usize = 4096;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

@@ -178,7 +178,8 @@ fn every_budget_makes_progress() {
     assert_eq!((r, steps), (Ok(()), 1));
 }
 
-/// The reader keeps nothing model-sized on the stack: a full standard-capacity f64 model of
+/// The reader keeps nothing model-sized on the stack (in an optimised build, as this workspace's
+/// test profile, opt-level 1: see `inplace.rs`): a full standard-capacity f64 model of
 /// N = 6 (1.4 MB in memory, a 964 kB file) is allocated and decoded on a thread with a 256 kB stack.
 #[test]
 fn boxed_and_decoded_on_a_small_stack() {

@@ -10,6 +10,10 @@
 //!
 //! The models are the host benches' synthetic ones (`asvm-core/benches/common/synth.rs`) and
 //! the controller setup is the host bench's (`firmware-sim/benches/common/ctl.rs`).
+//!
+//! `flash.rs` measures the model flash (decode, verify and activation per profile, the sliced
+//! check, a flash while the loop runs; `f,...` lines). The plugin keeps 4,096 marker writes, so
+//! long runs are timed on SysTick and only their decisive calls counted exactly.
 #![no_std]
 #![no_main]
 

@@ -67,10 +67,10 @@ pub struct FirmwareConfig {
     /// only the last command's, as the protocol says). Only for links slower than the protocol's
     /// timing, e.g. an emulated machine.
     pub feedback_lag: u8,
-    /// Work units per cycle for the verification of a flashed image ([`Budget`]: about one
-    /// Cortex-M4F instruction each; default 4,000, which keeps every cycle of a flash within
-    /// 1.25× the median cycle on the emulated M4, see BENCHMARKS.md). A 25 kB image then takes
-    /// about 1.5 s to check.
+    /// Work units per cycle for the check of a flashed image ([`Budget`]: about one Cortex-M4F
+    /// instruction each; default 4,000: on the emulated M4 the flash then adds at most ~4,500
+    /// instructions to a cycle, see BENCHMARKS.md). A 25 kB image takes about 2 s to check, the
+    /// largest standard-profile image about 12 s.
     pub flash_budget: u32,
 }
 
