@@ -12,14 +12,5 @@ command -v cargo >/dev/null || {
   exit 1
 }
 
-need=()
-for p in libopenblas-dev libgfortran-12-dev; do
-  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || need+=("$p")
-done
-if [ ${#need[@]} -gt 0 ]; then
-  SUDO=""; [ "$(id -u)" -eq 0 ] || SUDO="sudo"
-  echo "setup: installing ${need[*]}"
-  $SUDO apt-get update -qq
-  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq "${need[@]}" >/dev/null
-fi
+scripts/apt-need setup libopenblas-dev libgfortran-12-dev
 echo "setup: ready (cargo install --path asvm-train puts asvm on PATH)"

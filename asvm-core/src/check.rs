@@ -4,7 +4,7 @@
 //! writes.
 
 use crate::linalg::{cholesky, lyapunov_margin, max_abs};
-use crate::model::{log_norm, BaseDsKind, Model};
+use crate::model::{log_norm, BaseDsKind, Centre, Class, Component, Model};
 use crate::scalar::Scalar;
 
 /// The largest magnitude any number in a model may have. With every parameter within ±1e10
@@ -118,16 +118,17 @@ impl core::fmt::Display for InvalidModel {
 
 impl core::error::Error for InvalidModel {}
 
-struct Ctx {
-    class: Option<usize>,
-    item: Option<usize>,
+/// Where a check failed, as [`InvalidModel`] names it.
+pub(crate) struct Ctx {
+    pub(crate) class: Option<usize>,
+    pub(crate) item: Option<usize>,
 }
 
 impl Ctx {
-    fn err(&self, reason: Invalid, field: &'static str) -> InvalidModel {
+    pub(crate) fn err(&self, reason: Invalid, field: &'static str) -> InvalidModel {
         InvalidModel { reason, class: self.class, item: self.item, field }
     }
-    fn finite<T: Scalar>(&self, v: T, field: &'static str) -> Result<(), InvalidModel> {
+    pub(crate) fn finite<T: Scalar>(&self, v: T, field: &'static str) -> Result<(), InvalidModel> {
         if !v.is_finite() {
             Err(self.err(Invalid::NonFinite, field))
         } else if v.abs() > T::from_f64(MAGNITUDE_LIMIT) {
@@ -136,7 +137,7 @@ impl Ctx {
             Ok(())
         }
     }
-    fn all_finite<'a, T: Scalar + 'a>(
+    pub(crate) fn all_finite<'a, T: Scalar + 'a>(
         &self,
         vs: impl IntoIterator<Item = &'a T>,
         field: &'static str,
@@ -148,116 +149,155 @@ impl Ctx {
     }
 }
 
-impl<T: Scalar, const N: usize, const M: usize, const S: usize, const K: usize> Model<T, N, M, S, K> {
-    /// Checks everything [`Invalid`] lists; the first problem found is returned.
-    pub fn validate(&self) -> Result<(), InvalidModel> {
-        let mut ctx = Ctx { class: None, item: None };
-        ctx.finite(self.epsilon, "epsilon")?;
-        ctx.finite(self.fade_radius, "fade_radius")?;
-        if self.epsilon < T::ZERO {
-            return Err(ctx.err(Invalid::NegativeEpsilon, "epsilon"));
-        }
-        if !(self.fade_radius > T::ZERO) {
-            return Err(ctx.err(Invalid::NonPositiveFadeRadius, "fade_radius"));
-        }
-        if self.classes.is_empty() {
-            return Err(ctx.err(Invalid::NoClasses, ""));
-        }
-        let tol = T::from_f64(1e-3);
-        for (ci, c) in self.classes.iter().enumerate() {
-            ctx.class = Some(ci);
-            ctx.item = None;
-            if c.label.is_empty() {
-                return Err(ctx.err(Invalid::EmptyLabel, "label"));
-            }
-            if self.classes[..ci].iter().any(|o| o.label == c.label) {
-                return Err(ctx.err(Invalid::DuplicateLabel, "label"));
-            }
-            ctx.all_finite(&c.attractor, "attractor")?;
-            ctx.finite(c.precision, "precision")?;
-            ctx.finite(c.bias, "bias")?;
-            ctx.all_finite(&c.gamma, "gamma")?;
-            ctx.all_finite(c.curvature.iter().flatten(), "curvature")?;
-            // Exactly: the trainer symmetrises Z before it writes it, and the f32 rounding of a
-            // symmetric f64 Z is symmetric. (Z ≽ 0 is the trainer's to ensure: not checked.)
-            for i in 0..N {
-                if (0..i).any(|j| c.curvature[i][j] != c.curvature[j][i]) {
-                    return Err(ctx.err(Invalid::CurvatureNotSymmetric, "curvature"));
-                }
-            }
-            if !(c.precision > T::ZERO) {
-                return Err(ctx.err(Invalid::NonPositivePrecision, "precision"));
-            }
-            for (si, s) in c.centres.iter().enumerate() {
-                ctx.item = Some(si);
-                ctx.all_finite(s.x.iter().chain(s.v.iter()), "centre")?;
-                ctx.finite(s.ay, "centre")?;
-                ctx.finite(s.beta, "centre")?;
-                if s.beta < T::ZERO {
-                    return Err(ctx.err(Invalid::NegativeBeta, "centre"));
-                }
-                if s.beta > T::ZERO {
-                    let n2: T = s.v.iter().fold(T::ZERO, |a, v| a + *v * *v);
-                    if (n2.sqrt() - T::ONE).abs() > tol {
-                        return Err(ctx.err(Invalid::NonUnitVelocity, "centre"));
-                    }
-                }
-            }
-            ctx.item = None;
-            self.validate_base(&mut ctx, ci)?;
-        }
-        Ok(())
+/// The checks of the model's own fields, with its class count.
+pub(crate) fn check_globals<T: Scalar>(epsilon: T, fade_radius: T, classes: usize) -> Result<(), InvalidModel> {
+    let ctx = Ctx { class: None, item: None };
+    ctx.finite(epsilon, "epsilon")?;
+    ctx.finite(fade_radius, "fade_radius")?;
+    if epsilon < T::ZERO {
+        return Err(ctx.err(Invalid::NegativeEpsilon, "epsilon"));
     }
+    if !(fade_radius > T::ZERO) {
+        return Err(ctx.err(Invalid::NonPositiveFadeRadius, "fade_radius"));
+    }
+    if classes == 0 {
+        return Err(ctx.err(Invalid::NoClasses, ""));
+    }
+    Ok(())
+}
 
-    fn validate_base(&self, ctx: &mut Ctx, ci: usize) -> Result<(), InvalidModel> {
-        let base = &self.classes[ci].base;
-        let p = &base.p;
-        ctx.all_finite(p.iter().flatten(), "P")?;
-        if base.components.is_empty() {
-            return Err(ctx.err(Invalid::NoComponents, "base_ds"));
+/// The priors of class `ci`'s components sum to 1.
+pub(crate) fn check_prior_sum<T: Scalar, const N: usize>(
+    components: &[Component<T, N>],
+    ci: usize,
+) -> Result<(), InvalidModel> {
+    let sum = components.iter().fold(T::ZERO, |s, k| s + k.prior);
+    if (sum - T::ONE).abs() > T::from_f64(1e-4) {
+        return Err(Ctx { class: Some(ci), item: None }.err(Invalid::PriorsDoNotSumToOne, "base_ds"));
+    }
+    Ok(())
+}
+
+/// The checks of [`Model::validate`] on a class's own fields, in its order.
+pub(crate) fn check_class_head<T: Scalar, const N: usize, const M: usize, const S: usize, const K: usize>(
+    classes: &heapless::Vec<Class<T, N, S, K>, M>,
+    ci: usize,
+) -> Result<(), InvalidModel> {
+    let ctx = Ctx { class: Some(ci), item: None };
+    let c = &classes[ci];
+    if c.label.is_empty() {
+        return Err(ctx.err(Invalid::EmptyLabel, "label"));
+    }
+    if classes[..ci].iter().any(|o| o.label == c.label) {
+        return Err(ctx.err(Invalid::DuplicateLabel, "label"));
+    }
+    ctx.all_finite(&c.attractor, "attractor")?;
+    ctx.finite(c.precision, "precision")?;
+    ctx.finite(c.bias, "bias")?;
+    ctx.all_finite(&c.gamma, "gamma")?;
+    ctx.all_finite(c.curvature.iter().flatten(), "curvature")?;
+    for i in 0..N {
+        if (0..i).any(|j| c.curvature[i][j] != c.curvature[j][i]) {
+            return Err(ctx.err(Invalid::CurvatureNotSymmetric, "curvature"));
         }
-        if base.kind == BaseDsKind::Linear && base.components.len() != 1 {
-            return Err(ctx.err(Invalid::LinearNeedsOneComponent, "base_ds"));
+    }
+    if !(c.precision > T::ZERO) {
+        return Err(ctx.err(Invalid::NonPositivePrecision, "precision"));
+    }
+    Ok(())
+}
+
+/// The checks of one centre.
+pub(crate) fn check_centre<T: Scalar, const N: usize>(s: &Centre<T, N>, ctx: Ctx) -> Result<(), InvalidModel> {
+    ctx.all_finite(s.x.iter().chain(s.v.iter()), "centre")?;
+    ctx.finite(s.ay, "centre")?;
+    ctx.finite(s.beta, "centre")?;
+    if s.beta < T::ZERO {
+        return Err(ctx.err(Invalid::NegativeBeta, "centre"));
+    }
+    if s.beta > T::ZERO {
+        let n2: T = s.v.iter().fold(T::ZERO, |a, v| a + *v * *v);
+        if (n2.sqrt() - T::ONE).abs() > T::from_f64(1e-3) {
+            return Err(ctx.err(Invalid::NonUnitVelocity, "centre"));
         }
-        let eps8 = T::EPSILON * T::from_f64(8.0);
-        let pmax = max_abs(p);
-        for i in 0..N {
-            for j in 0..i {
-                if (p[i][j] - p[j][i]).abs() > T::from_f64(1e-5) * pmax {
-                    return Err(ctx.err(Invalid::LyapunovNotSymmetric, "P"));
-                }
+    }
+    Ok(())
+}
+
+/// The checks of a base DS's own fields (with its component count).
+pub(crate) fn check_base_head<T: Scalar, const N: usize, const S: usize, const K: usize>(
+    class: &Class<T, N, S, K>,
+    components: usize,
+    ctx: Ctx,
+) -> Result<(), InvalidModel> {
+    let base = &class.base;
+    let p = &base.p;
+    ctx.all_finite(p.iter().flatten(), "P")?;
+    if components == 0 {
+        return Err(ctx.err(Invalid::NoComponents, "base_ds"));
+    }
+    if base.kind == BaseDsKind::Linear && components != 1 {
+        return Err(ctx.err(Invalid::LinearNeedsOneComponent, "base_ds"));
+    }
+    let eps8 = T::EPSILON * T::from_f64(8.0);
+    let pmax = max_abs(p);
+    for i in 0..N {
+        for j in 0..i {
+            if (p[i][j] - p[j][i]).abs() > T::from_f64(1e-5) * pmax {
+                return Err(ctx.err(Invalid::LyapunovNotSymmetric, "P"));
             }
         }
-        if cholesky(p, eps8 * pmax).is_none() {
-            return Err(ctx.err(Invalid::LyapunovNotPositiveDefinite, "P"));
+    }
+    if cholesky(p, eps8 * pmax).is_none() {
+        return Err(ctx.err(Invalid::LyapunovNotPositiveDefinite, "P"));
+    }
+    Ok(())
+}
+
+/// The checks of one component against the base DS's P.
+pub(crate) fn check_component<T: Scalar, const N: usize>(
+    p: &[[T; N]; N],
+    k: &Component<T, N>,
+    ctx: Ctx,
+) -> Result<(), InvalidModel> {
+    ctx.finite(k.prior, "component")?;
+    ctx.finite(k.log_norm, "component")?;
+    ctx.all_finite(k.mean.iter().chain(k.chol.iter().flatten()).chain(k.a.iter().flatten()), "component")?;
+    if !(k.prior > T::ZERO) || k.prior > T::ONE + T::from_f64(1e-6) {
+        return Err(ctx.err(Invalid::BadPrior, "component"));
+    }
+    for i in 0..N {
+        if !(k.chol[i][i] > T::ZERO) || k.chol[i][i + 1..].iter().any(|v| *v != T::ZERO) {
+            return Err(ctx.err(Invalid::BadCholesky, "component"));
         }
-        let mut prior_sum = T::ZERO;
-        for (ki, k) in base.components.iter().enumerate() {
-            ctx.item = Some(ki);
-            ctx.finite(k.prior, "component")?;
-            ctx.finite(k.log_norm, "component")?;
-            ctx.all_finite(k.mean.iter().chain(k.chol.iter().flatten()).chain(k.a.iter().flatten()), "component")?;
-            if !(k.prior > T::ZERO) || k.prior > T::ONE + T::from_f64(1e-6) {
-                return Err(ctx.err(Invalid::BadPrior, "component"));
+    }
+    let ln = log_norm(k.prior, &k.chol);
+    if (ln - k.log_norm).abs() > T::from_f64(1e-4) * (T::ONE + ln.abs()) {
+        return Err(ctx.err(Invalid::LogNormMismatch, "component"));
+    }
+    let eps8 = T::EPSILON * T::from_f64(8.0);
+    let q = lyapunov_margin(&k.a, p);
+    if cholesky(&q, eps8 * max_abs(&q)).is_none() {
+        return Err(ctx.err(Invalid::UnstableComponent, "component"));
+    }
+    Ok(())
+}
+
+impl<T: Scalar, const N: usize, const M: usize, const S: usize, const K: usize> Model<T, N, M, S, K> {
+    /// Checks everything [`Invalid`] lists; the first problem found is returned. The same checks,
+    /// in the same order, as [`Model::read_into`] runs while it decodes.
+    pub fn validate(&self) -> Result<(), InvalidModel> {
+        check_globals(self.epsilon, self.fade_radius, self.classes.len())?;
+        for (ci, c) in self.classes.iter().enumerate() {
+            check_class_head(&self.classes, ci)?;
+            for (si, s) in c.centres.iter().enumerate() {
+                check_centre(s, Ctx { class: Some(ci), item: Some(si) })?;
             }
-            prior_sum += k.prior;
-            for i in 0..N {
-                if !(k.chol[i][i] > T::ZERO) || k.chol[i][i + 1..].iter().any(|v| *v != T::ZERO) {
-                    return Err(ctx.err(Invalid::BadCholesky, "component"));
-                }
+            check_base_head(c, c.base.components.len(), Ctx { class: Some(ci), item: None })?;
+            for (ki, k) in c.base.components.iter().enumerate() {
+                check_component(&c.base.p, k, Ctx { class: Some(ci), item: Some(ki) })?;
             }
-            let ln = log_norm(k.prior, &k.chol);
-            if (ln - k.log_norm).abs() > T::from_f64(1e-4) * (T::ONE + ln.abs()) {
-                return Err(ctx.err(Invalid::LogNormMismatch, "component"));
-            }
-            let q = lyapunov_margin(&k.a, p);
-            if cholesky(&q, eps8 * max_abs(&q)).is_none() {
-                return Err(ctx.err(Invalid::UnstableComponent, "component"));
-            }
-        }
-        ctx.item = None;
-        if (prior_sum - T::ONE).abs() > T::from_f64(1e-4) {
-            return Err(ctx.err(Invalid::PriorsDoNotSumToOne, "base_ds"));
+            check_prior_sum(&c.base.components, ci)?;
         }
         Ok(())
     }

@@ -18,12 +18,13 @@
 
 use core::any::Any;
 
-use crate::check::{Invalid, InvalidModel, MAGNITUDE_LIMIT};
+use crate::check::{
+    check_base_head, check_centre, check_class_head, check_component, check_globals, check_prior_sum, Ctx, InvalidModel,
+};
 use crate::crc::Crc32;
 use crate::format::{FormatError, Header, CRC_LEN, FORMAT_VERSION, HEADER_LEN};
 use crate::inplace::push_empty_class;
-use crate::linalg::{cholesky, lyapunov_margin, max_abs};
-use crate::model::{log_norm, BaseDsKind, Centre, Class, Component, Model, LABEL_CAPACITY};
+use crate::model::{BaseDsKind, Centre, Component, Model, LABEL_CAPACITY};
 use crate::scalar::{Scalar, ScalarKind};
 
 /// How much work one call may do, in *work units*: about one Cortex-M4F instruction each for an
@@ -237,37 +238,6 @@ fn cast<T: Scalar, U: Scalar>(v: U) -> T {
     }
 }
 
-/// Where a check failed, as [`Model::validate`] names it.
-struct Ctx {
-    class: Option<usize>,
-    item: Option<usize>,
-}
-
-impl Ctx {
-    fn err(&self, reason: Invalid, field: &'static str) -> InvalidModel {
-        InvalidModel { reason, class: self.class, item: self.item, field }
-    }
-    fn finite<T: Scalar>(&self, v: T, field: &'static str) -> Result<(), InvalidModel> {
-        if !v.is_finite() {
-            Err(self.err(Invalid::NonFinite, field))
-        } else if v.abs() > T::from_f64(MAGNITUDE_LIMIT) {
-            Err(self.err(Invalid::OutOfRange, field))
-        } else {
-            Ok(())
-        }
-    }
-    fn all_finite<'a, T: Scalar + 'a>(
-        &self,
-        vs: impl IntoIterator<Item = &'a T>,
-        field: &'static str,
-    ) -> Result<(), InvalidModel> {
-        for v in vs {
-            self.finite(*v, field)?;
-        }
-        Ok(())
-    }
-}
-
 fn reals_cost(n: usize) -> u32 {
     cost::REAL.saturating_mul(n as u32)
 }
@@ -416,21 +386,7 @@ impl ModelReader {
                 self.pos += c.pos;
                 model.epsilon = epsilon;
                 model.fade_radius = fade_radius;
-                let ctx = Ctx { class: None, item: None };
-                self.defer((|| {
-                    ctx.finite(epsilon, "epsilon")?;
-                    ctx.finite(fade_radius, "fade_radius")?;
-                    if epsilon < T::ZERO {
-                        return Err(ctx.err(Invalid::NegativeEpsilon, "epsilon"));
-                    }
-                    if !(fade_radius > T::ZERO) {
-                        return Err(ctx.err(Invalid::NonPositiveFadeRadius, "fade_radius"));
-                    }
-                    if classes == 0 {
-                        return Err(ctx.err(Invalid::NoClasses, ""));
-                    }
-                    Ok(())
-                })());
+                self.defer(check_globals(epsilon, fade_radius, classes));
                 self.classes = classes;
                 self.class = 0;
                 self.stage = if classes == 0 { Stage::End } else { Stage::ClassHead };
@@ -581,12 +537,7 @@ impl ModelReader {
                 }
                 let ci = self.class;
                 if self.invalid.is_none() {
-                    let base = &model.classes[ci].base;
-                    let sum = base.components.iter().fold(T::ZERO, |s, k| s + k.prior);
-                    if (sum - T::ONE).abs() > T::from_f64(1e-4) {
-                        let ctx = Ctx { class: Some(ci), item: None };
-                        self.defer(Err(ctx.err(Invalid::PriorsDoNotSumToOne, "base_ds")));
-                    }
+                    self.defer(check_prior_sum(&model.classes[ci].base.components, ci));
                 }
                 self.class += 1;
                 self.stage = if self.class < self.classes { Stage::ClassHead } else { Stage::End };
@@ -623,111 +574,6 @@ impl ModelReader {
         let end = self.header.map_or(0, |h| HEADER_LEN + h.body_len as usize);
         Cur { b: file.get(self.pos..end).unwrap_or(&[]), pos: 0 }
     }
-}
-
-/// The checks of [`Model::validate`] on a class's own fields, in its order.
-fn check_class_head<T: Scalar, const N: usize, const M: usize, const S: usize, const K: usize>(
-    classes: &heapless::Vec<Class<T, N, S, K>, M>,
-    ci: usize,
-) -> Result<(), InvalidModel> {
-    let ctx = Ctx { class: Some(ci), item: None };
-    let c = &classes[ci];
-    if c.label.is_empty() {
-        return Err(ctx.err(Invalid::EmptyLabel, "label"));
-    }
-    if classes[..ci].iter().any(|o| o.label == c.label) {
-        return Err(ctx.err(Invalid::DuplicateLabel, "label"));
-    }
-    ctx.all_finite(&c.attractor, "attractor")?;
-    ctx.finite(c.precision, "precision")?;
-    ctx.finite(c.bias, "bias")?;
-    ctx.all_finite(&c.gamma, "gamma")?;
-    ctx.all_finite(c.curvature.iter().flatten(), "curvature")?;
-    for i in 0..N {
-        if (0..i).any(|j| c.curvature[i][j] != c.curvature[j][i]) {
-            return Err(ctx.err(Invalid::CurvatureNotSymmetric, "curvature"));
-        }
-    }
-    if !(c.precision > T::ZERO) {
-        return Err(ctx.err(Invalid::NonPositivePrecision, "precision"));
-    }
-    Ok(())
-}
-
-/// The checks of one centre.
-fn check_centre<T: Scalar, const N: usize>(s: &Centre<T, N>, ctx: Ctx) -> Result<(), InvalidModel> {
-    ctx.all_finite(s.x.iter().chain(s.v.iter()), "centre")?;
-    ctx.finite(s.ay, "centre")?;
-    ctx.finite(s.beta, "centre")?;
-    if s.beta < T::ZERO {
-        return Err(ctx.err(Invalid::NegativeBeta, "centre"));
-    }
-    if s.beta > T::ZERO {
-        let n2: T = s.v.iter().fold(T::ZERO, |a, v| a + *v * *v);
-        if (n2.sqrt() - T::ONE).abs() > T::from_f64(1e-3) {
-            return Err(ctx.err(Invalid::NonUnitVelocity, "centre"));
-        }
-    }
-    Ok(())
-}
-
-/// The checks of a base DS's own fields (with its component count).
-fn check_base_head<T: Scalar, const N: usize, const S: usize, const K: usize>(
-    class: &Class<T, N, S, K>,
-    components: usize,
-    ctx: Ctx,
-) -> Result<(), InvalidModel> {
-    let base = &class.base;
-    let p = &base.p;
-    ctx.all_finite(p.iter().flatten(), "P")?;
-    if components == 0 {
-        return Err(ctx.err(Invalid::NoComponents, "base_ds"));
-    }
-    if base.kind == BaseDsKind::Linear && components != 1 {
-        return Err(ctx.err(Invalid::LinearNeedsOneComponent, "base_ds"));
-    }
-    let eps8 = T::EPSILON * T::from_f64(8.0);
-    let pmax = max_abs(p);
-    for i in 0..N {
-        for j in 0..i {
-            if (p[i][j] - p[j][i]).abs() > T::from_f64(1e-5) * pmax {
-                return Err(ctx.err(Invalid::LyapunovNotSymmetric, "P"));
-            }
-        }
-    }
-    if cholesky(p, eps8 * pmax).is_none() {
-        return Err(ctx.err(Invalid::LyapunovNotPositiveDefinite, "P"));
-    }
-    Ok(())
-}
-
-/// The checks of one component against the base DS's P.
-fn check_component<T: Scalar, const N: usize>(
-    p: &[[T; N]; N],
-    k: &Component<T, N>,
-    ctx: Ctx,
-) -> Result<(), InvalidModel> {
-    ctx.finite(k.prior, "component")?;
-    ctx.finite(k.log_norm, "component")?;
-    ctx.all_finite(k.mean.iter().chain(k.chol.iter().flatten()).chain(k.a.iter().flatten()), "component")?;
-    if !(k.prior > T::ZERO) || k.prior > T::ONE + T::from_f64(1e-6) {
-        return Err(ctx.err(Invalid::BadPrior, "component"));
-    }
-    for i in 0..N {
-        if !(k.chol[i][i] > T::ZERO) || k.chol[i][i + 1..].iter().any(|v| *v != T::ZERO) {
-            return Err(ctx.err(Invalid::BadCholesky, "component"));
-        }
-    }
-    let ln = log_norm(k.prior, &k.chol);
-    if (ln - k.log_norm).abs() > T::from_f64(1e-4) * (T::ONE + ln.abs()) {
-        return Err(ctx.err(Invalid::LogNormMismatch, "component"));
-    }
-    let eps8 = T::EPSILON * T::from_f64(8.0);
-    let q = lyapunov_margin(&k.a, p);
-    if cholesky(&q, eps8 * max_abs(&q)).is_none() {
-        return Err(ctx.err(Invalid::UnstableComponent, "component"));
-    }
-    Ok(())
 }
 
 impl<T: Scalar, const N: usize, const M: usize, const S: usize, const K: usize> Model<T, N, M, S, K> {

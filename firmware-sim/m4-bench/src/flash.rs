@@ -42,7 +42,11 @@ use firmware_sim::node::{
 use firmware_sim::plant::{controller_params, ObjectSim, Scenario, SceneConfig, ServoConfig, Servos};
 use firmware_sim::robot::{forward_kinematics, IkConfig, JointVector, RobotParams};
 
+use super::worst::systick;
 use super::{ctl, mark, stack, synth, Bench};
+
+/// Bytes painted for the per-cycle measurements (they paint every cycle, so a small window).
+const PAINT_WINDOW: u32 = 16 * 1024;
 
 /// The stack the issue allows decode, verify and activation (bytes).
 const STACK_LIMIT: u32 = 8 * 1024;
@@ -138,60 +142,6 @@ impl FlashStorage for RefFlash {
     }
 }
 
-/// SysTick, counting down from 2²⁴ − 1 at the core clock (as `worst.rs` sets it up).
-mod systick {
-    use cortex_m::peripheral::{syst::SystClkSource, SYST};
-
-    pub fn start() {
-        // SAFETY: the benchmark is single-threaded with no interrupts; the modules that use
-        // SysTick run one after another and each sets it up the same way before it starts.
-        let mut p = unsafe { cortex_m::Peripherals::steal() };
-        p.SYST.set_clock_source(SystClkSource::Core);
-        p.SYST.set_reload(0x00FF_FFFF);
-        p.SYST.clear_current();
-        p.SYST.enable_counter();
-    }
-
-    #[inline(always)]
-    pub fn now() -> u32 {
-        SYST::get_current()
-    }
-
-    pub fn since(t0: u32, t1: u32) -> u32 {
-        t0.wrapping_sub(t1) & 0x00FF_FFFF
-    }
-}
-
-/// Stack painting with a small window (the per-cycle measurements paint every cycle).
-mod paint {
-    const PATTERN: u32 = 0x5A3C_A5C3;
-    const WINDOW: u32 = 16 * 1024;
-
-    #[inline(never)]
-    fn fill(top: u32) {
-        let here = cortex_m::register::msp::read() & !3;
-        let mut a = top - WINDOW;
-        while a < here - 64 {
-            // SAFETY: below every live frame and inside RAM (see `stack::paint` in main.rs).
-            unsafe { core::ptr::write_volatile(a as *mut u32, PATTERN) };
-            a += 4;
-        }
-    }
-
-    /// Runs `f`; returns its result and the stack bytes it used below the caller's frame.
-    #[inline(always)]
-    pub fn high_water<R>(f: impl FnOnce() -> R) -> (R, u32) {
-        let top = cortex_m::register::msp::read() & !3;
-        fill(top);
-        let r = f();
-        let mut a = top - WINDOW;
-        // SAFETY: the window painted above; reads only.
-        while a < top && unsafe { core::ptr::read_volatile(a as *const u32) } == PATTERN {
-            a += 4;
-        }
-        (r, top - a)
-    }
-}
 
 /// The signing key of the images (the firmware trusts its public half).
 fn keypair() -> ed25519_compact::KeyPair {
@@ -410,7 +360,7 @@ fn profile<const M: usize, const S: usize, const K: usize>(
     let mut bank = ModelBank::new(src, dst);
     let status = loop {
         slices += 1;
-        let ((t, st), used) = paint::high_water(|| {
+        let ((t, st), used) = stack::high_water_in(PAINT_WINDOW, || {
             let t0 = systick::now();
             let st = rx.work(&mut store, bufs.scratch, bank.standby_mut(), &mut Budget::new(budget));
             (systick::since(t0, systick::now()), st)
@@ -581,7 +531,7 @@ fn lockstep_run<const M: usize, const S: usize>(
             );
         }
         let (mut t0, mut t1) = (0, 0);
-        let ((), _) = paint::high_water(|| {
+        let ((), _) = stack::high_water_in(PAINT_WINDOW, || {
             if measured {
                 mark();
             }

@@ -307,12 +307,12 @@ mod stack {
     const WINDOW: u32 = 128 * 1024;
 
     #[inline(never)]
-    fn paint(top: u32) {
+    fn paint(top: u32, window: u32) {
         // Stop short of this function's own frame.
         let here = cortex_m::register::msp::read() & !3;
-        let mut a = top - WINDOW;
+        let mut a = top - window;
         while a < here - 64 {
-            // SAFETY: [top − WINDOW, here − 64) is below every live frame (the stack grows down
+            // SAFETY: [top − window, here − 64) is below every live frame (the stack grows down
             // from `top` and this function's frame is at `here`) and inside RAM (the stack starts
             // at the top of 4 MiB and the benchmark's frames are far smaller than that).
             unsafe { core::ptr::write_volatile(a as *mut u32, PATTERN) };
@@ -324,10 +324,18 @@ mod stack {
     /// (`WINDOW` if it used all the painted window: the true use is then larger).
     #[inline(always)]
     pub fn high_water<R>(f: impl FnOnce() -> R) -> (R, u32) {
+        high_water_in(WINDOW, f)
+    }
+
+    /// [`high_water`] painting only `window` bytes (≤ `WINDOW`; for measurements repeated every
+    /// cycle).
+    #[inline(always)]
+    pub fn high_water_in<R>(window: u32, f: impl FnOnce() -> R) -> (R, u32) {
+        let window = window.min(WINDOW);
         let top = cortex_m::register::msp::read() & !3;
-        paint(top);
+        paint(top, window);
         let r = f();
-        let mut a = top - WINDOW;
+        let mut a = top - window;
         // SAFETY: the same window, which the code above painted; reads only.
         while a < top && unsafe { core::ptr::read_volatile(a as *const u32) } == PATTERN {
             a += 4;

@@ -84,13 +84,13 @@ fn step_call(c: &mut Controller<'_, 3, 100, 1>, now: Instant, fb: &JointFeedback
     c.step(now, fb, obj)
 }
 
-/// SysTick, counting down from 2²⁴ − 1 at the core clock.
-mod systick {
+/// SysTick, counting down from 2²⁴ − 1 at the core clock (also `flash.rs`'s timer).
+pub(crate) mod systick {
     use cortex_m::peripheral::{syst::SystClkSource, SYST};
 
     pub fn start() {
-        // SAFETY: only this module touches SysTick, and the benchmark is single-threaded with no
-        // interrupts enabled.
+        // SAFETY: the benchmark is single-threaded with no interrupts enabled; its parts that time
+        // with SysTick run one after another and each starts it here before it reads it.
         #[allow(unsafe_code)]
         let mut p = unsafe { cortex_m::Peripherals::steal() };
         p.SYST.set_clock_source(SystClkSource::Core);
