@@ -196,13 +196,13 @@ impl Preprocessing {
     /// duplicates, 0 merged (≤ 1e-5), 1260 kept (151 at rest, 1109 moving)`.
     pub fn summary(&self) -> String {
         format!(
-            "{} samples: {} demo ends, {} at rest on them, {} exact duplicates, {} merged (within {:e}), {} kept ({} at rest, {} moving)",
+            "{} samples: {} demo ends, {} at rest on them, {} exact duplicates, {} merged (within {}), {} kept ({} at rest, {} moving)",
             self.input,
             self.endpoints,
             self.at_rest_end,
             self.duplicates,
             self.merged,
-            self.merge_distance,
+            crate::scale::sig3(self.merge_distance),
             self.kept,
             self.at_rest,
             self.moving

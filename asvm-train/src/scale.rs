@@ -114,7 +114,7 @@ impl SigmaChoice {
 }
 
 /// `v` in three significant digits, as text.
-fn sig3(v: f64) -> String {
+pub(crate) fn sig3(v: f64) -> String {
     if !v.is_finite() {
         return "∞".into();
     }
