@@ -9,7 +9,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$PWD/target}"
 nice -n 10 cargo bench -p asvm-core --bench eval --bench parse
-nice -n 10 cargo bench -p firmware-sim --bench controller
+nice -n 10 cargo bench -p asvm-firmware --bench controller
 [ "${SKIP_TRAIN:-0}" = 1 ] || nice -n 10 cargo bench -p asvm-train --bench train
 scripts/bench-m4.sh
 [ "${SKIP_TRAIN:-0}" = 1 ] || scripts/bench-train.sh

@@ -87,9 +87,10 @@ for line in open(sys.argv[1]):
     m = re.search(r"\s(?:bl|blx|b|b\.w)\s+0x[0-9a-f]+ <([^+>]+)", line)
     if cur and m and m.group(1) != cur:
         funcs[cur].add(m.group(1))
-roots = [f for f in funcs if re.search(r"step_call", f)]
-if not roots:
-    sys.exit("bench-m4: no step_call function in the disassembly")
+# The controller's step (main.rs, worst.rs) and the firmware node's whole cycle (flash.rs).
+roots = [f for f in funcs if re.search(r"step_call|cycle_call", f)]
+if not any("step_call" in f for f in roots) or not any("cycle_call" in f for f in roots):
+    sys.exit("bench-m4: no step_call or no cycle_call function in the disassembly")
 seen, todo, via = set(roots), list(roots), {}
 while todo:
     f = todo.pop()
@@ -105,16 +106,16 @@ def chain(f):
         out.append(via[out[-1]])
     return " <- ".join(out)
 if soft:
-    sys.exit("bench-m4: the step reaches soft-float f64: " + "; ".join(chain(f) for f in soft))
-print(f"step: {len(seen)} functions reachable from {len(roots)} step functions, no soft-float f64 among them")
+    sys.exit("bench-m4: the step or the cycle reaches soft-float f64: " + "; ".join(chain(f) for f in soft))
+print(f"step and cycle: {len(seen)} functions reachable from {len(roots)} step/cycle functions, no soft-float f64 among them")
 PY
 # --- end of the worst-case section ---
 
 # --- Model flash: in-place decode, sliced check, no control gap (issue #14 items 1 and 2) ---
 # The guest (firmware-sim/m4-bench/src/flash.rs) failed the run if a stack of decode, verify or
-# activation exceeded 8 KiB or if the flash added more than a quarter of the median cycle to a
-# control cycle (SysTick); here: its figures (instructions by SysTick, ±40, until the exact
-# counts below).
+# activation exceeded 8 KiB, if the flash added more than a quarter of the median cycle to a
+# control cycle, or if any cycle of the flash took more than 1.25x the median (SysTick); here: its
+# figures (instructions by SysTick, ±40, until the exact counts below).
 python3 - "$out/m4-out.txt" "$out/m4-flash.csv" <<'PY'
 import csv, sys
 stack, image, slices, cycles = {}, {}, {}, {}
@@ -149,6 +150,8 @@ for p, c in cycles.items():
           f" ~{cost} insns ({float(cost_ratio):.3f}x the median)")
     if float(cost_ratio) > 0.25:
         sys.exit(f"bench-m4: the flash added more than a quarter of the median cycle ({p})")
+    if float(ratio) > 1.25:
+        sys.exit(f"bench-m4: a cycle of the flash took more than 1.25x the median cycle ({p})")
 if max(stack[k] for k in stack if k.split("-")[0] in ("decode", "verify", "activate")) > 8192:
     sys.exit("bench-m4: a stack of decode, verify or activation exceeds 8 KiB")
 PY
@@ -275,4 +278,6 @@ for p, r in runs.items():
           f" cost at most {cost[k_cost]:,} ({cost[k_cost] / med:.3f}x the median)")
     if cost[k_cost] > 0.25 * med:
         sys.exit(f"bench-m4: the flash added more than a quarter of the median cycle ({p}, exact)")
+    if during[k_big] > 1.25 * med:
+        sys.exit(f"bench-m4: a cycle of the flash took more than 1.25x the median cycle ({p}, exact)")
 PY

@@ -24,6 +24,8 @@ pub mod check;
 pub mod crc;
 pub mod eval;
 pub mod format;
+#[cfg(feature = "std")]
+pub mod fs;
 mod inplace;
 pub mod linalg;
 pub mod model;

@@ -381,17 +381,37 @@ impl<T: Scalar, const N: usize, const M: usize, const S: usize, const K: usize> 
         self.classes.push(class).map_err(|_| CapacityError { what: Capacity::Classes, needed, capacity: M })
     }
 
-    /// The same model in another scalar type (f64 → f32 for the target, or back for tests).
+    /// The same model in another scalar type (f64 → f32 for the target, or back for tests),
+    /// returned by value: for a large capacity use [`Model::convert_into`].
     pub fn convert<U: Scalar>(&self) -> Model<U, N, M, S, K> {
+        let c = |v: T| U::from_f64(v.to_f64());
+        let mut out = Model::new(c(self.epsilon), c(self.fade_radius));
+        self.convert_into(&mut out);
+        out
+    }
+
+    /// Writes this model, in another scalar type, into `out` (its classes replaced), class by
+    /// class in place: no class or model passes through the stack (e.g. into a
+    /// [`Model::boxed`]).
+    pub fn convert_into<U: Scalar>(&self, out: &mut Model<U, N, M, S, K>) {
         let c = |v: T| U::from_f64(v.to_f64());
         let arr = |a: &[T; N]| a.map(c);
         let mat = |a: &[[T; N]; N]| a.map(|r| r.map(c));
-        let mut out = Model::new(c(self.epsilon), c(self.fade_radius));
+        (out.epsilon, out.fade_radius) = (c(self.epsilon), c(self.fade_radius));
+        out.classes.clear();
         for cl in &self.classes {
-            let mut comps: Vec<Component<U, N>, K> = Vec::new();
+            // Capacities are equal, so neither the class nor a centre or component can overflow.
+            let Some(class) = crate::inplace::push_empty_class(&mut out.classes) else { return };
+            class.label = cl.label.clone();
+            class.attractor = arr(&cl.attractor);
+            class.precision = c(cl.precision);
+            class.bias = c(cl.bias);
+            class.gamma = arr(&cl.gamma);
+            class.curvature = mat(&cl.curvature);
+            class.base.kind = cl.base.kind;
+            class.base.p = mat(&cl.base.p);
             for k in &cl.base.components {
-                // Capacities are equal, so this cannot fail.
-                let _ = comps.push(Component {
+                let _ = class.base.components.push(Component {
                     prior: c(k.prior),
                     mean: arr(&k.mean),
                     chol: mat(&k.chol),
@@ -399,24 +419,44 @@ impl<T: Scalar, const N: usize, const M: usize, const S: usize, const K: usize> 
                     a: mat(&k.a),
                 });
             }
-            let mut centres: Vec<Centre<U, N>, S> = Vec::new();
             for s in &cl.centres {
-                let _ = centres.push(Centre::new(arr(&s.x), c(s.ay), c(s.beta), arr(&s.v)));
+                let _ = class.centres.push(Centre::new(arr(&s.x), c(s.ay), c(s.beta), arr(&s.v)));
             }
-            let mut class = Class {
-                label: cl.label.clone(),
-                attractor: arr(&cl.attractor),
-                precision: c(cl.precision),
-                bias: c(cl.bias),
-                gamma: arr(&cl.gamma),
-                curvature: mat(&cl.curvature),
-                centres,
-                base: BaseDs { kind: cl.base.kind, p: mat(&cl.base.p), components: comps },
-            };
             class.refresh();
-            let _ = out.classes.push(class);
         }
-        out
+    }
+
+    /// Appends a class built in place (as [`Class::new`], no centres yet) and returns it, to set
+    /// its centres ([`Class::set_centres`], [`Class::push_centre`]) and curvature where it lives:
+    /// a class of a large capacity never passes through the stack. Errors: the `M + 1`-th class,
+    /// or a label longer than [`LABEL_CAPACITY`] bytes.
+    pub fn add_class(
+        &mut self,
+        label: &str,
+        attractor: [T; N],
+        precision: T,
+        bias: T,
+        gamma: [T; N],
+        base: BaseDs<T, N, K>,
+    ) -> Result<&mut Class<T, N, S, K>, CapacityError> {
+        let label = Label::try_from(label).map_err(|_| CapacityError {
+            what: Capacity::LabelBytes,
+            needed: label.len(),
+            capacity: LABEL_CAPACITY,
+        })?;
+        let needed = self.classes.len() + 1;
+        let class = crate::inplace::push_empty_class(&mut self.classes).ok_or(CapacityError {
+            what: Capacity::Classes,
+            needed,
+            capacity: M,
+        })?;
+        class.label = label;
+        class.attractor = attractor;
+        class.precision = precision;
+        class.bias = bias;
+        class.gamma = gamma;
+        class.base = base;
+        Ok(class)
     }
 
     /// The most kernel centres any class uses.

@@ -9,6 +9,7 @@ use asvm_core::{CapacityError, EvalError, FormatError};
 use clarabel::solver::SolverError;
 
 use crate::base_ds::BaseDsError;
+use crate::scale::CapacityHint;
 
 /// Everything that can go wrong between a CSV file and a model file.
 #[derive(Debug, thiserror::Error)]
@@ -124,16 +125,33 @@ pub enum TrainError {
         /// What the fit said.
         source: BaseDsError,
     },
-    /// The model fails a check of the trainer's own.
-    #[error("model: {0}")]
-    Model(String),
+    /// A Gaussian component of a class's base DS has a covariance that is not positive definite,
+    /// so it has no Cholesky factor for the model file to store.
+    #[error("model: class '{class}': base DS component {component}: covariance not positive definite")]
+    Covariance {
+        /// The class.
+        class: String,
+        /// The component, 0-based (in the order of `asvm inspect --json`).
+        component: usize,
+    },
     /// The model (or one class of it) does not fit the evaluator's fixed capacity.
-    #[error("model: {}exceeds the evaluator's capacity: {source}", class_prefix(.class))]
+    #[error("model: {}", capacity_message(.class, .source, .hint.as_deref()))]
     Capacity {
         /// The class, if one class does not fit.
         class: Option<String>,
         /// Which capacity, and by how much.
         source: CapacityError,
+        /// For kernel centres found while training: the σ of the fit, the data's, and what to
+        /// change (the message is then [`CapacityHint::explain`]).
+        hint: Option<Box<CapacityHint>>,
+    },
+    /// A figure could not be drawn or encoded (nothing is written).
+    #[error("plotting {}: {source}", .path.display())]
+    Plot {
+        /// The figure's file.
+        path: PathBuf,
+        /// What the drawing library or the PNG encoder said.
+        source: Box<dyn std::error::Error + Send + Sync>,
     },
     /// The model could not be encoded in the model-file format (its contents fail the format's
     /// validation).
@@ -214,8 +232,14 @@ impl TrainError {
     }
 }
 
-fn class_prefix(class: &Option<String>) -> String {
-    class.as_ref().map_or(String::new(), |c| format!("class '{c}' "))
+fn capacity_message(class: &Option<String>, source: &CapacityError, hint: Option<&CapacityHint>) -> String {
+    match hint {
+        Some(h) => h.explain(class.as_deref(), source.needed, source.capacity),
+        None => {
+            let prefix = class.as_ref().map_or(String::new(), |c| format!("class '{c}' "));
+            format!("{prefix}exceeds the evaluator's capacity: {source}")
+        }
+    }
 }
 
 /// Shorthand.
@@ -228,6 +252,7 @@ mod tests {
     use asvm_core::Capacity;
 
     use super::*;
+    use crate::scale::SigmaSource;
 
     /// A wrapped library error is the variant's source, and the message stays the one line the
     /// CLI prints.
@@ -237,12 +262,12 @@ mod tests {
         let cases = [
             (TrainError::model_file("m.asvm", FormatError::BadMagic), "m.asvm: not a model file (bad magic)"),
             (
-                TrainError::Capacity { class: Some("a".into()), source: cap(Capacity::Centres, 3, 2) },
+                TrainError::Capacity { class: Some("a".into()), source: cap(Capacity::Centres, 3, 2), hint: None },
                 "model: class 'a' exceeds the evaluator's capacity: kernel centres per class (S) exceeded: needs 3, \
                  capacity 2 (over by 1)",
             ),
             (
-                TrainError::Capacity { class: None, source: cap(Capacity::Classes, 9, 8) },
+                TrainError::Capacity { class: None, source: cap(Capacity::Classes, 9, 8), hint: None },
                 "model: exceeds the evaluator's capacity: classes (M) exceeded: needs 9, capacity 8 (over by 1)",
             ),
             (
@@ -270,6 +295,25 @@ mod tests {
                 TrainError::Thread { what: "thread pool".into(), source: Box::new(std::io::Error::other("no room")) },
                 "thread pool: no room",
             ),
+            (
+                TrainError::Plot { path: "flow.png".into(), source: Box::new(std::io::Error::other("no room")) },
+                "plotting flow.png: no room",
+            ),
+            (
+                TrainError::Capacity {
+                    class: Some("Loop".into()),
+                    source: cap(Capacity::Centres, 1145, 1024),
+                    hint: Some(Box::new(CapacityHint {
+                        sigma: 0.3,
+                        sigma_source: SigmaSource::Option,
+                        data_sigma: None,
+                    })),
+                },
+                "model: class 'Loop' needs 1145 kernel centres (support vectors); the evaluator holds 1024 per class \
+                 (asvm_core::profile::MAX_CENTRES). The kernel is too narrow for these data: σ = 0.3. Give a larger \
+                 --sigma, or fewer points (e.g. every k-th sample of each demonstration); a larger capacity means \
+                 rebuilding asvm-core and the firmware with a larger MAX_CENTRES",
+            ),
         ];
         for (e, want) in cases {
             assert_eq!(e.to_string(), want);
@@ -283,5 +327,7 @@ mod tests {
         assert!(key.to_string().starts_with("key: not an Ed25519 secret key: ") && !key.to_string().contains('\n'));
         assert!(key.source().is_some());
         assert!(TrainError::Parameter("x".into()).source().is_none());
+        let cov = TrainError::Covariance { class: "a".into(), component: 2 };
+        assert_eq!(cov.to_string(), "model: class 'a': base DS component 2: covariance not positive definite");
     }
 }

@@ -645,7 +645,10 @@ fn solve_smo_for(
 /// quantities exactly 0 at free β, ∇h(x*) = 0, Σαy = 0 — solved here by SVD (minimum norm, as Q
 /// is often singular). The polished point is kept only if it stays feasible (α > 0, 0 < β < C)
 /// and satisfies the KKT conditions of every other variable on the whole data set; otherwise
-/// the solver's own point is returned unchanged.
+/// the solver's own point is returned unchanged. A solver point that is already exact (an
+/// active-set point, [`crate::pdas`]'s, with a KKT residual below 1e-8) and has a duality gap no
+/// larger than its polish's is returned as the polished point: the SVD solve is not always the
+/// more accurate one.
 pub fn polish(p: &ClassProblem, sol: &QpSolution, o: &ClassFitOptions) -> (QpSolution, bool) {
     let n = p.dim;
     let lam = p.precision;
@@ -665,9 +668,14 @@ pub fn polish(p: &ClassProblem, sol: &QpSolution, o: &ClassFitOptions) -> (QpSol
     tries.push(sol.curvature.clone());
     for z in tries {
         let (out, ok) = polish_with(p, sol, o, &z);
-        if ok && hessian_holds(p, &out) && polish_exact(p, &out) {
-            return (out, true);
+        let Some(k) = (ok && hessian_holds(p, &out)).then(|| polish_exact(p, &out)).flatten() else { continue };
+        if sol.exact_zeros
+            && hessian_holds(p, sol)
+            && polish_exact(p, sol).is_some_and(|k0| k0.gap_relative <= k.gap_relative)
+        {
+            return (sol.clone(), true);
         }
+        return (out, true);
     }
     (sol.clone(), false)
 }
@@ -675,10 +683,10 @@ pub fn polish(p: &ClassProblem, sol: &QpSolution, o: &ClassFitOptions) -> (QpSol
 /// Whether a polished point is the KKT point it claims: its own linear system solved (the SVD's
 /// cutoff on a nearly singular active set can leave margins off by 1e-5) and Z complementary to
 /// the Hessian constraint (Z is held at the point it came from, whose δ may differ). Judged by
-/// the KKT certificate's residual, at 1e-8.
-fn polish_exact(p: &ClassProblem, sol: &QpSolution) -> bool {
+/// the KKT certificate's residual, at 1e-8: the certificate if it is.
+fn polish_exact(p: &ClassProblem, sol: &QpSolution) -> Option<crate::kkt::KktCertificate> {
     let h = h_from_solution(p, sol, 0.0);
-    crate::kkt::certificate(p, sol, &h).residual_relative <= POLISH_RESIDUAL
+    Some(crate::kkt::certificate(p, sol, &h)).filter(|k| k.residual_relative <= POLISH_RESIDUAL)
 }
 
 /// The largest KKT residual a polished point may have ([`polish_exact`]).

@@ -1,6 +1,6 @@
 //! `asvm flash MODEL --bus IF [--key KEY]`: sends a signed model image to the running firmware
 //! over SocketCAN with the stop-and-wait protocol of `docs/can-protocol.md` §7
-//! ([`firmware_sim::node::FlashSender`]) and reports how the firmware answered.
+//! ([`asvm_firmware::node::FlashSender`]) and reports how the firmware answered.
 //!
 //! The transfer needs SocketCAN: cargo feature `flash` (on by default) on Linux. Built without it
 //! (`--no-default-features`, or another OS) the trainer has no CAN crate, and `asvm flash` still
@@ -12,15 +12,19 @@ use std::time::Duration;
 use std::time::Instant;
 
 #[cfg(all(feature = "flash", target_os = "linux"))]
-use firmware_sim::can::message::{decode_frame, encode, Message};
+use asvm_firmware::can::message::{decode_frame, encode, Message};
 #[cfg(all(feature = "flash", target_os = "linux"))]
-use firmware_sim::can::msg::flash::FlashAction;
+use asvm_firmware::can::msg::flash::FlashAction;
 #[cfg(all(feature = "flash", target_os = "linux"))]
-use firmware_sim::can::socketcan::SocketCanBus;
+use asvm_firmware::can::CanBus;
 #[cfg(all(feature = "flash", target_os = "linux"))]
-use firmware_sim::can::CanBus;
+use asvm_firmware::node::{FlashOutcome, FlashSender, SenderStep};
 #[cfg(all(feature = "flash", target_os = "linux"))]
-use firmware_sim::node::{FlashOutcome, FlashSender, SenderStep};
+use asvm_firmware::time;
+#[cfg(all(feature = "flash", target_os = "linux"))]
+use asvm_linux::host::{micros, node_instant};
+#[cfg(all(feature = "flash", target_os = "linux"))]
+use asvm_linux::socketcan::SocketCanBus;
 
 use crate::error::{Result, TrainError};
 use crate::sign::{read_secret, sign_model};
@@ -29,7 +33,7 @@ use crate::sign::{read_secret, sign_model};
 /// then refuses it), else MODEL signed with `key`.
 pub fn image_for(model: &Path, key: Option<&Path>) -> Result<Vec<u8>> {
     let bytes = std::fs::read(model).map_err(|e| TrainError::io(model, e))?;
-    let most = usize::from(u16::MAX) * firmware_sim::can::msg::flash::SEGMENT_PAYLOAD;
+    let most = usize::from(u16::MAX) * asvm_firmware::can::msg::flash::SEGMENT_PAYLOAD;
     if bytes.len() > most {
         return Err(TrainError::Dataset {
             path: model.into(),
@@ -61,12 +65,13 @@ pub fn send_image(
     mut progress: impl FnMut(u16, u16),
 ) -> std::result::Result<FlashOutcome, String> {
     let start = Instant::now();
-    let mut sender = FlashSender::new(image, action).with_ack_timeout_us(ack_timeout.as_micros() as u64);
-    let total = image.len().div_ceil(firmware_sim::can::msg::flash::SEGMENT_PAYLOAD) as u16;
+    let mut sender = FlashSender::new(image, action).with_ack_timeout(time::Duration::from_micros(micros(ack_timeout)));
+    let total = image.len().div_ceil(asvm_firmware::can::msg::flash::SEGMENT_PAYLOAD) as u16;
     let mut status = None;
     loop {
-        let now_us = start.elapsed().as_micros() as u64;
-        match sender.step(now_us, status.take().as_ref()) {
+        // The monotonic clock as the sender's (µs since the start).
+        let now = node_instant(start.elapsed());
+        match sender.step(now, status.take().as_ref()) {
             SenderStep::Send(m) => {
                 bus.transmit(&encode(&m)).map_err(|e| format!("{}: {e}", bus.name()))?;
                 progress(sender.acknowledged(), total);
@@ -106,8 +111,8 @@ pub fn flash_cmd(
 ) -> Result<String> {
     image_for(model, key)?;
     Err(TrainError::Parameter(format!(
-        "CAN interface {bus}: this asvm was built without SocketCAN (cargo feature `flash` of asvm-train, \
-         Linux only), so it cannot flash"
+        "CAN interface {bus}: this asvm was built without SocketCAN, so it cannot flash: install it with \
+         `cargo install --path asvm-train --features flash` (Linux only)"
     )))
 }
 

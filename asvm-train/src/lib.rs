@@ -19,6 +19,7 @@ pub mod kkt;
 pub mod model_io;
 pub mod newton;
 pub mod outputs;
+pub mod pdas;
 pub mod problem;
 pub mod progress;
 pub mod qp;

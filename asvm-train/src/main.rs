@@ -96,8 +96,9 @@ fn classify(e: &TrainError, inputs: &[PathBuf]) -> Option<u8> {
         TrainError::Solver { .. }
         | TrainError::SolverSetup { .. }
         | TrainError::BaseDs { .. }
-        | TrainError::Model(_)
+        | TrainError::Covariance { .. }
         | TrainError::Capacity { .. }
+        | TrainError::Plot { .. }
         | TrainError::Encode { .. }
         | TrainError::Unstorable { .. }
         | TrainError::Device { .. }
@@ -716,8 +717,9 @@ fn fit_cmd(cmd: Cmd) -> Result<()> {
     outs.input(&data).output(&output, "--output").output(&report_path, "--report");
     outs.check()?;
     let ds = Dataset::load_with(&data, &ReadOptions { ignore: ignore_columns })?;
-    // σ from the data when not given (asvm_train::scale; the fit report records the value); a
-    // given σ far from it is a warning.
+    // σ from the data when not given (asvm_train::scale): o.sigma stays SIGMA_FROM_DATA, so that
+    // train() takes the same σ and the fit report says it came from the data. A given σ far from
+    // it is a warning.
     match sigma {
         Some(s) => {
             o.sigma = s;
@@ -729,7 +731,6 @@ fn fit_cmd(cmd: Cmd) -> Result<()> {
         None => {
             let choice = asvm_train::scale::default_sigma(&ds, &o.attractors, &data)?;
             asvm_train::progress::info(&format!("asvm: sigma = {}", choice.explain()));
-            o.sigma = choice.sigma;
         }
     }
     let progress = asvm_train::progress::FitProgress::new(ds.classes.len());
@@ -1101,14 +1102,16 @@ mod tests {
             (TrainError::Can { bus: s(), source: std::io::Error::other("x") }, EXIT_USAGE),
             (TrainError::Device { device: s(), msg: s() }, EXIT_FAILURE),
             (TrainError::BaseDs { class: s(), source: asvm_train::base_ds::BaseDsError::Empty }, EXIT_FAILURE),
-            (TrainError::Model(s()), EXIT_FAILURE),
+            (TrainError::Covariance { class: s(), component: 0 }, EXIT_FAILURE),
             (
                 TrainError::Capacity {
                     class: None,
                     source: asvm_core::CapacityError { what: asvm_core::Capacity::Classes, needed: 9, capacity: 8 },
+                    hint: None,
                 },
                 EXIT_FAILURE,
             ),
+            (TrainError::Plot { path: "flow.png".into(), source: Box::new(std::io::Error::other("x")) }, EXIT_FAILURE),
             (TrainError::Encode { source: asvm_core::FormatError::BufferTooSmall { needed: 1 } }, EXIT_FAILURE),
             (TrainError::Array { array: s(), row: 0, msg: s() }, EXIT_USAGE),
             (

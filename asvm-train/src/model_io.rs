@@ -6,7 +6,8 @@ use std::path::Path;
 
 use asvm_core::profile::{Standard, DIMS};
 use asvm_core::{
-    BaseDs, BaseDsKind, Capacity, CapacityError, Centre, Class, Component, FormatError, Header, Scalar, ScalarKind,
+    BaseDs, BaseDsKind, Capacity, CapacityError, Centre, Class, Component, FormatError, Header, Model, Scalar,
+    ScalarKind,
 };
 use schemars::JsonSchema;
 use serde::Serialize;
@@ -43,6 +44,9 @@ pub struct TrainedModel {
     pub dim: usize,
     /// Kernel width σ.
     pub sigma: f64,
+    /// The rule's figures when σ came from the data ([`crate::scale::default_sigma`]); None when
+    /// σ was given ([`crate::scale::SigmaSource`]).
+    pub sigma_choice: Option<crate::scale::SigmaChoice>,
     /// C.
     pub c: f64,
     /// ε.
@@ -59,7 +63,7 @@ pub struct TrainedModel {
 }
 
 fn capacity(class: Option<&str>) -> impl FnOnce(CapacityError) -> TrainError + '_ {
-    move |source| TrainError::Capacity { class: class.map(str::to_owned), source }
+    move |source| TrainError::Capacity { class: class.map(str::to_owned), source, hint: None }
 }
 
 fn mat<T: Scalar, const N: usize>(m: &nalgebra::DMatrix<f64>) -> [[T; N]; N] {
@@ -70,18 +74,19 @@ fn arr<T: Scalar, const N: usize>(v: &[f64]) -> [T; N] {
     core::array::from_fn(|i| T::from_f64(v[i]))
 }
 
-/// The core base DS of a fit.
-pub fn core_base<T: Scalar, const N: usize, const K: usize>(b: &BaseDsFit) -> Result<BaseDs<T, N, K>> {
+/// The core base DS of the fit `b` of class `label`.
+pub fn core_base<T: Scalar, const N: usize, const K: usize>(label: &str, b: &BaseDsFit) -> Result<BaseDs<T, N, K>> {
     let p = mat::<T, N>(&b.p);
     let comps: Vec<Component<T, N>> = b
         .components
         .iter()
-        .map(|c| {
+        .enumerate()
+        .map(|(component, c)| {
             let l = c
                 .cov
                 .clone()
                 .cholesky()
-                .ok_or_else(|| TrainError::Model("a component covariance is not positive definite".into()))?;
+                .ok_or_else(|| TrainError::Covariance { class: label.to_owned(), component })?;
             Ok(Component::new(T::from_f64(c.prior), arr(c.mean.as_slice()), mat(&l.l()), mat(&c.a)))
         })
         .collect::<Result<_>>()?;
@@ -109,18 +114,20 @@ macro_rules! dispatch_dim {
     };
 }
 
-/// The core class of `h` with base DS `base`: exactly the numbers a model file stores for it
-/// (every number rounded once to `T`, Z mirrored so that it is exactly symmetric). The model
-/// file ([`TrainedModel::to_bytes`]) and the fit checks of the stored class
-/// ([`stored_eval`]) both go through here.
-fn core_class<T: Scalar, const N: usize, const S: usize, const K: usize>(
+/// Appends the core class of `h` with base DS `base` to `model`, built where it lives (no
+/// class-sized temporary): exactly the numbers a model file stores for it (every number rounded
+/// once to `T`, Z mirrored so that it is exactly symmetric). The model file
+/// ([`TrainedModel::to_bytes`]) and the fit checks of the stored class ([`stored_eval`]) both go
+/// through here.
+fn add_core_class<'m, T: Scalar, const N: usize, const M: usize, const S: usize, const K: usize>(
+    model: &'m mut Model<T, N, M, S, K>,
     label: &str,
     h: &HFunction,
     base: BaseDs<T, N, K>,
-) -> Result<Class<T, N, S, K>> {
-    let mut class =
-        Class::new(label, arr(&h.attractor), T::from_f64(h.precision), T::from_f64(h.bias), arr(&h.gamma), base)
-            .map_err(capacity(Some(label)))?;
+) -> Result<&'m Class<T, N, S, K>> {
+    let class = model
+        .add_class(label, arr(&h.attractor), T::from_f64(h.precision), T::from_f64(h.bias), arr(&h.gamma), base)
+        .map_err(capacity(Some(label)))?;
     // Rounded once and mirrored, so the stored Z is exactly symmetric.
     for i in 0..N {
         for j in 0..=i {
@@ -139,8 +146,7 @@ fn core_model<T: Scalar, const N: usize>(m: &TrainedModel) -> Result<Box<Standar
     let mut out: Box<Standard<T, N>> = Standard::boxed();
     (out.epsilon, out.fade_radius) = (T::from_f64(m.epsilon), T::from_f64(m.fade_radius));
     for c in &m.classes {
-        let class = core_class(&c.label, &c.h, core_base(&c.base)?)?;
-        out.push_class(class).map_err(capacity(None))?;
+        add_core_class(&mut *out, &c.label, &c.h, core_base(&c.label, &c.base)?)?;
     }
     Ok(out)
 }
@@ -168,7 +174,8 @@ fn stored_eval_n<T: Scalar + Send + Sync, const N: usize>(
     let minus_eye = eye.map(|r| r.map(|v| -v));
     // The base DS does not enter h; a class needs one.
     let base = BaseDs::<T, N, 1>::linear(minus_eye, eye).map_err(capacity(None))?;
-    let class: Box<Class<T, N, { asvm_core::profile::MAX_CENTRES }, 1>> = Box::new(core_class(label, h, base)?);
+    let mut one: Box<Model<T, N, 1, { asvm_core::profile::MAX_CENTRES }, 1>> = Model::boxed();
+    let class = add_core_class(&mut *one, label, h, base)?;
     let eval = |x: &[T; N]| {
         let mut g = [T::ZERO; N];
         let v = class.value_and_gradient(x, &mut g);
@@ -242,6 +249,12 @@ impl TrainedModel {
         ModelReport {
             dim: self.dim,
             sigma: self.sigma,
+            sigma_source: if self.sigma_choice.is_some() {
+                crate::scale::SigmaSource::Data
+            } else {
+                crate::scale::SigmaSource::Option
+            },
+            sigma_rule: self.sigma_choice.as_ref().map(Into::into),
             c: self.c,
             epsilon: self.epsilon,
             fade_radius: self.fade_radius,
@@ -275,6 +288,11 @@ pub struct ModelReport {
     pub dim: usize,
     /// Kernel width σ.
     pub sigma: f64,
+    /// Where σ came from: `option` (given: `--sigma`, `sigma=` in Python, the σ a grid search
+    /// selected) or `data` (the rule of `asvm_train::scale::default_sigma`, docs/cli.md).
+    pub sigma_source: crate::scale::SigmaSource,
+    /// The rule's inputs when σ came from the data (null when it was given).
+    pub sigma_rule: Option<crate::scale::SigmaRule>,
     /// Upper bound C of the Lyapunov multipliers β.
     #[serde(rename = "C")]
     pub c: f64,
@@ -471,10 +489,10 @@ pub fn parse_scalar(s: &str) -> Result<ScalarKind> {
 }
 
 /// Writes `bytes` to `path` through a synced temporary file in the same folder and a rename, so a
-/// failure never leaves a partial file behind: [`firmware_sim::fs::write_atomic`] with the
+/// failure never leaves a partial file behind: [`asvm_core::fs::write_atomic`] with the
 /// trainer's error (naming `path`).
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    firmware_sim::fs::write_atomic(path, bytes).map_err(|e| TrainError::io(path, e))
+    asvm_core::fs::write_atomic(path, bytes).map_err(|e| TrainError::io(path, e))
 }
 
 /// Reads a model file's bytes and its header; of a signed image (`asvm sign`), the model's
@@ -637,5 +655,24 @@ pub fn eval_points(bytes: &[u8], header: &Header, path: &Path, points: &[Vec<f64
         Some(ScalarKind::F32) => dispatch_dim!(header.dim as usize, eval_n, f32, (bytes, path, points)),
         Some(ScalarKind::F64) => dispatch_dim!(header.dim as usize, eval_n, f64, (bytes, path, points)),
         None => Err(TrainError::Dataset { path: path.into(), msg: format!("unknown scalar type {}", header.scalar) }),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::base_ds::{fit_linear, BaseDsOptions};
+
+    /// A base DS whose component covariance has no Cholesky factor is an error naming the class
+    /// and the component.
+    #[test]
+    fn a_covariance_not_positive_definite_names_its_class_and_component() {
+        let x: Vec<[f64; 2]> = (1..20).map(|i| [i as f64 * 0.1, (i as f64 * 0.3).sin()]).collect();
+        let v: Vec<[f64; 2]> = x.iter().map(|p| [-p[0], -p[1]]).collect();
+        let mut b = fit_linear(&x, &v, &[0.0, 0.0], &BaseDsOptions::default()).unwrap();
+        assert!(core_base::<f64, 2, 1>("a", &b).is_ok());
+        b.components[0].cov = nalgebra::DMatrix::from_row_slice(2, 2, &[1.0, 2.0, 2.0, 1.0]);
+        let e = core_base::<f64, 2, 1>("a", &b).unwrap_err();
+        assert!(matches!(&e, TrainError::Covariance { class, component: 0 } if class == "a"), "{e:?}");
     }
 }

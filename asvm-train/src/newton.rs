@@ -31,6 +31,8 @@ use faer::{Mat, Side};
 use rayon::prelude::*;
 
 use crate::error::Result;
+use crate::fit::h_from_solution;
+use crate::kkt::certificate;
 use crate::problem::ClassProblem;
 use crate::qp::{svec, QpSolution};
 use crate::smo::{assemble, project_psd, z_exact, Data};
@@ -54,6 +56,9 @@ pub struct NewtonSettings {
     pub max_free: usize,
     /// Wall-time limit in seconds (default 300).
     pub max_seconds: f64,
+    /// The exact finish of the face the method converged on ([`crate::pdas`]), kept if the KKT
+    /// certificate of its point is better (default on).
+    pub face: Option<crate::pdas::PdasSettings>,
 }
 
 impl Default for NewtonSettings {
@@ -65,6 +70,7 @@ impl Default for NewtonSettings {
             max_steps: 20_000,
             max_free: 5000,
             max_seconds: 300.0,
+            face: Some(crate::pdas::PdasSettings::default()),
         }
     }
 }
@@ -86,24 +92,87 @@ pub struct NewtonOutcome {
     pub free: usize,
 }
 
-struct Work<'a> {
-    d: Data<'a>,
-    x: Vec<f64>,
-    t: Vec<f64>,
-    wt: Vec<f64>,
+/// The state of a finish on [`Data`]'s layout (shared with [`crate::pdas`]).
+pub(crate) struct Work<'a> {
+    pub(crate) d: Data<'a>,
+    pub(crate) x: Vec<f64>,
+    pub(crate) t: Vec<f64>,
+    pub(crate) wt: Vec<f64>,
     /// Free variables, and Q̃ between them (row-major, |F|²).
-    f: Vec<usize>,
-    k: Vec<f64>,
+    pub(crate) f: Vec<usize>,
+    pub(crate) k: Vec<f64>,
     /// The gradient at the free variables.
-    gf: Vec<f64>,
+    pub(crate) gf: Vec<f64>,
     /// Q̃x at every variable as of `x_ref`, and updates since it was computed in full.
     red: Vec<f64>,
     x_ref: Vec<f64>,
     updates: usize,
+    /// The rounding bound of the gradient at every variable, ε(Σ_l |Q̃_kl x_l| + |(Wt)_k| +
+    /// |q_k|), as of the last full product: a multiplier within it of its bound has no measurable
+    /// sign.
+    pub(crate) noise: Vec<f64>,
 }
 
-impl Work<'_> {
-    fn ub(&self, k: usize) -> f64 {
+impl<'a> Work<'a> {
+    /// The state at `start` (α, β clamped to the box and Σ yα = 0; Z projected on the PSD cone),
+    /// with the Z block's quadratic term and its largest eigenvalue.
+    pub(crate) fn start(p: &'a ClassProblem, start: &QpSolution) -> (Self, nalgebra::DMatrix<f64>, f64) {
+        let d = Data::new(p);
+        let (na, n, nz, dim) = (d.na, d.n, d.nz, p.dim);
+        let mut x: Vec<f64> = (0..n)
+            .map(|k| {
+                if k < na {
+                    start.alpha.get(k).copied().unwrap_or(0.0).max(0.0)
+                } else {
+                    start.beta.get(k - na).copied().unwrap_or(0.0).clamp(0.0, p.c_beta)
+                }
+            })
+            .collect();
+        balance(p, &mut x);
+        let t = if nz > 0 && start.curvature.len() == dim * dim {
+            project_psd(dim, &svec(dim, &start.curvature))
+        } else {
+            vec![0.0; nz]
+        };
+        let a_zz = nalgebra::DMatrix::from_fn(nz, nz, |m, l| d.e.zz(m, l));
+        let lip = if nz > 0 { a_zz.symmetric_eigenvalues().max().max(1e-300) } else { 1.0 };
+        let mut w = Work {
+            d,
+            x,
+            t: vec![],
+            wt: vec![0.0; n],
+            f: vec![],
+            k: vec![],
+            gf: vec![],
+            red: vec![],
+            x_ref: vec![],
+            updates: 0,
+            noise: vec![],
+        };
+        w.set_t(t);
+        (w, a_zz, lip)
+    }
+
+    /// The QP's solution at the current point.
+    pub(crate) fn solution(
+        &self,
+        p: &ClassProblem,
+        a_zz: &nalgebra::DMatrix<f64>,
+        steps: usize,
+        seconds: f64,
+    ) -> QpSolution {
+        let (_, full, _) = self.products();
+        let mut sv = vec![0.0; p.dim];
+        for k in 0..self.d.n {
+            for (c, u) in self.d.uk(k).iter().enumerate() {
+                sv[c] += u * self.x[k];
+            }
+        }
+        let steps = steps.min(u32::MAX as usize) as u32;
+        assemble(p, &self.d, &self.x, &sv, &full, &self.wt, &self.t, a_zz, steps, seconds)
+    }
+
+    pub(crate) fn ub(&self, k: usize) -> f64 {
         if k < self.d.na {
             f64::INFINITY
         } else {
@@ -111,38 +180,50 @@ impl Work<'_> {
         }
     }
 
-    fn qt(&self, l: usize, k: usize) -> f64 {
+    pub(crate) fn qt(&self, l: usize, k: usize) -> f64 {
         self.d.reduced(l, k, self.d.full(l, k))
     }
 
-    /// Q̃ x at every variable, and Q x (full Q).
-    fn products(&self) -> (Vec<f64>, Vec<f64>) {
+    /// Q̃ x at every variable, Q x (full Q), and Σ_l |Q̃_kl x_l| bounded above (the size of the
+    /// terms the product sums).
+    fn products(&self) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
         let d = &self.d;
         let nnz: Vec<(usize, f64)> = (0..d.n).filter(|&k| self.x[k] != 0.0).map(|k| (k, self.x[k])).collect();
         let dim = d.p.dim;
-        let mut s = vec![0.0; dim];
+        let (mut s, mut s_abs) = (vec![0.0; dim], vec![0.0; dim]);
         for &(k, v) in &nnz {
             for (c, u) in d.uk(k).iter().enumerate() {
                 s[c] += u * v;
+                s_abs[c] += (u * v).abs();
             }
         }
-        let full: Vec<f64> = (0..d.n)
+        let (full, size): (Vec<f64>, Vec<f64>) = (0..d.n)
             .into_par_iter()
             .with_min_len(256)
-            .map(|l| nnz.iter().map(|&(k, v)| d.full(l, k) * v).sum())
-            .collect();
+            .map(|l| {
+                nnz.iter().fold((0.0, 0.0), |(a, b), &(k, v)| {
+                    let t = d.full(l, k) * v;
+                    (a + t, b + t.abs())
+                })
+            })
+            .unzip();
         let red =
             (0..d.n).map(|l| full[l] - d.uk(l).iter().zip(&s).map(|(a, b)| a * b).sum::<f64>() / d.two_lam).collect();
-        (red, full)
+        let size = (0..d.n)
+            .map(|l| size[l] + d.uk(l).iter().zip(&s_abs).map(|(a, b)| a.abs() * b).sum::<f64>() / d.two_lam)
+            .collect();
+        (red, full, size)
     }
 
     /// The gradient g = Q̃x + Wt + q at every variable: Q̃x updated by the columns of the
     /// variables that changed since the last call (a few hundred where x has thousands of
     /// nonzeros at C), and in full every 20 calls against the drift of rounding.
-    fn gradient(&mut self) -> Vec<f64> {
+    pub(crate) fn gradient(&mut self) -> Vec<f64> {
         let n = self.d.n;
         if self.red.len() != n || self.updates >= 20 {
-            self.red = self.products().0;
+            let (red, _, size) = self.products();
+            self.red = red;
+            self.noise = (0..n).map(|k| f64::EPSILON * (size[k] + self.wt[k].abs() + self.d.q[k].abs())).collect();
             self.updates = 0;
         } else {
             let changed: Vec<(usize, f64)> =
@@ -161,7 +242,7 @@ impl Work<'_> {
         (0..n).map(|k| self.red[k] + self.wt[k] + self.d.q[k]).collect()
     }
 
-    fn set_t(&mut self, t: Vec<f64>) {
+    pub(crate) fn set_t(&mut self, t: Vec<f64>) {
         let nz = self.d.nz;
         for k in 0..self.d.n {
             self.wt[k] = (0..nz).map(|m| self.d.w[k * nz + m] * t[m]).sum();
@@ -170,7 +251,7 @@ impl Work<'_> {
     }
 
     /// F becomes `keep` (positions in the old F) followed by `add` (variables).
-    fn reshape(&mut self, keep: &[usize], add: &[usize]) {
+    pub(crate) fn reshape(&mut self, keep: &[usize], add: &[usize]) {
         let m0 = self.f.len();
         let newf: Vec<usize> = keep.iter().map(|&i| self.f[i]).chain(add.iter().copied()).collect();
         let m = newf.len();
@@ -228,7 +309,7 @@ impl Run<'_> {
 
 /// The bias (the multiplier of Σ yα = 0): from the free α, else the middle of what the α at 0
 /// allow.
-fn bias(p: &ClassProblem, g: &[f64], free_alpha: &[usize]) -> f64 {
+pub(crate) fn bias(p: &ClassProblem, g: &[f64], free_alpha: &[usize]) -> f64 {
     if !free_alpha.is_empty() {
         return free_alpha.iter().map(|&k| -g[k] * p.ay[k]).sum::<f64>() / free_alpha.len() as f64;
     }
@@ -243,22 +324,43 @@ fn bias(p: &ClassProblem, g: &[f64], free_alpha: &[usize]) -> f64 {
     }
 }
 
+/// The Jacobi-scaled Cholesky factor of an m × m block (row-major) + εI, kept to solve for
+/// several right-hand sides.
+pub(crate) struct DenseFactor {
+    llt: faer::linalg::solvers::Llt<f64>,
+    sc: Vec<f64>,
+}
+
+impl DenseFactor {
+    /// Factorises the Jacobi-scaled `k` + εI; `None` if no ε up to 1e-3 makes it positive
+    /// definite.
+    pub(crate) fn new(k: &[f64], m: usize) -> Option<Self> {
+        let sc: Vec<f64> = (0..m).map(|i| 1.0 / k[i * m + i].max(1e-300).sqrt()).collect();
+        let mut eps = 1e-11;
+        let llt = loop {
+            let a = Mat::<f64>::from_fn(m, m, |i, j| k[i * m + j] * sc[i] * sc[j] + if i == j { eps } else { 0.0 });
+            match a.llt(Side::Lower) {
+                Ok(l) => break l,
+                Err(_) if eps < 1e-3 => eps *= 100.0,
+                Err(_) => return None,
+            }
+        };
+        Some(DenseFactor { llt, sc })
+    }
+
+    /// The solutions for the columns of `rhs` (m-vectors).
+    pub(crate) fn solve(&self, rhs: &[Vec<f64>]) -> Vec<Vec<f64>> {
+        let (m, sc) = (self.sc.len(), &self.sc);
+        let mut b = Mat::<f64>::from_fn(m, rhs.len(), |i, c| rhs[c][i] * sc[i]);
+        self.llt.solve_in_place(b.as_mut());
+        (0..rhs.len()).map(|c| (0..m).map(|i| b[(i, c)] * sc[i]).collect()).collect()
+    }
+}
+
 /// Factorises the Jacobi-scaled `k` (m × m, row-major) + εI and solves for the columns of `rhs`
 /// (m × c, column-major vectors); `None` if no ε up to 1e-3 makes it positive definite.
-fn solve_dense(k: &[f64], m: usize, rhs: &[Vec<f64>]) -> Option<Vec<Vec<f64>>> {
-    let sc: Vec<f64> = (0..m).map(|i| 1.0 / k[i * m + i].max(1e-300).sqrt()).collect();
-    let mut eps = 1e-11;
-    let llt = loop {
-        let a = Mat::<f64>::from_fn(m, m, |i, j| k[i * m + j] * sc[i] * sc[j] + if i == j { eps } else { 0.0 });
-        match a.llt(Side::Lower) {
-            Ok(l) => break l,
-            Err(_) if eps < 1e-3 => eps *= 100.0,
-            Err(_) => return None,
-        }
-    };
-    let mut b = Mat::<f64>::from_fn(m, rhs.len(), |i, c| rhs[c][i] * sc[i]);
-    llt.solve_in_place(b.as_mut());
-    Some((0..rhs.len()).map(|c| (0..m).map(|i| b[(i, c)] * sc[i]).collect()).collect())
+pub(crate) fn solve_dense(k: &[f64], m: usize, rhs: &[Vec<f64>]) -> Option<Vec<Vec<f64>>> {
+    DenseFactor::new(k, m).map(|f| f.solve(rhs))
 }
 
 /// The monotone method gives up when this many checks have not halved its best residual (it is
@@ -270,7 +372,7 @@ const STALL_CHECKS: usize = 300;
 const RELEASE_CAP: usize = 2000;
 
 /// Σ yα = 0 exactly: scales the larger side down.
-fn balance(p: &ClassProblem, x: &mut [f64]) {
+pub(crate) fn balance(p: &ClassProblem, x: &mut [f64]) {
     let na = p.n_alpha();
     let (pos, neg) = (0..na).fold((0.0, 0.0), |(a, b), k| if p.ay[k] > 0.0 { (a + x[k], b) } else { (a, b + x[k]) });
     if pos != neg && pos.max(neg) > 0.0 {
@@ -427,38 +529,8 @@ pub fn finish(
     progress: &(dyn Fn(String) + Sync),
 ) -> Result<NewtonOutcome> {
     let t0 = Instant::now();
-    let d = Data::new(p);
-    let (na, n, nz, dim) = (d.na, d.n, d.nz, p.dim);
-    let mut x: Vec<f64> = (0..n)
-        .map(|k| {
-            if k < na {
-                start.alpha.get(k).copied().unwrap_or(0.0).max(0.0)
-            } else {
-                start.beta.get(k - na).copied().unwrap_or(0.0).clamp(0.0, p.c_beta)
-            }
-        })
-        .collect();
-    balance(p, &mut x);
-    let t = if nz > 0 && start.curvature.len() == dim * dim {
-        project_psd(dim, &svec(dim, &start.curvature))
-    } else {
-        vec![0.0; nz]
-    };
-    let a_zz = nalgebra::DMatrix::from_fn(nz, nz, |m, l| d.e.zz(m, l));
-    let lip = if nz > 0 { a_zz.symmetric_eigenvalues().max().max(1e-300) } else { 1.0 };
-    let mut w = Work {
-        d,
-        x,
-        t: vec![],
-        wt: vec![0.0; n],
-        f: vec![],
-        k: vec![],
-        gf: vec![],
-        red: vec![],
-        x_ref: vec![],
-        updates: 0,
-    };
-    w.set_t(t);
+    let (mut w, a_zz, lip) = Work::start(p, start);
+    let nz = w.d.nz;
     let mut run =
         Run { s, t0, steps: 0, checks: 0, residual: f64::INFINITY, last_report: Instant::now(), cancel, progress };
     let converged = loop {
@@ -488,14 +560,37 @@ pub fn finish(
             break true;
         }
     };
-    let (_, full) = w.products();
-    let mut sv = vec![0.0; dim];
-    for k in 0..n {
-        for (c, u) in w.d.uk(k).iter().enumerate() {
-            sv[c] += u * w.x[k];
+    let mut sol = w.solution(p, &a_zz, run.steps, t0.elapsed().as_secs_f64());
+    let mut residual = run.residual;
+    if let (true, Some(face)) = (converged, &s.face) {
+        let rep = crate::pdas::refine(p, &mut w, face, (&a_zz, lip), s.tol, cancel)?;
+        let what = format!("exact finish of the face: {} predictions, {} bounds changed", rep.iterations, rep.changes);
+        if rep.converged {
+            let exact = w.solution(p, &a_zz, run.steps + rep.iterations, 0.0);
+            let k0 = certificate(p, &sol, &h_from_solution(p, &sol, 0.0));
+            let k1 = certificate(p, &exact, &h_from_solution(p, &exact, 0.0));
+            let better = k1.residual_relative <= FACE_RESIDUAL && k1.gap_relative < k0.gap_relative;
+            progress(format!(
+                "{what}, {} free; duality gap {:.1e} → {:.1e}, KKT residual {:.1e} → {:.1e}: {}",
+                rep.free,
+                k0.gap_relative,
+                k1.gap_relative,
+                k0.residual_relative,
+                k1.residual_relative,
+                if better { "kept" } else { "not kept" }
+            ));
+            if better {
+                sol = exact;
+                residual = k1.residual_relative;
+            }
+        } else {
+            progress(format!("{what}: the set did not settle, the Newton point is kept"));
         }
+        sol.solve_time = t0.elapsed().as_secs_f64();
     }
-    let steps = run.steps.min(u32::MAX as usize) as u32;
-    let sol = assemble(p, &w.d, &w.x, &sv, &full, &w.wt, &w.t, &a_zz, steps, t0.elapsed().as_secs_f64());
-    Ok(NewtonOutcome { sol, converged, steps: run.steps, checks: run.checks, residual: run.residual, free: w.f.len() })
+    Ok(NewtonOutcome { sol, converged, steps: run.steps, checks: run.checks, residual, free: w.f.len() })
 }
+
+/// The largest KKT residual ([`crate::kkt::certificate`]) of a point of [`crate::pdas`] that is
+/// kept (as the polish's, `fit::polish_exact`).
+const FACE_RESIDUAL: f64 = 1e-8;

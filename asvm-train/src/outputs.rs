@@ -10,8 +10,8 @@
 //! uncommitted set removes its temporaries and any folder it made.
 //!
 //! Temporaries are named `.asvm-tmp-PID-N[.EXT]`, short whatever the destination's name (the
-//! extension is kept for writers that pick the format by it): [`firmware_sim::fs::atomic_tmp`],
-//! the same names [`firmware_sim::fs::write_atomic`] (one file) writes through. A run killed
+//! extension is kept for writers that pick the format by it): [`asvm_core::fs::atomic_tmp`],
+//! the same names [`asvm_core::fs::write_atomic`] (one file) writes through. A run killed
 //! before it commits leaves them behind; the next command writing into that folder removes the
 //! ones whose process no longer exists ([`clean_stale`]).
 //!
@@ -26,8 +26,8 @@ use std::fs::File;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
-pub use firmware_sim::fs::folder_of;
-use firmware_sim::fs::{atomic_tmp, is_special, tmp_in, TMP_PREFIX};
+pub use asvm_core::fs::folder_of;
+use asvm_core::fs::{atomic_tmp, is_special, tmp_in, TMP_PREFIX};
 
 use crate::error::{Result, TrainError};
 

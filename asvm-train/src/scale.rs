@@ -1,8 +1,10 @@
 //! Defaults that follow the units of the data: the kernel width σ a fit takes when none is given
 //! ([`default_sigma`]: `asvm fit` without `--sigma`, [`crate::train::TrainOptions::default`],
 //! `asvm.fit(sigma=None)`), the σ grid a search runs around it ([`sigma_grid`]: `asvm gridsearch`
-//! without `--sigma`, and `asvm demo`), and what to tell the user when σ is far from it or a
-//! model outgrows the evaluator's capacity ([`units_warning`], [`capacity_advice`]).
+//! without `--sigma`, and `asvm demo`), where the σ of a fit came from ([`SigmaSource`],
+//! [`SigmaRule`]: the fit report's `sigma_source` and `sigma_rule`), and what to tell the user
+//! when σ is far from it or a model outgrows the evaluator's capacity ([`units_warning`],
+//! [`CapacityHint`]).
 //!
 //! # The rule
 //!
@@ -47,7 +49,7 @@ use crate::data::Dataset;
 use crate::error::{Result, TrainError};
 
 /// Which term of the rule (module documentation) set σ.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum SigmaBound {
     /// Half the distance between the two closest attractors (D/2).
@@ -252,32 +254,125 @@ pub fn units_warning(sigma: f64, choice: &SigmaChoice) -> Option<String> {
     ))
 }
 
-/// The message of a class that needs `needed` kernel centres (support vectors) where the
-/// evaluator holds `capacity` per class, fitted at `sigma`: the cause and what to change, and
-/// (with the data's σ, `choice`) how far `sigma` is from it.
-pub fn capacity_advice(
-    class: &str,
-    needed: usize,
-    capacity: usize,
-    sigma: f64,
-    choice: Option<&SigmaChoice>,
-) -> String {
-    let scale = match choice {
-        Some(c) if sigma < c.sigma / 2.0 => format!(
-            "σ = {sigma} is {} times smaller than the σ they suggest, {} (are σ and the positions in the same \
-             units?)",
-            sig3(c.sigma / sigma),
-            c.sigma
-        ),
-        Some(c) => format!("σ = {sigma}; they suggest {}", c.sigma),
-        None => format!("σ = {sigma}"),
-    };
-    format!(
-        "class '{class}' needs {needed} kernel centres (support vectors); the evaluator holds {capacity} per class \
-         (asvm_core::profile::MAX_CENTRES). The kernel is too narrow for these data: {scale}. Give a larger \
-         --sigma (or leave it out), or fewer points (e.g. every k-th sample of each demonstration); a larger \
-         capacity means rebuilding asvm-core and the firmware with a larger MAX_CENTRES"
-    )
+/// Where the σ of a fit came from (the fit report's `sigma_source`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, schemars::JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum SigmaSource {
+    /// Given to the fit: `asvm fit --sigma`, `asvm.fit(sigma=…)`, the σ a grid search selected
+    /// (`asvm demo`), or, in the library, a `TrainOptions::sigma` other than `SIGMA_FROM_DATA`.
+    Option,
+    /// From the data, by the rule of [`default_sigma`] (docs/cli.md).
+    Data,
+}
+
+/// The figures the rule σ = max(L, min(D/2, R)) took σ from (docs/cli.md, "σ from the data"),
+/// as the fit report writes them (`sigma_rule`), in the data's units.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, schemars::JsonSchema)]
+pub struct SigmaRule {
+    /// D: the distance between the two closest attractors (null with a single attractor).
+    #[serde(rename = "D")]
+    pub attractor_spacing: Option<f64>,
+    /// R: the median over demonstrations of the largest distance of a sample from its attractor.
+    #[serde(rename = "R")]
+    pub reach: f64,
+    /// L: the larger of `demo_gap` and twice `sample_step`.
+    #[serde(rename = "L")]
+    pub lower: f64,
+    /// The median gap between neighbouring demonstrations of a class (0 when no class has two
+    /// demonstrations).
+    pub demo_gap: f64,
+    /// The median distance between consecutive samples of a demonstration.
+    pub sample_step: f64,
+    /// The term that set σ = max(L, min(D/2, R)).
+    pub bound: SigmaBound,
+}
+
+impl From<&SigmaChoice> for SigmaRule {
+    fn from(c: &SigmaChoice) -> Self {
+        SigmaRule {
+            attractor_spacing: c.attractor_spacing.is_finite().then_some(c.attractor_spacing),
+            reach: c.reach,
+            lower: c.demo_gap.max(2.0 * c.sample_step),
+            demo_gap: c.demo_gap,
+            sample_step: c.sample_step,
+            bound: c.bound,
+        }
+    }
+}
+
+/// What a user can change when a class needs more kernel centres (support vectors) than the
+/// evaluator holds ([`CapacityHint::fixes`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum CapacityFix {
+    /// A wider kernel: a larger `--sigma` (or none, when the data's σ is larger than the one
+    /// given).
+    LargerSigma,
+    /// Fewer training points: every k-th sample of each demonstration.
+    Subsample,
+    /// A larger capacity: asvm-core and the firmware rebuilt with a larger
+    /// [`asvm_core::profile::MAX_CENTRES`].
+    LargerCapacity,
+}
+
+/// Why a class outgrew the evaluator's capacity for kernel centres, and what to change: the σ
+/// of the fit, where it came from, and the σ the data suggest. The hint of
+/// [`TrainError::Capacity`]; its [`CapacityHint::explain`] is the error's message.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CapacityHint {
+    /// The σ of the fit.
+    pub sigma: f64,
+    /// Where it came from.
+    pub sigma_source: SigmaSource,
+    /// The σ of the data ([`default_sigma`]), None if they suggest none.
+    pub data_sigma: Option<SigmaChoice>,
+}
+
+impl CapacityHint {
+    /// The fixes, in the order the message names them.
+    pub fn fixes(&self) -> [CapacityFix; 3] {
+        [CapacityFix::LargerSigma, CapacityFix::Subsample, CapacityFix::LargerCapacity]
+    }
+
+    /// Whether leaving `--sigma` out gives a wider kernel: σ was given, and the data's is larger.
+    fn data_sigma_is_wider(&self) -> bool {
+        self.sigma_source == SigmaSource::Option && self.data_sigma.as_ref().is_some_and(|c| c.sigma > self.sigma)
+    }
+
+    /// The message of `class` (None: the model) needing `needed` kernel centres where the
+    /// evaluator holds `capacity` per class: the cause, how far σ is from the data's, and the
+    /// [`Self::fixes`].
+    pub fn explain(&self, class: Option<&str>, needed: usize, capacity: usize) -> String {
+        let sigma = self.sigma;
+        let who = class.map_or_else(|| "the model".to_string(), |c| format!("class '{c}'"));
+        let scale = match (&self.data_sigma, self.sigma_source) {
+            (Some(_), SigmaSource::Data) => format!("σ = {sigma} (from the data)"),
+            (Some(c), SigmaSource::Option) if sigma < c.sigma / 2.0 => format!(
+                "σ = {sigma} is {} times smaller than the σ they suggest, {} (are σ and the positions in the same \
+                 units?)",
+                sig3(c.sigma / sigma),
+                c.sigma
+            ),
+            (Some(c), SigmaSource::Option) => format!("σ = {sigma}; they suggest {}", c.sigma),
+            (None, _) => format!("σ = {sigma}"),
+        };
+        let fixes: Vec<&str> = self
+            .fixes()
+            .iter()
+            .map(|f| match f {
+                CapacityFix::LargerSigma if self.data_sigma_is_wider() => "Give a larger --sigma (or leave it out)",
+                CapacityFix::LargerSigma => "Give a larger --sigma",
+                CapacityFix::Subsample => ", or fewer points (e.g. every k-th sample of each demonstration)",
+                CapacityFix::LargerCapacity => {
+                    "; a larger capacity means rebuilding asvm-core and the firmware with a larger MAX_CENTRES"
+                }
+            })
+            .collect();
+        format!(
+            "{who} needs {needed} kernel centres (support vectors); the evaluator holds {capacity} per class \
+             (asvm_core::profile::MAX_CENTRES). The kernel is too narrow for these data: {scale}. {}",
+            fixes.concat()
+        )
+    }
 }
 
 #[cfg(test)]
@@ -398,8 +493,42 @@ mod tests {
             "{w}"
         );
         assert!(units_warning(30.0, &c).is_none() && units_warning(2000.0, &c).is_some());
-        let a = capacity_advice("Loop", 1145, 1024, 0.3, Some(&c));
-        assert!(a.contains("needs 1145 kernel centres") && a.contains("holds 1024 per class"), "{a}");
-        assert!(a.contains("200 times smaller") && a.contains("larger --sigma") && a.contains("MAX_CENTRES"), "{a}");
+        let hint = |sigma, sigma_source, data_sigma| CapacityHint { sigma, sigma_source, data_sigma };
+        let a = hint(0.3, SigmaSource::Option, Some(c.clone())).explain(Some("Loop"), 1145, 1024);
+        assert!(a.starts_with("class 'Loop' needs 1145 kernel centres") && a.contains("holds 1024 per class"), "{a}");
+        assert!(a.contains("200 times smaller") && a.contains("a larger --sigma (or leave it out), or fewer"), "{a}");
+        assert!(a.ends_with("firmware with a larger MAX_CENTRES"), "{a}");
+        // Leaving --sigma out is no fix when σ came from the data or the data's σ is no wider.
+        let a = hint(60.0, SigmaSource::Data, Some(c.clone())).explain(Some("Loop"), 1145, 1024);
+        assert!(a.contains("σ = 60 (from the data). Give a larger --sigma, or fewer points"), "{a}");
+        let a = hint(90.0, SigmaSource::Option, Some(c.clone())).explain(None, 1145, 1024);
+        assert!(
+            a.starts_with("the model needs") && a.contains("σ = 90; they suggest 60. Give a larger --sigma, or"),
+            "{a}"
+        );
+        let a = hint(90.0, SigmaSource::Option, None).explain(None, 1145, 1024);
+        assert!(a.contains("these data: σ = 90. Give"), "{a}");
+    }
+
+    #[test]
+    fn the_report_names_the_rule_s_inputs() {
+        let c = SigmaChoice {
+            sigma: 0.71,
+            attractor_spacing: 1.41,
+            reach: 0.78,
+            demo_gap: 0.3,
+            sample_step: 0.2,
+            bound: SigmaBound::AttractorSpacing,
+        };
+        let r = serde_json::to_value(SigmaRule::from(&c)).unwrap();
+        assert_eq!(
+            r,
+            serde_json::json!({"D": 1.41, "R": 0.78, "L": 0.4, "demo_gap": 0.3, "sample_step": 0.2,
+                               "bound": "attractor_spacing"})
+        );
+        let one = SigmaChoice { attractor_spacing: f64::INFINITY, ..c };
+        assert_eq!(SigmaRule::from(&one).attractor_spacing, None);
+        assert_eq!(serde_json::to_value(SigmaSource::Option).unwrap(), "option");
+        assert_eq!(serde_json::to_value(SigmaSource::Data).unwrap(), "data");
     }
 }

@@ -12,6 +12,7 @@ use crate::error::{Result, TrainError};
 use crate::fit::{fit_class_stored, ClassFitOptions};
 use crate::model_io::{TrainedClass, TrainedModel};
 use crate::problem::{Preprocess, TrainingSet};
+use crate::scale::{CapacityHint, SigmaSource};
 
 /// Which base DS each class gets.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -162,23 +163,30 @@ pub fn train(
     o.fit.check_cancel()?;
     data.validate_for_training(path)?;
     let resolved;
-    let o = if o.sigma == SIGMA_FROM_DATA {
-        resolved = o.with_data_sigma(data, path)?;
-        &resolved
+    let (o, from_data) = if o.sigma == SIGMA_FROM_DATA {
+        let choice = crate::scale::default_sigma(data, &o.attractors, path)?;
+        resolved = TrainOptions { sigma: choice.sigma, ..o.clone() };
+        (&resolved, Some(choice))
     } else {
-        o
+        (o, None)
+    };
+    let hint = || CapacityHint {
+        sigma: o.sigma,
+        sigma_source: if from_data.is_some() { SigmaSource::Data } else { SigmaSource::Option },
+        data_sigma: from_data.clone().or_else(|| crate::scale::default_sigma(data, &o.attractors, path).ok()),
     };
     // Samples of one class within 1e-5 σ are one sample (docs/preprocessing.md).
     let set = TrainingSet::build_with(data, &o.attractors, path, &Preprocess::for_sigma(o.sigma))?;
-    let advise = |e| advise_capacity(e, data, path, o);
+    let advise = |e| advise_capacity(e, &hint);
     let mut model = fit_classes(data, &set, o, None, progress).map_err(advise)?;
-    check_capacity(&model, data, path, o)?;
+    check_capacity(&model, &hint)?;
     if o.certify.enabled {
         let (m, cert) = crate::certify::certify(data, set, model, o, progress).map_err(advise)?;
         model = m;
         model.certificate = Some(cert);
-        check_capacity(&model, data, path, o)?;
+        check_capacity(&model, &hint)?;
     }
+    model.sigma_choice = from_data;
     let mut warnings = data_warnings(data);
     warnings.extend(model_warnings(&model, o.stored_checks.then_some(o.certify.scalar)));
     if o.strict {
@@ -204,40 +212,31 @@ impl TrainOptions {
     }
 }
 
-/// The σ the data suggest, to compare a given σ with; None if they suggest none.
-fn data_sigma(data: &Dataset, path: &Path, o: &TrainOptions) -> Option<crate::scale::SigmaChoice> {
-    crate::scale::default_sigma(data, &o.attractors, path).ok()
-}
-
-/// A class with more kernel centres than the evaluator holds is an error that says what to change
-/// ([`crate::scale::capacity_advice`]), found before the certification works on it or the model
-/// is written.
-fn check_capacity(model: &TrainedModel, data: &Dataset, path: &Path, o: &TrainOptions) -> Result<()> {
-    let cap = asvm_core::profile::MAX_CENTRES;
-    match model.classes.iter().find(|c| c.h.centres.len() > cap) {
-        Some(c) => Err(TrainError::Model(crate::scale::capacity_advice(
-            &c.label,
-            c.h.centres.len(),
-            cap,
-            o.sigma,
-            data_sigma(data, path, o).as_ref(),
-        ))),
+/// A class with more kernel centres than the evaluator holds is a [`TrainError::Capacity`] with
+/// the `hint` of what to change ([`CapacityHint`]), found before the certification works on it or
+/// the model is written.
+fn check_capacity(model: &TrainedModel, hint: &dyn Fn() -> CapacityHint) -> Result<()> {
+    let capacity = asvm_core::profile::MAX_CENTRES;
+    match model.classes.iter().find(|c| c.h.centres.len() > capacity) {
+        Some(c) => Err(TrainError::Capacity {
+            class: Some(c.label.clone()),
+            source: asvm_core::CapacityError {
+                what: asvm_core::Capacity::Centres,
+                needed: c.h.centres.len(),
+                capacity,
+            },
+            hint: Some(Box::new(hint())),
+        }),
         None => Ok(()),
     }
 }
 
 /// A class that exceeds the evaluator's capacity for kernel centres on the way (in the
-/// certification's field) as [`check_capacity`] words it; any other error as it is.
-fn advise_capacity(e: TrainError, data: &Dataset, path: &Path, o: &TrainOptions) -> TrainError {
+/// certification's field) with the `hint` [`check_capacity`] gives; any other error as it is.
+fn advise_capacity(e: TrainError, hint: &dyn Fn() -> CapacityHint) -> TrainError {
     match e {
-        TrainError::Capacity { class: Some(class), source } if matches!(source.what, asvm_core::Capacity::Centres) => {
-            TrainError::Model(crate::scale::capacity_advice(
-                &class,
-                source.needed,
-                source.capacity,
-                o.sigma,
-                data_sigma(data, path, o).as_ref(),
-            ))
+        TrainError::Capacity { class, source, hint: None } if matches!(source.what, asvm_core::Capacity::Centres) => {
+            TrainError::Capacity { class, source, hint: Some(Box::new(hint())) }
         }
         e => e,
     }
@@ -254,11 +253,12 @@ pub fn fit_classes(
     progress: &(dyn Fn(&str, String) + Sync),
 ) -> Result<TrainedModel> {
     let resolved;
-    let o = if o.sigma == SIGMA_FROM_DATA {
-        resolved = o.with_data_sigma(data, Path::new("<data>"))?;
-        &resolved
+    let (o, sigma_choice) = if o.sigma == SIGMA_FROM_DATA {
+        let choice = crate::scale::default_sigma(data, &o.attractors, Path::new("<data>"))?;
+        resolved = TrainOptions { sigma: choice.sigma, ..o.clone() };
+        (&resolved, Some(choice))
     } else {
-        o
+        (o, None)
     };
     let dim = data.dim;
     let speeds: Vec<f64> = data
@@ -345,6 +345,7 @@ pub fn fit_classes(
     Ok(TrainedModel {
         dim,
         sigma: o.sigma,
+        sigma_choice,
         c: o.c,
         epsilon,
         fade_radius,

@@ -139,7 +139,12 @@ fn a_kernel_too_narrow_for_the_capacity_is_an_error_that_names_the_fix() {
     let data = dense(600);
     let o = TrainOptions { sigma: 1e-4, ..TrainOptions::default() };
     let e = train(&data, Path::new("dense.csv"), &o, &|_, _| {}).unwrap_err();
-    assert!(matches!(e, asvm_train::error::TrainError::Model(_)), "{e:?}");
+    let asvm_train::error::TrainError::Capacity { class: Some(class), source, hint: Some(hint) } = &e else {
+        panic!("{e:?}")
+    };
+    assert_eq!((class.as_str(), source.needed, source.capacity), ("a", 1198, asvm_core::profile::MAX_CENTRES));
+    assert_eq!((hint.sigma, hint.sigma_source), (1e-4, asvm_train::scale::SigmaSource::Option));
+    assert_eq!(hint.data_sigma.as_ref().map(|c| c.sigma), Some(1.0));
     let e = e.to_string();
     assert!(
         e.starts_with("model: class 'a' needs 1198 kernel centres (support vectors); the evaluator holds 1024"),
@@ -173,11 +178,18 @@ fn the_command_line_prints_the_sigma_it_takes() {
     assert!(err.starts_with(&format!("asvm: sigma = {} (from the data: ", c.sigma)), "{err}");
     assert!(out.contains(&format!("σ = {},", c.sigma)), "{out}");
     assert_eq!(report("m.asvm")["sigma"].as_f64(), Some(c.sigma));
+    assert_eq!(report("m.asvm")["sigma_source"], "data");
+    let rule = &report("m.asvm")["sigma_rule"];
+    assert_eq!(rule["D"].as_f64(), Some(c.attractor_spacing), "{rule}");
+    assert_eq!(rule["L"].as_f64(), Some(c.demo_gap.max(2.0 * c.sample_step)), "{rule}");
+    assert_eq!(rule["bound"], serde_json::to_value(c.bound).unwrap(), "{rule}");
     // In mm: 1000 times the σ; and σ for metres on mm data is a warning about the units.
     let (_, err) = run(&["fit", "mm.csv", "-o", "mm.asvm", "--no-certify"]);
     assert!(err.starts_with(&format!("asvm: sigma = {} (from the data: ", K * c.sigma)), "{err}");
     assert_eq!(report("mm.asvm")["sigma"].as_f64(), Some(K * c.sigma));
     let (_, err) = run(&["fit", "mm.csv", "-o", "w.asvm", "--no-certify", "--sigma", &c.sigma.to_string()]);
+    assert_eq!(report("w.asvm")["sigma_source"], "option");
+    assert!(report("w.asvm")["sigma_rule"].is_null());
     assert!(
         err.starts_with(&format!("asvm: warning: --sigma {} is 1000 times smaller than the σ the data", c.sigma)),
         "{err}"

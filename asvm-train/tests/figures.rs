@@ -142,9 +142,10 @@ fn planes_and_3d_svgs_have_one_colour_scale_and_the_region_borders() {
     let trajs: Vec<_> =
         starts.iter().map(|s| simulate(&f, s, &SimOptions { record_every: 5, ..SimOptions::default() })).collect();
     let p = d.path().join("t3d.svg");
-    plot_3d(&f, None, &trajs, &lo, &hi, &p, "trajectories").unwrap();
+    plot_3d(&f, None, Some(10.0), &trajs, &lo, &hi, &p, "trajectories").unwrap();
     let t = texts(&std::fs::read_to_string(&p).unwrap());
     assert!(t.iter().any(|s| s.contains("region borders")), "{t:?}");
+    assert!(t.iter().any(|s| s.contains("σ = ") && s.contains("C = 10")), "σ and C in the subtitle: {t:?}");
     assert!(t.iter().any(|s| s.contains("simulated, ends in class")), "{t:?}");
     assert!(!t.iter().any(|s| s == "demonstrations"), "no data, no demonstrations entry: {t:?}");
 }

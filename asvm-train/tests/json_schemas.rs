@@ -95,6 +95,13 @@ fn the_outputs_of_fit_inspect_and_report_validate() {
     assert_valid("report", "report.json", &report);
     assert!(report["certificate"].is_object() && report["classes"][0]["fit_checks"].is_object());
 
+    // σ from the data: the rule's inputs are in the report.
+    asvm(d, &["fit", "d.csv", "-o", "data.asvm", "--no-certify"]);
+    let data_fit = read_json(&d.join("data.asvm.report.json"));
+    assert_valid("fit-report", "data.asvm.report.json", &data_fit);
+    assert_eq!((&fit["sigma_source"], &data_fit["sigma_source"]), (&"option".into(), &"data".into()));
+    assert!(fit["sigma_rule"].is_null() && data_fit["sigma_rule"].is_object(), "{}", data_fit["sigma_rule"]);
+
     // The schemas are closed and typed: the same outputs with a stray key, or a number where a
     // string belongs, fail.
     let mut extra = fit.clone();

@@ -8,7 +8,9 @@
 //!    1e-6 relative per class) on the built-in sets (subsampled) and the test sets of the other
 //!    tests, and both are certified.
 //! 3. The recorded-like set (1,372 points) trains and is certified over σ from 0.005 to 0.05 of
-//!    the attractor spacing (0.12 m) at C = 10 and 1000, with the checks of `tests/recorded_fit.rs`.
+//!    the attractor spacing (0.12 m) at C = 10 and 1000, with the checks of `tests/recorded_fit.rs`;
+//!    where the Newton finish leaves a gap the polish cannot close (an active set too large for
+//!    it), the exact finish of the face does.
 
 use std::path::Path;
 use std::time::Instant;
@@ -18,7 +20,7 @@ use asvm_train::examples::{generate, generate_recorded, ExampleKind, ExampleOpti
 use asvm_train::fit::{fit_class, h_from_solution, solve_class, ClassFitOptions, SolverKind};
 use asvm_train::kkt::{certificate, KktCertificate, KKT_CERT_TOL};
 use asvm_train::model_io::TrainedModel;
-use asvm_train::problem::{ClassProblem, TrainingSet};
+use asvm_train::problem::{ClassProblem, Preprocess, TrainingSet};
 use asvm_train::qp::{solve_subset, QpSettings, QpSolution};
 use asvm_train::train::{train, BaseDsChoice, TrainOptions};
 
@@ -157,6 +159,36 @@ fn clarabel_full_solve_is_certified_and_perturbed_solutions_are_not() {
     }
 }
 
+/// The exact finish of the face (`asvm_train::pdas`, run by the Newton finish): on the recorded-like
+/// set at σ = 0.0006, C = 1000 (the `Angle` class: 1,045 free variables, more than the polish
+/// solves) the Newton finish alone stops with a duality gap of 6.9e-8 and a KKT residual of
+/// 8.5e-12; its exact finish reaches 1.1e-10 and 8.4e-15 (measured), at the same objective.
+#[test]
+fn exact_finish_of_the_face_closes_the_gap_the_newton_finish_leaves() {
+    let sigma = 0.0006;
+    let data = generate_recorded(&RecordedOptions { points: Some(1372), ..RecordedOptions::default() });
+    let path = Path::new("recorded-1372");
+    let set = TrainingSet::build_with(&data, &[], path, &Preprocess::for_sigma(sigma)).unwrap();
+    let class = set.labels.iter().position(|l| l == "Angle").expect("the Angle class");
+    let p = set.class_problem(class, sigma, 1000.0, Some(0.01 / (sigma * sigma)));
+    let solve = |face: bool| {
+        let mut o = ClassFitOptions::default();
+        if !face {
+            o.newton.face = None;
+        }
+        let (sol, _, _, _) = solve_class(&p, "Angle", &o, &|_| {}).unwrap();
+        let k = certificate(&p, &sol, &h_from_solution(&p, &sol, 0.0));
+        show(if face { "with the exact finish" } else { "Newton finish alone" }, &k);
+        (sol, k)
+    };
+    let (_, newton) = solve(false);
+    let (sol, exact) = solve(true);
+    assert!(exact.gap_relative <= 1e-9 && exact.residual_relative <= 1e-12, "{exact:?}");
+    let rel = (exact.dual_objective - newton.dual_objective).abs() / newton.dual_objective.abs();
+    assert!(rel <= 1e-9, "objectives {} and {}", exact.dual_objective, newton.dual_objective);
+    assert!(sol.exact_zeros && sol.beta.iter().all(|b| (0.0..=p.c_beta).contains(b)), "a point of the box");
+}
+
 /// `train` with `solver`; `hm` the relative Hessian margin.
 fn fit_set(data: &Dataset, sigma: f64, c: f64, hm: f64, solver: SolverKind) -> TrainedModel {
     let mut o = TrainOptions { sigma, c, base_ds: BaseDsChoice::Linear, ..TrainOptions::default() };
@@ -292,7 +324,7 @@ fn recorded(sigma: f64, c: f64) {
     assert!(bad.is_empty(), "{} failures:\n{}", bad.len(), bad.join("\n"));
 }
 
-/// One test of the σ sweep; `known_failure` marks the cases that fail today (ignored, with why).
+/// One test of the σ sweep.
 macro_rules! sweep_case {
     ($name:ident, $sigma:expr, $c:expr) => {
         #[test]
@@ -300,23 +332,13 @@ macro_rules! sweep_case {
             recorded($sigma, $c);
         }
     };
-    ($name:ident, $sigma:expr, $c:expr, known_failure) => {
-        #[test]
-        #[ignore = "known failure (issue #20, open): at C = 1000 the Loop class's duality gap is above 1e-6 \
-                    (6.6e-5 at σ = 0.006, 1.2e-6 at σ = 0.0006) with a KKT residual of 2e-8: the gap weighs \
-                    every Lyapunov value below its margin by C, and the Newton finish stops at its tolerance; \
-                    run with --ignored"]
-        fn $name() {
-            recorded($sigma, $c);
-        }
-    };
 }
 
 sweep_case!(recorded_sigma_0_0006_c_10, 0.0006, 10.0);
-sweep_case!(recorded_sigma_0_0006_c_1000, 0.0006, 1000.0, known_failure);
+sweep_case!(recorded_sigma_0_0006_c_1000, 0.0006, 1000.0);
 sweep_case!(recorded_sigma_0_0012_c_10, 0.0012, 10.0);
 sweep_case!(recorded_sigma_0_0012_c_1000, 0.0012, 1000.0);
 sweep_case!(recorded_sigma_0_003_c_10, 0.003, 10.0);
 sweep_case!(recorded_sigma_0_003_c_1000, 0.003, 1000.0);
 sweep_case!(recorded_sigma_0_006_c_10, 0.006, 10.0);
-sweep_case!(recorded_sigma_0_006_c_1000, 0.006, 1000.0, known_failure);
+sweep_case!(recorded_sigma_0_006_c_1000, 0.006, 1000.0);

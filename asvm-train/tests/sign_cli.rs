@@ -5,10 +5,10 @@ use std::path::Path;
 use std::process::Command;
 
 use asvm_core::{BaseDs, Centre, Class, Model};
+use asvm_firmware::flash::{verify_image, ModelProfile, StandardProfile, TrustedKey};
 use asvm_train::sign::{
     keypair_from_seed, public_path, read_public, read_secret, sign_model, verify_signed, write_keypair,
 };
-use firmware_sim::flash::{verify_image, ModelProfile, StandardProfile, TrustedKey};
 
 /// A standby bank for `verify_image`'s decode, on the heap.
 fn bank() -> Box<<StandardProfile as ModelProfile>::Model> {

@@ -1,16 +1,15 @@
-//! The robot controller firmware as a `no_std` library: 10-DOF kinematics, velocity IK, the
-//! A-SVM controller and the CAN protocol. Pure logic only: time and I/O are arguments.
+//! The simulated robot around the firmware (`asvm-firmware`): the plant (servos, the object and
+//! its scenarios, the lock-step simulation), the simulated CAN servo drives, an in-process CAN bus
+//! and a fault injector. `no_std`, so the same simulation runs in the host's tests and on the
+//! emulated Cortex-M4 (`m4-bench`). Nothing here is linked into a board's firmware.
 #![cfg_attr(not(test), no_std)]
 #![deny(missing_docs)]
 
-pub mod can;
-pub mod controller;
-pub mod flash;
-#[cfg(feature = "fs")]
-pub mod fs;
-#[cfg(feature = "std")]
-pub mod host;
-pub mod node;
+pub mod drives;
+pub mod fault_injector;
 pub mod plant;
-pub mod robot;
-pub mod time;
+pub mod sim_bus;
+
+pub use drives::{DriveFaults, DriveRig, RigConfig, RigStats};
+pub use fault_injector::{FaultConfig, FaultInjector, FaultStats};
+pub use sim_bus::{Budget, Endpoint, EndpointStats, SimBus};

@@ -2,15 +2,14 @@
 //! overflow, ENETDOWN, the bus-time budget (ENOBUFS), and a lock-step controller + 7 drives cycle
 //! over the real protocol messages.
 
-use firmware_sim::can::busload::{frame_time_ns, layout, BitRates, FrameFormat, Stuffing};
-use firmware_sim::can::cia402::{DriveCommand, DriveState, StatusWord};
-use firmware_sim::can::codes::FaultCode;
-use firmware_sim::can::msg::command::{AxisCommand, CommandRepr};
-use firmware_sim::can::msg::feedback::{self, FeedbackRepr};
-use firmware_sim::can::units::{CmdVelocity, Effort, FbVelocity, Position};
-use firmware_sim::can::{
-    decode_frame, encode, Budget, BusError, CanBus, CanFrame, FaultConfig, FaultInjector, Joint, Message, SimBus,
-};
+use asvm_firmware::can::busload::{frame_time_ns, layout, BitRates, FrameFormat, Stuffing};
+use asvm_firmware::can::cia402::{DriveCommand, DriveState, StatusWord};
+use asvm_firmware::can::codes::FaultCode;
+use asvm_firmware::can::msg::command::{AxisCommand, CommandRepr};
+use asvm_firmware::can::msg::feedback::{self, FeedbackRepr};
+use asvm_firmware::can::units::{CmdVelocity, Effort, FbVelocity, Position};
+use asvm_firmware::can::{decode_frame, encode, BusError, CanBus, CanFrame, Joint, Message};
+use firmware_sim::{Budget, FaultConfig, FaultInjector, SimBus};
 
 fn frame(id: u16, tag: u8) -> CanFrame {
     CanFrame::new_fd(id, &[tag; 12]).unwrap()
@@ -167,7 +166,7 @@ fn lock_step_controller_and_seven_drives() {
         assert_eq!(seen, [true; 7], "cycle {k}");
         // the simulated bus time of one cycle equals the layout's command + 7 feedback frames
         let used = bus.begin_window();
-        let per_cycle = |f: &firmware_sim::can::busload::Flow| {
+        let per_cycle = |f: &asvm_firmware::can::busload::Flow| {
             frame_time_ns(f.format, f.len, BitRates::FD_1M_5M, Stuffing::WorstCase) * u64::from(f.count)
         };
         let cyclic: u64 = layout::ARM_FLOWS.iter().filter(|f| f.per_second == 1000).map(per_cycle).sum();

@@ -4,14 +4,15 @@
 //! allocations by libtest's main thread while the loop ran).
 #![allow(unsafe_code)]
 
+#[path = "../firmware/tests/ctl_common/mod.rs"]
 mod ctl_common;
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 
-use firmware_sim::controller::{Controller, ControllerConfig, Instant, JointFeedback, ObjectPose, State};
+use asvm_firmware::controller::{Controller, ControllerConfig, Instant, JointFeedback, ObjectPose, State};
+use asvm_firmware::robot::{IkConfig, JointVector, RobotParams};
 use firmware_sim::plant::{simulate, Scenario, SceneConfig, ServoConfig};
-use firmware_sim::robot::{IkConfig, JointVector, RobotParams};
 use nalgebra::{Rotation3, Vector3};
 
 struct Counting;

@@ -4,12 +4,13 @@
 //! is finite (every run), and at least 90% of the runs reach. `CTL_SEEDS` sets the number of seeds per scenario (default 4; the trained-model
 //! acceptance runs are in asvm-train's `robot_scenarios`).
 
+#[path = "../firmware/tests/ctl_common/mod.rs"]
 mod ctl_common;
 
-use firmware_sim::controller::ControllerConfig;
+use asvm_firmware::controller::ControllerConfig;
+use asvm_firmware::robot::ik::{MAX_HELD, SWEEP_BUDGET};
+use asvm_firmware::robot::{IkConfig, RobotParams};
 use firmware_sim::plant::{random_start, simulate, ObjectSim, Scenario, SceneConfig, ServoConfig, SplitMix};
-use firmware_sim::robot::ik::{MAX_HELD, SWEEP_BUDGET};
-use firmware_sim::robot::{IkConfig, RobotParams};
 
 fn seeds() -> u64 {
     std::env::var("CTL_SEEDS").ok().and_then(|s| s.parse().ok()).unwrap_or(4)

@@ -2,14 +2,16 @@
 //! boundary with no missed cycle; an unsigned, corrupted, truncated, wrong-version, over-capacity
 //! or unstable image is refused with its reason code and the old model keeps running.
 
+#[path = "../firmware/tests/ctl_common/mod.rs"]
 mod ctl_common;
+#[path = "../firmware/tests/flash_support/mod.rs"]
 mod flash_support;
 mod node_support;
 
-use firmware_sim::can::msg::flash::{FlashAction, FlashReason};
-use firmware_sim::controller::State;
-use firmware_sim::node::flash_host::Stage;
-use firmware_sim::node::{FlashOutcome, Phase};
+use asvm_firmware::can::msg::flash::{FlashAction, FlashReason};
+use asvm_firmware::controller::State;
+use asvm_firmware::node::flash_host::Stage;
+use asvm_firmware::node::{FlashOutcome, Phase};
 use firmware_sim::plant::{ObjectSim, Scenario, SceneConfig};
 use flash_support::{make_unstable, model_file, other_keypair, sign, sign_with, SLOT};
 use node_support::*;
@@ -48,8 +50,8 @@ fn a_signed_model_switches_at_a_cycle_boundary_without_a_missed_cycle() {
 /// next cycle boundary after it; every cycle in between sent its command.
 #[test]
 fn the_check_runs_in_slices_between_cycles_and_the_switch_is_a_flip() {
-    use firmware_sim::can::message::Message;
-    use firmware_sim::can::msg::flash::FlashPhase;
+    use asvm_firmware::can::message::Message;
+    use asvm_firmware::can::msg::flash::FlashPhase;
     let arm = TestBus::new();
     let base = TestBus::new();
     let mut b = running_bench(&arm, &base);
@@ -102,13 +104,13 @@ fn assert_refused(image: &[u8], version: Option<u16>, expect: FlashReason) {
         None => b.flash(image, FlashAction::VerifyAndActivate, None, 5_000).0,
         Some(v) => {
             // The same transfer with another format version announced in FlashBegin.
-            use firmware_sim::node::{FlashSender, SenderStep};
+            use asvm_firmware::node::{FlashSender, SenderStep};
             let mut s = FlashSender::new(image, FlashAction::VerifyAndActivate).with_format_version(v);
             let mut status = None;
             let mut out = None;
             for _ in 0..1000 {
-                match s.step(b.now_us(), status.as_ref()) {
-                    SenderStep::Send(m) => b.host_send(firmware_sim::can::Bus::Base, &m),
+                match s.step(b.now(), status.as_ref()) {
+                    SenderStep::Send(m) => b.host_send(asvm_firmware::can::Bus::Base, &m),
                     SenderStep::Wait => {}
                     SenderStep::Done(o) => {
                         out = Some(o);
@@ -116,7 +118,7 @@ fn assert_refused(image: &[u8], version: Option<u16>, expect: FlashReason) {
                     }
                 }
                 status = b.cycle().into_iter().find_map(|m| match m {
-                    firmware_sim::can::message::Message::FlashStatus(s) => Some(s),
+                    asvm_firmware::can::message::Message::FlashStatus(s) => Some(s),
                     _ => None,
                 });
             }
@@ -191,13 +193,13 @@ fn truncated_transfer_times_out_and_the_old_model_keeps_running() {
     let timeouts = b
         .log
         .iter()
-        .filter(|s| matches!(s.msg, Some(firmware_sim::can::message::Message::FlashStatus(st)) if st.reason == FlashReason::Timeout))
+        .filter(|s| matches!(s.msg, Some(asvm_firmware::can::message::Message::FlashStatus(st)) if st.reason == FlashReason::Timeout))
         .count();
     b.run(1200);
     let timeouts_after = b
         .log
         .iter()
-        .filter(|s| matches!(s.msg, Some(firmware_sim::can::message::Message::FlashStatus(st)) if st.reason == FlashReason::Timeout))
+        .filter(|s| matches!(s.msg, Some(asvm_firmware::can::message::Message::FlashStatus(st)) if st.reason == FlashReason::Timeout))
         .count();
     assert_eq!(timeouts_after, timeouts + 1, "one unsolicited Timeout status");
     assert_eq!(b.fw.store().active_slot(), old_slot);

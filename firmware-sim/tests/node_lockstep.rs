@@ -2,22 +2,25 @@
 //! (simulated time, no sleeps): the closed loop reaches a grasp point, and every fault of
 //! `docs/can-protocol.md` §6 gets its reaction within the stated number of cycles.
 
+#[path = "../firmware/tests/ctl_common/mod.rs"]
 mod ctl_common;
+#[path = "../firmware/tests/flash_support/mod.rs"]
 mod flash_support;
 mod node_support;
 
-use firmware_sim::can::cia402::DriveState;
-use firmware_sim::can::codes::{FaultCode, NmtCommand};
-use firmware_sim::can::message::Message;
-use firmware_sim::can::msg::estop::{EStopAction, EStopRepr};
-use firmware_sim::can::msg::nmt::NmtRepr;
-use firmware_sim::can::{Bus, Joint, Node};
-use firmware_sim::controller::State;
-use firmware_sim::node::{DriveFaults, Phase};
+use asvm_firmware::can::cia402::DriveState;
+use asvm_firmware::can::codes::{FaultCode, NmtCommand};
+use asvm_firmware::can::message::Message;
+use asvm_firmware::can::msg::estop::{EStopAction, EStopRepr};
+use asvm_firmware::can::msg::nmt::NmtRepr;
+use asvm_firmware::can::{Bus, Joint, Node};
+use asvm_firmware::controller::State;
+use asvm_firmware::node::Phase;
 use firmware_sim::plant::{ObjectSim, Scenario, SceneConfig};
+use firmware_sim::DriveFaults;
 use node_support::*;
 
-fn static_start(seed: u64) -> firmware_sim::robot::JointVector<f64> {
+fn static_start(seed: u64) -> asvm_firmware::robot::JointVector<f64> {
     start_q(seed, &ObjectSim::new(Scenario::Static, SceneConfig::default()))
 }
 
@@ -58,7 +61,7 @@ fn assert_coordinated_stop(cmds: &[(u64, u16, [f64; 10], [u8; 10])], from: usize
     }
     let zero_at = cmds[from..].iter().position(|c| c.2.iter().all(|v| *v == 0.0)).expect("the stop ends at zero");
     // The ramp lasts 0.2 s, longer if a joint's acceleration limit needs it (ControlLoop docs).
-    let accel = firmware_sim::robot::RobotParams::<f64>::lwr4_omnirob().limits.acceleration;
+    let accel = asvm_firmware::robot::RobotParams::<f64>::lwr4_omnirob().limits.acceleration;
     let need = (0..10).map(|i| reference[i].abs() / accel[i]).fold(0.2, f64::max);
     assert!(zero_at as f64 <= need * 1000.0 + 2.0, "ramp took {zero_at} cycles, limit {need} s");
     zero_at
@@ -103,12 +106,8 @@ fn stale_joint_stops_every_joint_within_three_cycles() {
     let base = TestBus::new();
     let mut b = Bench::new(&arm, &base, flash_with(&test_image(0.0)), Scenario::Static, static_start(2));
     b.run_to_running(300);
-    let silent_from = b.now_us();
-    b.rig.set_faults(DriveFaults {
-        silent_mask: 1 << Joint::A3.index(),
-        silent_from_us: silent_from,
-        ..Default::default()
-    });
+    let silent_from = b.now();
+    b.rig.set_faults(DriveFaults { silent_mask: 1 << Joint::A3.index(), silent_from, ..Default::default() });
     let first_missing = b.commands().len(); // this cycle's command is the first one A3 ignores
     b.run(400);
     let cmds = b.commands();
@@ -141,7 +140,7 @@ fn stuck_sequence_echo_is_stale_feedback() {
     let from = b.commands().len();
     b.rig.set_faults(DriveFaults {
         stuck_seq_mask: 1 << Joint::Yaw.index(),
-        stuck_from_us: b.now_us(),
+        stuck_from: b.now(),
         ..Default::default()
     });
     b.run(50);
@@ -253,8 +252,8 @@ fn enobufs_is_a_transmit_overrun_fault() {
     let mut b = Bench::new(&arm, &base, flash_with(&test_image(0.0)), Scenario::Static, static_start(3));
     b.run_to_running(300);
     // A budget of 1 ns per window: every frame is refused with ENOBUFS.
-    base.set_budget(Some(firmware_sim::can::Budget {
-        rates: firmware_sim::can::busload::BitRates::FD_1M_5M,
+    base.set_budget(Some(firmware_sim::Budget {
+        rates: asvm_firmware::can::busload::BitRates::FD_1M_5M,
         window_ns: 1,
     }));
     b.run(5);
@@ -298,10 +297,10 @@ fn a_drive_heartbeat_lost_for_250_ms_is_a_fault() {
     let base = TestBus::new();
     let mut b = Bench::new(&arm, &base, flash_with(&test_image(0.0)), Scenario::Static, static_start(2));
     b.run_to_running(300);
-    let from = b.now_us();
+    let from = b.now();
     b.rig.set_faults(DriveFaults {
         no_heartbeat_mask: 1 << Joint::A5.index(),
-        no_heartbeat_from_us: from,
+        no_heartbeat_from: from,
         ..Default::default()
     });
     b.run(500);

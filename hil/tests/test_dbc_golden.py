@@ -1,6 +1,6 @@
 """The DBC wire contract against the golden frames, independently of the Rust code.
 
-Every case of docs/can-golden.json (bytes hand-written in firmware-sim/tests/can_golden.rs and
+Every case of docs/can-golden.json (bytes hand-written in firmware-sim/firmware/tests/can_golden.rs and
 checked there against the Rust encoder) is decoded with cantools from docs/asvm.dbc; each physical
 value must match within half a scale step, and cantools must encode the values back to the same
 bytes. Pure Python: needs cantools and pytest, no CAN interface.

@@ -391,12 +391,13 @@ def test_bad_flash_is_refused_and_the_old_model_keeps_running(
 
 
 def test_flash_while_running_switches_at_a_cycle_boundary(model_kit, hil_config, result_dir, can_log, db, hil_metric):
-    # The cycle that checks the flashed model (signature, base-DS stability) and the one that
-    # decodes it at the switch are the firmware's longest: under the icount clock the emulated CPU
-    # executes one instruction per ns, and they take 5-7 ms there, longer than the drives' 5 ms
-    # watchdog (natively well under it). What this test checks is the switch itself, so there the
-    # drives get T["switch_watchdog_ms"]; the longest period is reported.
-    r = robot(model_kit, hil_config, result_dir, ["--seed", "1"], watchdog_ms=T["switch_watchdog_ms"])
+    # The firmware checks a flashed model (CRC, SHA-512/Ed25519, decode into the standby bank) in
+    # bounded slices between control steps and switches by a pointer flip at a cycle boundary, so
+    # the drives keep the protocol's watchdog (T["watchdog_ms"]) through the whole flash, and no
+    # command period near the switch may reach two cycles. (Before the sliced check, the checking
+    # and the switching cycles took 5-7 ms of guest time under the icount clock: 5.3-6.1 ms
+    # periods, with the drives' watchdog widened to 20 ms for this test.)
+    r = robot(model_kit, hil_config, result_dir, ["--seed", "1"], watchdog_ms=T["watchdog_ms"])
     try:
         _running(r)
         before = r.firmware.status_now()
@@ -426,3 +427,7 @@ def test_flash_while_running_switches_at_a_cycle_boundary(model_kit, hil_config,
     assert len(gaps) > 20 and all(g == 1 for g in gaps), sorted(set(gaps))
     periods = [(b.timestamp - a.timestamp) * 1e3 for a, b in zip(window, window[1:])]
     hil_metric("largest command period around the model switch", max(periods), "ms")
+    # Guest time under icount is counted in executed instructions, so there the bound is exact;
+    # on a real kernel's clock it is the drives' watchdog (a stall beyond it faults the run anyway).
+    bound = 1.9 if T["clock"] == "icount" else T["watchdog_ms"]
+    assert max(periods) < bound, f"largest command period near the switch {max(periods):.2f} ms >= {bound} ms"

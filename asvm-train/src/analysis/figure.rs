@@ -18,7 +18,7 @@ use std::sync::{Once, OnceLock};
 
 use ab_glyph::{Font, FontRef, PxScale, ScaleFont};
 use plotters::coord::Shift;
-use plotters::prelude::{DrawingArea, IntoDrawingArea};
+use plotters::prelude::{DrawingArea, DrawingAreaErrorKind, IntoDrawingArea};
 use plotters::style::FontStyle;
 use plotters_backend::text_anchor::{HPos, VPos};
 use plotters_backend::{
@@ -552,7 +552,8 @@ impl DrawingBackend for Canvas<'_> {
                 }
             }
             Target::Svg(s) => {
-                let png = encode_png(src, iw, ih).map_err(|e| DrawingErrorKind::DrawingError(CanvasError(e)))?;
+                let png =
+                    encode_png(src, iw, ih).map_err(|e| DrawingErrorKind::DrawingError(CanvasError(e.to_string())))?;
                 let _ = writeln!(
                     s,
                     "<image x=\"{}\" y=\"{}\" width=\"{iw}\" height=\"{ih}\" preserveAspectRatio=\"none\" \
@@ -568,14 +569,14 @@ impl DrawingBackend for Canvas<'_> {
 }
 
 /// PNG bytes of an RGB image.
-pub fn encode_png(rgb: &[u8], w: u32, h: u32) -> std::result::Result<Vec<u8>, String> {
+pub fn encode_png(rgb: &[u8], w: u32, h: u32) -> std::result::Result<Vec<u8>, png::EncodingError> {
     let mut out = Vec::new();
     {
         let mut enc = png::Encoder::new(&mut out, w, h);
         enc.set_color(png::ColorType::Rgb);
         enc.set_depth(png::BitDepth::Eight);
-        let mut wr = enc.write_header().map_err(|e| e.to_string())?;
-        wr.write_image_data(rgb).map_err(|e| e.to_string())?;
+        let mut wr = enc.write_header()?;
+        wr.write_image_data(rgb)?;
     }
     Ok(out)
 }
@@ -594,20 +595,30 @@ pub fn base64(b: &[u8]) -> String {
     s
 }
 
+/// A drawing closure's error as a source a [`TrainError`] can carry across threads: plotters'
+/// error as it is, any other by its message.
+fn sendable(e: Box<dyn std::error::Error>) -> Box<dyn std::error::Error + Send + Sync> {
+    match e.downcast::<DrawingAreaErrorKind<CanvasError>>() {
+        Ok(e) => e,
+        Err(e) => e.to_string().into(),
+    }
+}
+
 /// Draws a figure of `size` pixels with `draw` and writes it to `path` whole, as PNG or SVG by
 /// the path's extension ([`Format::of`]). `title` becomes the SVG's `<title>`.
 pub fn render(path: &Path, size: (u32, u32), title: &str, draw: impl FnOnce(&Area<'_>) -> DrawResult) -> Result<()> {
     register_font();
-    let fail = |e: String| TrainError::Model(format!("plotting {}: {e}", path.display()));
+    let fail = |source: Box<dyn std::error::Error + Send + Sync>| TrainError::Plot { path: path.into(), source };
+    let drawn = |e: Box<dyn std::error::Error>| fail(sendable(e));
     let bytes = match Format::of(path) {
         Format::Png => {
             let mut buf = vec![255u8; size.0 as usize * size.1 as usize * 3];
             {
                 let root = Canvas { size, target: Target::Raster(&mut buf) }.into_drawing_area();
-                draw(&root).map_err(|e| fail(e.to_string()))?;
-                root.present().map_err(|e| fail(e.to_string()))?;
+                draw(&root).map_err(drawn)?;
+                root.present().map_err(|e| fail(e.into()))?;
             }
-            encode_png(&buf, size.0, size.1).map_err(fail)?
+            encode_png(&buf, size.0, size.1).map_err(|e| fail(e.into()))?
         }
         Format::Svg => {
             let mut s = String::new();
@@ -622,8 +633,8 @@ pub fn render(path: &Path, size: (u32, u32), title: &str, draw: impl FnOnce(&Are
             let mut body = String::new();
             {
                 let root = Canvas { size, target: Target::Svg(&mut body) }.into_drawing_area();
-                draw(&root).map_err(|e| fail(e.to_string()))?;
-                root.present().map_err(|e| fail(e.to_string()))?;
+                draw(&root).map_err(drawn)?;
+                root.present().map_err(|e| fail(e.into()))?;
             }
             s.push_str(&body);
             s.push_str("</svg>\n");
@@ -653,6 +664,27 @@ mod tests {
         let gap = b[3].min.x - b[2].max.x;
         let space = f.as_scaled(l.glyphs[0].scale).h_advance(f.glyph_id(' '));
         assert!(gap < 0.6 * space, "gap m–o {gap} px, a space is {space} px");
+    }
+
+    /// A drawing that fails is a [`TrainError::Plot`] naming the file, with plotters' error as
+    /// its source (any other error by its message), and nothing is written.
+    #[test]
+    fn a_failed_drawing_is_a_plot_error_and_writes_nothing() {
+        use std::error::Error as _;
+        let d = tempfile::tempdir().unwrap();
+        for name in ["f.png", "f.svg"] {
+            let path = d.path().join(name);
+            let e = render(&path, (20, 10), "t", |_| Err(DrawingAreaErrorKind::<CanvasError>::LayoutError.into()))
+                .unwrap_err();
+            let TrainError::Plot { path: p, source } = &e else { panic!("{e:?}") };
+            assert_eq!(p, &path);
+            assert!(source.downcast_ref::<DrawingAreaErrorKind<CanvasError>>().is_some(), "{source:?}");
+            assert!(e.to_string().starts_with(&format!("plotting {}: ", path.display())), "{e}");
+            assert!(e.source().is_some() && !path.exists());
+            let e = render(&path, (20, 10), "t", |_| Err("no axis".into())).unwrap_err();
+            assert_eq!(e.to_string(), format!("plotting {}: no axis", path.display()));
+        }
+        assert_eq!(std::fs::read_dir(d.path()).unwrap().count(), 0);
     }
 
     #[test]

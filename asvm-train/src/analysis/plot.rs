@@ -946,10 +946,12 @@ fn cube(lo: &[f64], hi: &[f64]) -> (Vec<f64>, Vec<f64>) {
 
 /// 3-D trajectories (simulated, coloured by the class they end in), demonstrations and the
 /// region borders (h_m = max_{k≠m} h_k) on horizontal slices, in a perspective projection of
-/// a cube around the region.
+/// a cube around the region; `c` the C shown in the subtitle, when known.
+#[allow(clippy::too_many_arguments)]
 pub fn plot_3d(
     f: &dyn Field,
     data: Option<&Dataset>,
+    c: Option<f64>,
     trajs: &[Trajectory],
     lo: &[f64],
     hi: &[f64],
@@ -958,7 +960,7 @@ pub fn plot_3d(
 ) -> Result<()> {
     let (clo, chi) = cube(lo, hi);
     let size = (1150u32, 950u32);
-    let subtitle = format!("{}; region borders on slices x2 = const (grey, darker: higher)", params_text(f, None));
+    let subtitle = format!("{}; region borders on slices x2 = const (grey, darker: higher)", params_text(f, c));
     // Region borders at a few heights of the vertical axis (x2).
     let levels = 6usize;
     let slices: Vec<(f64, Vec<Polyline>)> = (0..levels)

@@ -308,7 +308,16 @@ pub fn report(
         let sim = SimOptions { record_every: 5, ..o.sim.clone() };
         let trajs: Vec<_> = tstarts.par_iter().map(|s| super::simulate(f, s, &sim)).collect();
         let p = dir.join(o.format.file_name("trajectories_3d.png"));
-        plot_3d(f, Some(data), &trajs, &region.lo, &region.hi, &p, &format!("{prefix}simulated trajectories (3-D)"))?;
+        plot_3d(
+            f,
+            Some(data),
+            ov.c,
+            &trajs,
+            &region.lo,
+            &region.hi,
+            &p,
+            &format!("{prefix}simulated trajectories (3-D)"),
+        )?;
         files.push(p);
         fb.inc(1);
     }

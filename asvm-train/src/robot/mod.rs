@@ -19,9 +19,9 @@ use std::sync::Mutex;
 
 use asvm_core::profile::Standard;
 use asvm_core::ScalarKind;
-use firmware_sim::controller::ControllerConfig;
+use asvm_firmware::controller::ControllerConfig;
+use asvm_firmware::robot::{forward_kinematics, IkConfig, JointVector, RobotParams, DOF};
 use firmware_sim::plant::{self, Outcome, Sample, Scenario, SceneConfig, ServoConfig, SplitMix};
-use firmware_sim::robot::{forward_kinematics, IkConfig, JointVector, RobotParams, DOF};
 use nalgebra::Vector3;
 use serde_json::Value;
 
@@ -334,7 +334,11 @@ pub fn load_model(bytes: &[u8], path: &Path) -> Result<Box<Standard<f32, 3>>> {
         });
     }
     match ScalarKind::from_byte(h.scalar) {
-        Some(ScalarKind::F64) => Ok(Box::new(parse_standard::<f64, 3>(bytes, path)?.convert::<f32>())),
+        Some(ScalarKind::F64) => {
+            let mut out = Standard::<f32, 3>::boxed();
+            parse_standard::<f64, 3>(bytes, path)?.convert_into(&mut *out);
+            Ok(out)
+        }
         _ => parse_standard::<f32, 3>(bytes, path),
     }
 }

@@ -23,24 +23,25 @@ use core::ptr::addr_of_mut;
 
 use asvm_core::format::FORMAT_VERSION;
 use asvm_core::{BaseDs, Budget, Centre, Class, Component, Model};
-use cortex_m_semihosting::hprintln;
-use firmware_sim::can::message::{decode_frame, encode, Message};
-use firmware_sim::can::msg::flash::{
+use asvm_firmware::can::message::{decode_frame, encode, Message};
+use asvm_firmware::can::msg::flash::{
     Crc32, FlashAction, FlashBeginRepr, FlashDataRepr, FlashEndRepr, FlashReason, FlashStatusRepr, Slot,
     SEGMENT_PAYLOAD,
 };
-use firmware_sim::can::{Bus, CanBus, SimBus};
-use firmware_sim::controller::{ControllerConfig, State};
-use firmware_sim::flash::store::CONFIRM_OFFSET;
-use firmware_sim::flash::{
+use asvm_firmware::can::{Bus, CanBus};
+use asvm_firmware::controller::controller_params;
+use asvm_firmware::controller::{ControllerConfig, State};
+use asvm_firmware::flash::store::CONFIRM_OFFSET;
+use asvm_firmware::flash::{
     verify_image, FlashReceiver, FlashStorage, ModelStore, Profile, Region, SlotMeta, StorageError, TrustedKey,
     SIG_TRAILER_LEN,
 };
-use firmware_sim::node::{
-    DriveRig, Firmware, FirmwareConfig, FlashOutcome, FlashSender, ModelBank, RigConfig, SenderStep,
-};
-use firmware_sim::plant::{controller_params, ObjectSim, Scenario, SceneConfig, ServoConfig, Servos};
-use firmware_sim::robot::{forward_kinematics, IkConfig, JointVector, RobotParams};
+use asvm_firmware::node::{Firmware, FirmwareConfig, FlashOutcome, FlashSender, ModelBank, SenderStep};
+use asvm_firmware::robot::{forward_kinematics, IkConfig, JointVector, RobotParams};
+use asvm_firmware::time::{Duration, Instant};
+use cortex_m_semihosting::hprintln;
+use firmware_sim::plant::{ObjectSim, Scenario, SceneConfig, ServoConfig, Servos};
+use firmware_sim::{DriveRig, RigConfig, SimBus};
 
 use super::worst::systick;
 use super::{ctl, mark, stack, synth, Bench};
@@ -141,7 +142,6 @@ impl FlashStorage for RefFlash {
         Ok(())
     }
 }
-
 
 /// The signing key of the images (the firmware trusts its public half).
 fn keypair() -> ed25519_compact::KeyPair {
@@ -255,8 +255,8 @@ fn calibrate<const M: usize, const S: usize, const K: usize>(
             spent[i] += u64::from(used);
         };
         systick::start();
-        let Some((_, sig)) = firmware_sim::flash::split_signed(image) else { return };
-        let mut v = firmware_sim::flash::ed25519::Verifier::new(&keypair().pk, sig);
+        let Some((_, sig)) = asvm_firmware::flash::split_signed(image) else { return };
+        let mut v = asvm_firmware::flash::ed25519::Verifier::new(&keypair().pk, sig);
         loop {
             let stage = v.stage();
             let mut budget = Budget::new(units);
@@ -344,15 +344,15 @@ fn profile<const M: usize, const S: usize, const K: usize>(
         resume: false,
         format_version: FORMAT_VERSION,
     };
-    let mut ok = rx.on_begin(&mut store, &begin, 0).reason == FlashReason::Ok;
+    let mut ok = rx.on_begin(&mut store, &begin, Instant::ZERO).reason == FlashReason::Ok;
     let segments = n.div_ceil(SEGMENT_PAYLOAD);
     for seq in 0..segments {
         let d = &image[seq * SEGMENT_PAYLOAD..((seq + 1) * SEGMENT_PAYLOAD).min(n)];
         let Some(frame) = FlashDataRepr::new(seq as u16, d) else { break };
-        ok &= rx.on_data(&mut store, &frame, 0).reason == FlashReason::Ok;
+        ok &= rx.on_data(&mut store, &frame, Instant::ZERO).reason == FlashReason::Ok;
     }
     let end = FlashEndRepr { segment_count: segments as u16, image_crc: crc, action: FlashAction::VerifyAndActivate };
-    ok &= rx.begin_end(&mut store, &end, 0).reason == FlashReason::Ok;
+    ok &= rx.begin_end(&mut store, &end, Instant::ZERO).reason == FlashReason::Ok;
     b.check(ok, "transfer");
     let budget = FirmwareConfig::default().flash_budget;
     let (mut slices, mut max_ticks, mut max_stack) = (0u32, 0u32, 0u32);
@@ -443,6 +443,21 @@ struct Trace {
 static mut TRACES: [Trace; 2] =
     [const { Trace { ticks: [0; MAX_CYCLES], phase: [3; MAX_CYCLES], flash: [0; MAX_CYCLES], len: 0 } }; 2];
 
+/// One `Firmware::cycle`, kept out of line: a root from which `scripts/bench-m4.sh` walks the
+/// disassembly for soft-float f64 calls (the node's whole cycle: the protocol, the controller,
+/// the slices of a flash check and the switch).
+#[inline(never)]
+fn cycle_call<const M: usize, const S: usize, A: CanBus, B: CanBus>(
+    fw: &mut Firmware<RefFlash, M, S, 1>,
+    now: Instant,
+    arm: &mut A,
+    base: &mut B,
+    bank: &mut ModelBank<'_, M, S, 1>,
+    scratch: &mut [u8],
+) {
+    fw.cycle(now, arm, base, bank, scratch);
+}
+
 /// One lock-step run: the controller runs the `counts` model around the flange; with `flash`, a
 /// model of the same counts is flashed once the controller has run [`PRE`] cycles, checked and
 /// switched to; the run ends [`POST`] cycles after the flash (or as long after the start without
@@ -518,7 +533,7 @@ fn lockstep_run<const M: usize, const S: usize>(
     let mut ok = true;
     trace.len = 0;
     for k in 0..cycles.min(MAX_CYCLES) {
-        let t = k as u64 * 1000;
+        let t = Instant::from_millis(k as u64);
         let measured = exact.contains(&(k as u16));
         if measured {
             hprintln!(
@@ -536,7 +551,7 @@ fn lockstep_run<const M: usize, const S: usize>(
                 mark();
             }
             t0 = systick::now();
-            fw.cycle(t, &mut fw_arm, &mut fw_base, &mut bank, bufs.scratch);
+            cycle_call(&mut fw, t, &mut fw_arm, &mut fw_base, &mut bank, bufs.scratch);
             t1 = systick::now();
             if measured {
                 mark();
@@ -550,12 +565,12 @@ fn lockstep_run<const M: usize, const S: usize>(
         trace.flash[k] = fw.flash_phase() as u8;
         trace.len = k + 1;
         while let Ok(Some(f)) = rig_arm.receive() {
-            rig.on_frame(t + 100, Bus::Arm, &f, &mut rig_arm);
+            rig.on_frame(t + Duration::from_micros(100), Bus::Arm, &f, &mut rig_arm);
         }
         while let Ok(Some(f)) = rig_base.receive() {
-            rig.on_frame(t + 100, Bus::Base, &f, &mut rig_base);
+            rig.on_frame(t + Duration::from_micros(100), Bus::Base, &f, &mut rig_base);
         }
-        rig.tick(t + 500, &mut rig_arm, &mut rig_base);
+        rig.tick(t + Duration::from_micros(500), &mut rig_arm, &mut rig_base);
         while let Ok(Some(f)) = host_base.receive() {
             if let Ok(Message::FlashStatus(s)) = decode_frame(&f) {
                 status = Some(s);
@@ -575,7 +590,7 @@ fn lockstep_run<const M: usize, const S: usize>(
         ran += 1;
         match phase {
             0 if flash && ran == PRE => phase = 1,
-            1 => match sender.step(t + 900, status.take().as_ref()) {
+            1 => match sender.step(t + Duration::from_micros(900), status.take().as_ref()) {
                 SenderStep::Send(m) => {
                     let _ = host_base.transmit(&encode(&m));
                 }
@@ -661,6 +676,7 @@ fn lockstep<const M: usize, const S: usize>(
     );
     hprintln!("f,cycles-at,{},largest-cycle,{},largest-cost,{}", name, k_cycle, k_cost);
     b.check(cost_ratio <= CYCLE_RATIO_LIMIT - 1.0, "the flash added more than 1/4 of the median cycle to a cycle");
+    b.check(cycle_ratio <= CYCLE_RATIO_LIMIT, "a cycle of the flash took more than 1.25x the median cycle");
     // The cycles measured exactly: a sample of the cycles before the flash (the median), and
     // the slowest cycles and the costliest of the flash, in both runs.
     let mut exact = [0u16; EXACT_PRE + 2 * EXACT_TOP];

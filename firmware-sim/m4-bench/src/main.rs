@@ -9,7 +9,7 @@
 //! semihosting exit code: 0 when every call succeeded.
 //!
 //! The models are the host benches' synthetic ones (`asvm-core/benches/common/synth.rs`) and
-//! the controller setup is the host bench's (`firmware-sim/benches/common/ctl.rs`).
+//! the controller setup is the host bench's (`firmware-sim/firmware/benches/common/ctl.rs`).
 //!
 //! `flash.rs` measures the model flash (decode, verify and activation per profile, the sliced
 //! check, a flash while the loop runs; `f,...` lines). The plugin keeps 4,096 marker writes, so
@@ -21,19 +21,20 @@ use core::hint::black_box;
 use core::sync::atomic::{compiler_fence, AtomicU32, Ordering};
 
 use asvm_core::{Evaluation, Model, Scalar};
+use asvm_firmware::controller::{Controller, Instant, JointFeedback, ObjectPose, State, StepOutput};
+use asvm_firmware::robot::{
+    ik_step_with_jacobian, pose_and_jacobian, IkConfig, IkError, IkOutput, Jacobian, JointVector, Pose, RobotParams,
+    Twist,
+};
 use cortex_m_rt::{entry, exception, ExceptionFrame};
 use cortex_m_semihosting::{debug, hprintln};
-use firmware_sim::controller::{Controller, Instant, JointFeedback, ObjectPose, State, StepOutput};
-use firmware_sim::robot::{
-    ik_step_with_jacobian, pose_and_jacobian, IkConfig, IkError, IkOutput, Jacobian, JointVector, Pose, RobotParams, Twist,
-};
 
+#[path = "../../firmware/benches/common/ctl.rs"]
+mod ctl;
+mod flash;
 #[path = "../../../asvm-core/benches/common/synth.rs"]
 mod synth;
-#[path = "../../benches/common/ctl.rs"]
-mod ctl;
 mod worst;
-mod flash;
 
 /// The marker the plugin watches (its address comes from `nm`). In `.uninit`, so that the
 /// start-up code's zeroing of `.bss` is not a marker write.
@@ -111,7 +112,7 @@ fn fk_call(p: &RobotParams<f32>, q: &JointVector<f32>) -> (Pose<f32>, Jacobian<f
 
 #[inline(never)]
 fn sigma_call(j: &Jacobian<f32>) -> Result<f32, IkError> {
-    firmware_sim::robot::dls::sigma_min(j)
+    asvm_firmware::robot::dls::sigma_min(j)
 }
 
 #[inline(never)]
@@ -160,14 +161,23 @@ fn bench_step(b: &mut Bench) {
         let sm = b.measure(|| sigma_call(black_box(&j)));
         b.check(sm.is_ok(), "sigma_min");
         hprintln!("m,{},part,ik,{}", b.k, i);
-        let r = b.measure(|| ik_call(black_box(&params), black_box(&ik), black_box(&lp.q), black_box(&j), black_box(&twist), black_box(&prev)));
+        let r = b.measure(|| {
+            ik_call(
+                black_box(&params),
+                black_box(&ik),
+                black_box(&lp.q),
+                black_box(&j),
+                black_box(&twist),
+                black_box(&prev),
+            )
+        });
         b.check(r.is_ok(), "ik");
     }
     // The FK's single-precision sin/cos per joint, and libm's sincosf it replaced (which computes
     // in f64: soft-float here).
     for i in 0..4 {
         hprintln!("m,{},part,sin-cos,{}", b.k, i);
-        let r = b.measure(|| firmware_sim::robot::trig::sin_cos_f32(black_box(0.3 + 0.2 * i as f32)));
+        let r = b.measure(|| asvm_firmware::robot::trig::sin_cos_f32(black_box(0.3 + 0.2 * i as f32)));
         black_box(r);
         hprintln!("m,{},part,libm-sincosf,{}", b.k, i);
         let r = b.measure(|| libm::sincosf(black_box(0.3 + 0.2 * i as f32)));
@@ -175,7 +185,8 @@ fn bench_step(b: &mut Bench) {
     }
     // Stack high-water mark of one more step.
     let (now, fb) = lp.inputs();
-    let (out, used) = stack::high_water(|| step_call(black_box(&mut c), black_box(now), black_box(&fb), black_box(&lp.object)));
+    let (out, used) =
+        stack::high_water(|| step_call(black_box(&mut c), black_box(now), black_box(&fb), black_box(&lp.object)));
     b.check(out.state == State::Running, "controller left Running");
     hprintln!("r,stack,step,{}", used);
 }

@@ -30,9 +30,9 @@
 use core::hint::black_box;
 
 use asvm_core::Model;
+use asvm_firmware::controller::{Controller, ControllerConfig, Instant, JointFeedback, ObjectPose, State, StepOutput};
+use asvm_firmware::robot::{IkConfig, JointVector, RobotParams, DOF};
 use cortex_m_semihosting::hprintln;
-use firmware_sim::controller::{Controller, ControllerConfig, Instant, JointFeedback, ObjectPose, State, StepOutput};
-use firmware_sim::robot::{IkConfig, JointVector, RobotParams, DOF};
 use nalgebra::Vector3;
 
 use super::{ctl, synth, Bench};

@@ -14,8 +14,8 @@
 use asvm_core::Model;
 use nalgebra::{Rotation3, Vector3};
 
-use crate::controller::{Controller, ControllerConfig, Instant, JointFeedback, ObjectPose, Real, State};
-use crate::robot::{forward_kinematics, IkConfig, JointVector, RobotParams, DOF};
+use asvm_firmware::controller::{Controller, ControllerConfig, Instant, JointFeedback, ObjectPose, Real, State};
+use asvm_firmware::robot::{forward_kinematics, IkConfig, JointVector, RobotParams, DOF};
 
 /// Servo model settings.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -347,9 +347,9 @@ pub struct Outcome {
     pub max_velocity_ratio: f64,
     /// Commands with a non-finite entry.
     pub nonfinite_commands: u32,
-    /// Steps in which the IK hit an iteration cap ([`crate::robot::IkWork::capped`]).
+    /// Steps in which the IK hit an iteration cap ([`asvm_firmware::robot::IkWork::capped`]).
     pub ik_capped_steps: u32,
-    /// The most Jacobi sweeps ([`crate::robot::IkWork::sweeps`]) and solves of any one step.
+    /// The most Jacobi sweeps ([`asvm_firmware::robot::IkWork::sweeps`]) and solves of any one step.
     pub ik_max_work: (u8, u8),
     /// The controller's winner at the first cycle after the object settled (for
     /// moved/rotated/falling); it keeps its last winner within the hysteresis band.
@@ -368,32 +368,7 @@ pub struct Outcome {
     pub cycles: u64,
 }
 
-/// The controller's position limits lie this far (m or rad) inside the servos' end stops (soft
-/// limits): the servos' lag lets a joint run slightly past where the IK's braking bound stopped it.
-pub const SOFT_LIMIT_MARGIN: f64 = 0.03;
-
-/// The controller's view of the robot: `params` in f32 with the position limits moved
-/// [`SOFT_LIMIT_MARGIN`] inside the servos' end stops.
-pub fn controller_params(params: &RobotParams<f64>) -> RobotParams<Real> {
-    RobotParams {
-        dh: params.dh.map(|l| crate::robot::DhLink {
-            a: l.a as Real,
-            alpha: l.alpha as Real,
-            d: l.d as Real,
-            theta_offset: l.theta_offset as Real,
-        }),
-        mount_position: params.mount_position.cast(),
-        mount_yaw: params.mount_yaw as Real,
-        limits: crate::robot::JointLimits {
-            lower: params.limits.lower.map(|v| (v + SOFT_LIMIT_MARGIN) as Real),
-            upper: params.limits.upper.map(|v| (v - SOFT_LIMIT_MARGIN) as Real),
-            position_limited: params.limits.position_limited,
-            velocity: params.limits.velocity.cast(),
-            acceleration: params.limits.acceleration.cast(),
-            base_planar_speed: params.limits.base_planar_speed as Real,
-        },
-    }
-}
+pub use asvm_firmware::controller::{controller_params, SOFT_LIMIT_MARGIN};
 
 /// The lock-step simulation: `model` (f32, object frame), the robot at rest at `q0`, the
 /// object in `scenario`. Runs until a grasp point is reached (after the object settled) or

@@ -2,15 +2,18 @@
 //! tracker, a flash host and a bus monitor on two in-process buses, in simulated time.
 #![allow(dead_code)]
 
-use firmware_sim::can::message::{decode_frame, encode, Message};
-use firmware_sim::can::msg::emcy::EmcyRepr;
-use firmware_sim::can::{Bus, CanBus, CanFrame, Endpoint, SimBus};
-use firmware_sim::controller::ControllerConfig;
-use firmware_sim::node::{DriveRig, Firmware, FirmwareConfig, ModelBank, RigConfig};
+use asvm_firmware::can::message::{decode_frame, encode, Message};
+use asvm_firmware::can::msg::emcy::EmcyRepr;
+use asvm_firmware::can::{Bus, CanBus, CanFrame};
+use asvm_firmware::controller::ControllerConfig;
+use asvm_firmware::node::{Firmware, FirmwareConfig, ModelBank};
+use asvm_firmware::robot::{forward_kinematics, IkConfig, JointVector, RobotParams};
+use asvm_firmware::time::{Duration, Instant};
 use firmware_sim::plant::{
     controller_params, random_start, ObjectSim, Scenario, SceneConfig, ServoConfig, Servos, SplitMix,
 };
-use firmware_sim::robot::{forward_kinematics, IkConfig, JointVector, RobotParams};
+use firmware_sim::{DriveRig, RigConfig};
+use firmware_sim::{Endpoint, SimBus};
 use nalgebra::Vector3;
 
 use crate::ctl_common::{self, TestModel, GRASPS};
@@ -46,9 +49,9 @@ pub fn test_image(shift: f32) -> Vec<u8> {
 pub fn flash_with(image: &[u8]) -> Flash {
     let mut scratch = vec![0u8; SLOT];
     let mut store = Box::new(TestStore::boot(Flash::new(), trusted(), &mut scratch, &mut *flash_support::standby()));
-    let mut rx = firmware_sim::flash::FlashReceiver::new();
+    let mut rx = asvm_firmware::flash::FlashReceiver::new();
     let st = flash_support::transfer(&mut store, &mut rx, image, &mut scratch);
-    assert_eq!(st.reason, firmware_sim::can::msg::flash::FlashReason::Ok, "{st:?}");
+    assert_eq!(st.reason, asvm_firmware::can::msg::flash::FlashReason::Ok, "{st:?}");
     store.into_flash()
 }
 
@@ -143,15 +146,15 @@ impl<'b> Bench<'b> {
         }
     }
 
-    /// The current time (µs): cycle k starts at k ms.
-    pub fn now_us(&self) -> u64 {
-        self.k * 1000
+    /// The current time: cycle k starts at k ms.
+    pub fn now(&self) -> Instant {
+        Instant::from_millis(self.k)
     }
 
     /// One 1 ms cycle: firmware, drives answer, physics, monitor. Returns the frames the
     /// host endpoint on the base bus received this cycle.
     pub fn cycle(&mut self) -> Vec<Message> {
-        let t = self.now_us();
+        let t = self.now();
         if self.firmware_alive {
             let mut bank = ModelBank::with_active(&mut self.bank_a, &mut self.bank_b, self.active);
             self.fw.cycle(t, &mut self.fw_arm, &mut self.fw_base, &mut bank, &mut self.scratch);
@@ -163,13 +166,13 @@ impl<'b> Bench<'b> {
         }
         // The firmware's frames are on the bus: the drives answer at once.
         while let Ok(Some(f)) = self.rig_arm.receive() {
-            self.rig.on_frame(t + 100, Bus::Arm, &f, &mut self.rig_arm);
+            self.rig.on_frame(t + Duration::from_micros(100), Bus::Arm, &f, &mut self.rig_arm);
         }
         while let Ok(Some(f)) = self.rig_base.receive() {
-            self.rig.on_frame(t + 100, Bus::Base, &f, &mut self.rig_base);
+            self.rig.on_frame(t + Duration::from_micros(100), Bus::Base, &f, &mut self.rig_base);
         }
         if self.rig_alive {
-            self.rig.tick(t + 500, &mut self.rig_arm, &mut self.rig_base);
+            self.rig.tick(t + Duration::from_micros(500), &mut self.rig_arm, &mut self.rig_base);
         }
         let mut host = Vec::new();
         while let Ok(Some(f)) = self.host_base.receive() {
@@ -180,7 +183,7 @@ impl<'b> Bench<'b> {
         while let Ok(Some(_)) = self.host_arm.receive() {}
         for (bus, ep) in [(Bus::Arm, &mut self.mon_arm), (Bus::Base, &mut self.mon_base)] {
             while let Ok(Some(f)) = ep.receive() {
-                self.log.push(Seen { t_us: t, bus, frame: f, msg: decode_frame(&f).ok() });
+                self.log.push(Seen { t_us: t.as_micros(), bus, frame: f, msg: decode_frame(&f).ok() });
             }
         }
         self.k += 1;
@@ -273,10 +276,10 @@ impl Bench<'_> {
     /// Runs until the controller is running and the flange is moving (after `settle` more
     /// cycles); panics if it never starts.
     pub fn run_to_running(&mut self, settle: u64) {
-        let n = self.run_until(200, |b| b.fw.controller_state() == firmware_sim::controller::State::Running);
+        let n = self.run_until(200, |b| b.fw.controller_state() == asvm_firmware::controller::State::Running);
         assert!(n.is_some(), "never started: phase {:?} fault {:?}", self.fw.phase(), self.fw.fault());
         self.run(settle);
-        assert_eq!(self.fw.controller_state(), firmware_sim::controller::State::Running);
+        assert_eq!(self.fw.controller_state(), asvm_firmware::controller::State::Running);
     }
 
     /// Sends `image` with the flash host, lock-step, while the loop runs; returns the outcome and
@@ -284,15 +287,15 @@ impl Bench<'_> {
     pub fn flash(
         &mut self,
         image: &[u8],
-        action: firmware_sim::can::msg::flash::FlashAction,
+        action: asvm_firmware::can::msg::flash::FlashAction,
         stop_after_frames: Option<u32>,
         max: u64,
-    ) -> (Option<firmware_sim::node::FlashOutcome>, u64) {
-        use firmware_sim::node::{FlashSender, SenderStep};
+    ) -> (Option<asvm_firmware::node::FlashOutcome>, u64) {
+        use asvm_firmware::node::{FlashSender, SenderStep};
         let mut sender = FlashSender::new(image, action);
         let mut status = None;
         for i in 0..max {
-            match sender.step(self.now_us(), status.as_ref()) {
+            match sender.step(self.now(), status.as_ref()) {
                 SenderStep::Send(m) => {
                     if stop_after_frames.is_some_and(|n| sender.stats().frames > n) {
                         // The host dies mid-transfer: nothing more is sent.

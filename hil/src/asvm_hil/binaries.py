@@ -30,9 +30,17 @@ def target_dir() -> Path:
 def find_binary(name: str, profiles: tuple[str, ...] | None = None) -> Path:
     """The path of a host-built binary, newest first among the profiles searched.
 
-    ``HIL_PROFILE`` restricts the search to one profile (e.g. ``release``). Raises
+    ``HIL_BIN_<NAME>`` (the name in capitals, ``-`` as ``_``: ``HIL_BIN_ASVM``) names the binary
+    itself: ``scripts/test-all`` points it at the ``asvm`` its workspace tests built (with
+    SocketCAN), while a ``cargo install`` of another section may write ``target/release/asvm``
+    without it. ``HIL_PROFILE`` restricts the search to one profile (e.g. ``release``). Raises
     FileNotFoundError naming the build command, never returns a missing path.
     """
+    override = os.environ.get("HIL_BIN_" + name.upper().replace("-", "_"))
+    if override:
+        if not Path(override).is_file():
+            raise FileNotFoundError(f"{name}: HIL_BIN_{name.upper().replace('-', '_')}={override} is not a file")
+        return Path(override)
     if profiles is None:
         p = os.environ.get("HIL_PROFILE")
         profiles = (p,) if p else ("release", "debug")

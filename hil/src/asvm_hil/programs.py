@@ -57,9 +57,6 @@ def timing() -> dict:
     else:
         raise ValueError(f"HIL_TIMING must be real or emulated, not {mode!r}")
     t["clock"] = clock
-    # The drives' watchdog in the model-switch test: the checking and the switching cycles of a
-    # flash take 5-7 ms on the emulated CPU of the icount clock (one instruction per ns).
-    t["switch_watchdog_ms"] = max(t["watchdog_ms"], 20) if clock == "icount" else t["watchdog_ms"]
     return t
 
 
@@ -70,9 +67,7 @@ def describe_timing() -> str:
             f"feedback lag {t['feedback_lag']}, drive watchdog {t['watchdog_ms']} ms, "
             f"object pose {t['pose_timeout_ms']} ms, flash ack {t['ack_timeout_ms']} ms, "
             f"heartbeat consumers {t['heartbeat_consumer_ms']} ms, "
-            f"{'SCHED_FIFO ' + str(rt_priority()) if rt_priority() else 'normal scheduling'}"
-            + (f" (model-switch test: drive watchdog {t['switch_watchdog_ms']} ms)"
-               if t["switch_watchdog_ms"] != t["watchdog_ms"] else ""))
+            f"{'SCHED_FIFO ' + str(rt_priority()) if rt_priority() else 'normal scheduling'}")
 
 
 def asvm(*args, cwd=None, check=True, timeout=600):
