@@ -475,12 +475,24 @@ fn newton_finish(
             {
                 let k = crate::kkt::certificate(p, &nw.sol, &h_from_solution(p, &nw.sol, 0.0));
                 progress(format!(
-                    "that point's duality gap {:.1e}, KKT residual {:.1e}: {}",
+                    "that point's duality gap {:.1e} (rounding floor {:.1e}, {} Lyapunov constraints near their \
+                     margin at C = {}), KKT residual {:.1e}: {}",
                     k.gap_relative,
+                    k.gap_floor_relative,
+                    k.near_active,
+                    p.c_beta,
                     k.residual_relative,
-                    if k.certified { "certified" } else { "not certified, on to the fine tolerance" }
+                    if k.certified {
+                        "certified"
+                    } else if k.gap_floor_relative > crate::kkt::KKT_CERT_TOL {
+                        "not certified, and f64 cannot certify a gap of 1e-6 here: the point is kept"
+                    } else {
+                        "not certified, on to the fine tolerance"
+                    }
                 ));
-                if k.certified {
+                // Past its rounding floor no tolerance certifies the gap: the fine pass would only
+                // cycle among the nearly active constraints (docs/solver.md).
+                if k.certified || k.gap_floor_relative > crate::kkt::KKT_CERT_TOL {
                     return Ok(nw);
                 }
             }

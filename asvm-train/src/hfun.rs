@@ -119,6 +119,39 @@ impl HFunction {
         (h, g)
     }
 
+    /// A rounding bound of v̂ᵀ∇h(x) as [`Self::value_grad`] computes it: ε times the sum of the
+    /// sizes of the terms it adds (each term's value carries a relative error of a few ε, and the
+    /// sum loses at most ε of every partial sum). Where ∇h is a sum of large terms that cancel
+    /// (dense data at large C: terms C·2λ cancelling to v̂ᵀ∇h of order √(2λ)), this is the
+    /// accuracy f64 gives a Lyapunov value.
+    pub fn lyapunov_rounding(&self, x: &[f64], v: &[f64]) -> f64 {
+        let lam = self.precision;
+        let mut size = 0.0;
+        let mut d = vec![0.0; self.dim];
+        for (c, a, w) in self.terms() {
+            let (mut r2, mut s, mut wv, mut dv) = (0.0, 0.0, 0.0, 0.0);
+            for i in 0..self.dim {
+                d[i] = x[i] - c[i];
+                r2 += d[i] * d[i];
+                s += d[i] * w[i];
+                wv += (w[i] * v[i]).abs();
+                dv += (d[i] * v[i]).abs();
+            }
+            let k = (-lam * r2).exp();
+            let coef = a.abs() + 2.0 * lam * s.abs();
+            size += 2.0 * lam * k * (wv + dv * coef);
+        }
+        if self.has_curvature() {
+            let (d, u, zd, k) = self.curvature_parts(x);
+            let l2 = lam * lam;
+            size += k
+                * (0..self.dim)
+                    .map(|i| v[i].abs() * (8.0 * l2 * zd[i].abs() + 2.0 * lam * (d[i] * u).abs()))
+                    .sum::<f64>();
+        }
+        f64::EPSILON * size
+    }
+
     /// The Hessian of h at x (row-major, dim × dim):
     /// Σ 2λk[−c I + 2λ c d dᵀ − 2λ(w dᵀ + d wᵀ)] over terms with coefficient c = a + 2λ dᵀw.
     pub fn hessian(&self, x: &[f64]) -> Vec<f64> {
@@ -204,5 +237,61 @@ impl HFunction {
         let (_, g) = self.value_grad(p);
         let gn = g.iter().map(|v| v * v).sum::<f64>().sqrt();
         gn > rho * self.hessian_bound(p, rho) * (1.0 + 1e-9)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::HFunction;
+
+    /// A Lyapunov value made of large cancelling terms (β = ±C at centres closer than σ, as on
+    /// dense data at large C), summed in two orders: the two differ by rounding alone, which
+    /// [`HFunction::lyapunov_rounding`] bounds; on a value with no cancellation the bound is a few
+    /// ulps of it.
+    #[test]
+    fn lyapunov_rounding_bounds_the_rounding_of_cancelling_sums() {
+        let (sigma, c) = (0.012_f64, 1000.0);
+        let lam = 1.0 / (2.0 * sigma * sigma);
+        let mut state = 0x9E37_79B9_7F4A_7C15_u64;
+        let mut u = || {
+            state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let centres: Vec<(Vec<f64>, f64, f64, Vec<f64>)> = (0..400)
+            .map(|i| {
+                let x = vec![0.3 * sigma * (u() - 0.5), 0.3 * sigma * (u() - 0.5)];
+                let a = u() * 2.0 * std::f64::consts::PI;
+                (x, 0.0, if i % 2 == 0 { c } else { c * (1.0 - 1e-3 * u()) }, vec![a.cos(), a.sin()])
+            })
+            .collect();
+        let reversed: Vec<_> = centres.iter().rev().cloned().collect();
+        let h = HFunction::new(lam, 0.0, centres, vec![1.0, 1.0], vec![0.0, 0.0]);
+        let hr = HFunction::new(lam, 0.0, reversed, vec![1.0, 1.0], vec![0.0, 0.0]);
+        let (mut worst, mut most) = (0.0_f64, 0.0_f64);
+        for _ in 0..200 {
+            let x = [0.5 * sigma * (u() - 0.5), 0.5 * sigma * (u() - 0.5)];
+            let a = u() * 2.0 * std::f64::consts::PI;
+            let v = [a.cos(), a.sin()];
+            let lyap = |h: &HFunction| {
+                let (_, g) = h.value_grad(&x);
+                v[0] * g[0] + v[1] * g[1]
+            };
+            let (l1, l2) = (lyap(&h), lyap(&hr));
+            let bound = h.lyapunov_rounding(&x, &v);
+            assert!(bound > 0.0 && (l1 - l2).abs() <= bound, "orders differ by {:e}, bound {bound:e}", l1 - l2);
+            worst = worst.max((l1 - l2).abs() / bound);
+            most = most.max(bound / l1.abs().max(1e-300));
+        }
+        // The terms (C·2λ ≈ 7e6) cancel: the bound is many ulps of the value itself.
+        assert!(most > 1e3 * f64::EPSILON, "bound/value at most {most:e}");
+        assert!(worst > 0.0, "the two orders never differed: the test does not exercise rounding");
+
+        // One centre, no cancellation: a few ulps of the value.
+        let one =
+            HFunction::new(lam, 0.0, vec![(vec![0.0, 0.0], 0.0, c, vec![1.0, 0.0])], vec![1.0, 1.0], vec![0.0, 0.0]);
+        let (x, v) = ([0.2 * sigma, 0.1 * sigma], [1.0, 0.0]);
+        let (_, g) = one.value_grad(&x);
+        let b = one.lyapunov_rounding(&x, &v);
+        assert!(b <= 4.0 * f64::EPSILON * g[0].abs() && b > 0.0, "bound {b:e} for a value {:e}", g[0]);
     }
 }

@@ -64,6 +64,18 @@
 //!   of tr Z, relative to the same Hessian scale, at most Z's size in α units (2λ tr Z/max α:
 //!   Z adds 2λ tr Z to h(x*)).
 //!
+//! # The rounding floor of the gap
+//!
+//! Each Lyapunov value v̂_jᵀ∇h(x_j) is a sum of kernel terms; on dense data at large C they are of
+//! size C·2λ and cancel to values of order √(2λ), and f64 computes the value only to e_j = ε
+//! times the sum of their sizes ([`HFunction::lyapunov_rounding`]). The gap weighs that error by
+//! β_j in ‖w‖² and, on a constraint at or near its margin (β_j < C, s_j ≤ 1e-6 of the Lyapunov
+//! scale), by up to C in its complementarity term: at the optimum such a constraint is active
+//! and its computed s_j is as likely below 0 as above. `gap_floor_relative` =
+//! (Σ_near C e_j + Σ_other β_j e_j) / max(1, |P|, |D|) bounds the gap that the rounding of the
+//! Lyapunov values alone gives an exact optimum. Where it exceeds [`KKT_CERT_TOL`], no point
+//! can be certified in f64 (fewer nearly active constraints, or a lower C, are what lower it).
+//!
 //! [`KktCertificate::certified`]: gap and residual both at most [`KKT_CERT_TOL`].
 
 use rayon::prelude::*;
@@ -100,6 +112,11 @@ pub struct KktCertificate {
     pub hessian_residual: f64,
     /// `gap_relative` and `residual_relative` both at most [`KKT_CERT_TOL`] (1e-6).
     pub certified: bool,
+    /// The gap that the rounding of the Lyapunov values alone allows an exact optimum (see the
+    /// module documentation); above [`KKT_CERT_TOL`] the gap cannot be certified in f64.
+    pub gap_floor_relative: f64,
+    /// The Lyapunov constraints at or near their margin with β < C that the floor counts at C.
+    pub near_active: usize,
 }
 
 /// The certificate of solution `sol` of `p`'s QP with model `h` (normally
@@ -177,6 +194,19 @@ pub fn certificate_from(
 
     let residual_relative =
         max_nan([alpha_residual, beta_residual, equality_residual, stationarity_residual, hessian_residual]);
+    // The rounding floor of the gap (module documentation).
+    let rounding: Vec<f64> =
+        (0..p.n_beta()).into_par_iter().map(|j| h.lyapunov_rounding(p.b_pos(j), p.b_dir(j))).collect();
+    let (mut floor, mut near_active) = (0.0, 0);
+    for ((e, s), b) in rounding.iter().zip(lyap).zip(&sol.beta) {
+        if *b < p.c_beta && *s <= KKT_CERT_TOL * lyap_scale {
+            floor += p.c_beta * e;
+            near_active += 1;
+        } else {
+            floor += b * e;
+        }
+    }
+    let gap_floor_relative = floor / 1f64.max(p_obj.abs()).max(d_obj.abs());
     KktCertificate {
         dual_objective: d_obj,
         primal_objective: p_obj,
@@ -188,6 +218,8 @@ pub fn certificate_from(
         stationarity_residual,
         hessian_residual,
         certified: gap_relative <= KKT_CERT_TOL && residual_relative <= KKT_CERT_TOL,
+        gap_floor_relative,
+        near_active,
     }
 }
 

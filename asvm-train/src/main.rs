@@ -790,11 +790,20 @@ fn fit_cmd(cmd: Cmd) -> Result<()> {
         let k = &c.checks.kkt;
         let tol = asvm_train::kkt::KKT_CERT_TOL;
         outln!(
-            "{:>8} KKT residual {:.1e}, duality gap {:.1e} ({} {tol:.0e})",
+            "{:>8} KKT residual {:.1e}, duality gap {:.1e} ({} {tol:.0e}){}",
             c.label,
             k.residual_relative,
             k.gap_relative,
-            if k.certified { "certified ≤" } else { "NOT certified: above" }
+            if k.certified { "certified ≤" } else { "NOT certified: above" },
+            if !k.certified && k.gap_floor_relative > tol {
+                format!(
+                    "; f64 cannot resolve a gap below {:.1e} here ({} Lyapunov constraints near their margin, each \
+                     weighed by C = {}): a lower --C",
+                    k.gap_floor_relative, k.near_active, model.c
+                )
+            } else {
+                String::new()
+            }
         );
     }
     if let Some(cert) = &model.certificate {

@@ -298,6 +298,11 @@ fn recorded_failures(m: &TrainedModel, what: &str) -> Vec<String> {
             format!("|∇h(x*)| {:e} of max {:e}", f.grad_at_attractor, f.max_grad),
         );
         fail(k.kkt.certified, format!("not certified: {:?}", k.kkt));
+        // What f64 resolves of the gap here: a certified gap must be above it to mean anything.
+        fail(
+            k.kkt.gap_floor_relative > 0.0 && k.kkt.gap_floor_relative <= KKT_CERT_TOL,
+            format!("the gap's rounding floor {:e} ({} nearly active)", k.kkt.gap_floor_relative, k.kkt.near_active),
+        );
     }
     bad
 }
