@@ -14,6 +14,38 @@
 
 use core::ops::{Add, Sub};
 
+/// `checked_add`, `checked_sub`, `saturating_add` and `saturating_sub` of a [`Duration`] on the
+/// `u64` microseconds of the type it is expanded in ([`Instant`] or [`Duration`]).
+macro_rules! span_arithmetic {
+    ($max:literal, $below:literal, $floor:literal) => {
+        #[doc = concat!("`self + d`, or `None` beyond ", $max, ".")]
+        pub const fn checked_add(self, d: Duration) -> Option<Self> {
+            match self.0.checked_add(d.0) {
+                Some(t) => Some(Self(t)),
+                None => None,
+            }
+        }
+
+        #[doc = concat!("`self − d`, or `None` ", $below, ".")]
+        pub const fn checked_sub(self, d: Duration) -> Option<Self> {
+            match self.0.checked_sub(d.0) {
+                Some(t) => Some(Self(t)),
+                None => None,
+            }
+        }
+
+        #[doc = concat!("`self + d`, at most ", $max, " (what `+` does).")]
+        pub const fn saturating_add(self, d: Duration) -> Self {
+            Self(self.0.saturating_add(d.0))
+        }
+
+        #[doc = concat!("`self − d`, at least ", $floor, " (what `-` does).")]
+        pub const fn saturating_sub(self, d: Duration) -> Self {
+            Self(self.0.saturating_sub(d.0))
+        }
+    };
+}
+
 /// A point on the caller's monotonic clock (µs since an epoch the caller chooses).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Default)]
 pub struct Instant(u64);
@@ -61,31 +93,7 @@ impl Instant {
         }
     }
 
-    /// `self + d`, or `None` beyond [`Instant::MAX`].
-    pub const fn checked_add(self, d: Duration) -> Option<Self> {
-        match self.0.checked_add(d.0) {
-            Some(t) => Some(Self(t)),
-            None => None,
-        }
-    }
-
-    /// `self − d`, or `None` before the epoch.
-    pub const fn checked_sub(self, d: Duration) -> Option<Self> {
-        match self.0.checked_sub(d.0) {
-            Some(t) => Some(Self(t)),
-            None => None,
-        }
-    }
-
-    /// `self + d`, at most [`Instant::MAX`] (what `+` does).
-    pub const fn saturating_add(self, d: Duration) -> Self {
-        Self(self.0.saturating_add(d.0))
-    }
-
-    /// `self − d`, at least the epoch (what `-` does).
-    pub const fn saturating_sub(self, d: Duration) -> Self {
-        Self(self.0.saturating_sub(d.0))
-    }
+    span_arithmetic!("[`Instant::MAX`]", "before the epoch", "the epoch");
 }
 
 impl Duration {
@@ -129,31 +137,7 @@ impl Duration {
         self.0 == 0
     }
 
-    /// `self + d`, or `None` beyond [`Duration::MAX`].
-    pub const fn checked_add(self, d: Self) -> Option<Self> {
-        match self.0.checked_add(d.0) {
-            Some(s) => Some(Self(s)),
-            None => None,
-        }
-    }
-
-    /// `self − d`, or `None` if `d` is longer.
-    pub const fn checked_sub(self, d: Self) -> Option<Self> {
-        match self.0.checked_sub(d.0) {
-            Some(s) => Some(Self(s)),
-            None => None,
-        }
-    }
-
-    /// `self + d`, at most [`Duration::MAX`] (what `+` does).
-    pub const fn saturating_add(self, d: Self) -> Self {
-        Self(self.0.saturating_add(d.0))
-    }
-
-    /// `self − d`, at least zero (what `-` does).
-    pub const fn saturating_sub(self, d: Self) -> Self {
-        Self(self.0.saturating_sub(d.0))
-    }
+    span_arithmetic!("[`Duration::MAX`]", "if `d` is longer", "zero");
 
     /// `self · n`, at most [`Duration::MAX`].
     pub const fn saturating_mul(self, n: u64) -> Self {

@@ -9,15 +9,6 @@ use asvm_firmware::can::msg::flash::{
 };
 use asvm_firmware::flash::{FlashReceiver, Region, SlotState};
 
-/// A device running `old` in slot A.
-fn running(old: &[u8], scratch: &mut [u8]) -> Box<Store> {
-    let mut store = boot(Flash::new(), scratch);
-    let mut rx = FlashReceiver::new();
-    let st = transfer(&mut store, &mut rx, old, scratch);
-    assert_eq!((st.reason, st.active_slot), (FlashReason::Ok, Some(Slot::A)));
-    store
-}
-
 /// `old` runs, in RAM and after a reboot.
 fn assert_old_runs(store: Box<Store>, old: &[u8], scratch: &mut [u8]) {
     let mut store = store;

@@ -12,15 +12,6 @@ use asvm_core::{Budget, Model};
 use asvm_firmware::can::msg::flash::{FlashAction, FlashPhase, FlashReason, FlashStatusRepr, Slot};
 use asvm_firmware::flash::{FlashReceiver, ImageCheck, SlotState, StandardProfile};
 
-/// A device running `old` in slot A.
-fn running(old: &[u8], scratch: &mut [u8]) -> Box<Store> {
-    let mut store = boot(Flash::new(), scratch);
-    let mut rx = FlashReceiver::new();
-    let st = transfer(&mut store, &mut rx, old, scratch);
-    assert_eq!((st.reason, st.active_slot), (FlashReason::Ok, Some(Slot::A)));
-    store
-}
-
 /// Sends `image` and its end; the first status that is not `Ok` (a refusal during the transfer),
 /// or `None` once the check has started.
 fn send(store: &mut Store, rx: &mut FlashReceiver, image: &[u8], action: FlashAction) -> Option<FlashStatusRepr> {

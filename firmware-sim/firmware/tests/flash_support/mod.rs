@@ -189,6 +189,15 @@ pub fn boot(flash: Flash, scratch: &mut [u8]) -> Box<Store> {
     Box::new(Store::boot(flash, trusted(), scratch, &mut *standby()))
 }
 
+/// A device running `old` in slot A (booted empty, then `old` flashed and switched to).
+pub fn running(old: &[u8], scratch: &mut [u8]) -> Box<Store> {
+    let mut store = boot(Flash::new(), scratch);
+    let mut rx = FlashReceiver::new();
+    let st = transfer(&mut store, &mut rx, old, scratch);
+    assert_eq!((st.reason, st.active_slot), (FlashReason::Ok, Some(asvm_firmware::can::msg::flash::Slot::A)));
+    store
+}
+
 /// The running image's bytes.
 pub fn active_image(store: &mut Store, scratch: &mut [u8]) -> Option<Vec<u8>> {
     store.active_image(scratch).map(<[u8]>::to_vec)
