@@ -125,7 +125,7 @@ if os.path.exists(m4csv):
               "max-bytes:model-f32-N3-M3-S256-K1": "`MAX_BYTES` bound of `Model<f32, 3, 3, 256, 1>`",
               "ram:model-f32-N3-M3-S34-K1": "RAM: the controller bench's model `Model<f32, 3, 3, 34, 1>`",
               "ram:controller-M3-S34-K1": "RAM: `Controller` (borrows the model)",
-              "ram:model-f32-N3-standard": "RAM: `profile::Standard<f32, 3>` (M = 8, S = 1024, K = 8)",
+              "ram:model-f32-N3-standard": "RAM: `profile::Standard<f32, 3>` (M = 8, S = 2048, K = 8)",
               "flash:model-f32-N3-M3-S100-K1": "flash: model file, N = 3, M = 3, S = 100"}
     for r in rows:
         if r["what"] in labels:

@@ -312,7 +312,7 @@ impl<T: Scalar, const N: usize, const M: usize, const S: usize, const K: usize> 
 
     /// Parses and validates a model file, returning the model by value: [`Model::read_into`]
     /// into a new model. Every check of the spec runs before a model is returned; no input makes
-    /// this panic. The value passes through the stack (a `profile::Standard<f32, 3>` is 367 kB):
+    /// this panic. The value passes through the stack (a `profile::Standard<f32, 3>` is 728 kB):
     /// for large capacities decode into a model that lives elsewhere with [`Model::read_into`]
     /// (e.g. into a `Model::boxed()`, feature `std`).
     pub fn from_bytes(bytes: &[u8]) -> Result<Self, FormatError> {

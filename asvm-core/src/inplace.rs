@@ -1,8 +1,8 @@
 //! Building models where they live instead of on the stack: an empty [`Model`] written into
 //! caller-provided memory ([`Model::init_in_place`], [`Model::boxed`] with feature `std`), and an
 //! empty class appended to a model's class list without a class-sized temporary (what the
-//! decoder of [`crate::reader`] uses). A `Model<f32, 3, 8, 1024, 8>` is 367 kB and one of its
-//! classes 49 kB: `Box::new(Model::new(..))` or `classes.push(class)` would pass that through the
+//! decoder of [`crate::reader`] uses). A `Model<f32, 3, 8, 2048, 8>` is 728 kB and one of its
+//! classes 91 kB: `Box::new(Model::new(..))` or `classes.push(class)` would pass that through the
 //! stack of the caller (certainly so in an unoptimised build).
 //!
 //! Every field is written through a raw pointer into the uninitialised memory; the fixed-capacity

@@ -50,7 +50,7 @@ pub mod profile {
     /// Most classes (attractors).
     pub const MAX_CLASSES: usize = 8;
     /// Most kernel centres (support vectors) per class.
-    pub const MAX_CENTRES: usize = 1024;
+    pub const MAX_CENTRES: usize = 2048;
     /// Most Gaussian components of a base DS.
     pub const MAX_COMPONENTS: usize = 8;
     /// The state dimensions the tools are built for.

@@ -5,7 +5,7 @@
 mod common;
 
 use asvm_core::format::{field, Header, HEADER_LEN};
-use asvm_core::profile::Standard;
+use asvm_core::profile::{Standard, MAX_CENTRES};
 use asvm_core::{Budget, FormatError, Model, ModelReader, Scalar};
 use common::*;
 use proptest::prelude::*;
@@ -180,7 +180,7 @@ fn every_budget_makes_progress() {
 
 /// The reader keeps nothing model-sized on the stack (in an optimised build, as this workspace's
 /// test profile, opt-level 1: see `inplace.rs`): a full standard-capacity f64 model of
-/// N = 6 (1.4 MB in memory, a 964 kB file) is allocated and decoded on a thread with a 256 kB stack.
+/// N = 6 (2.8 MB in memory, a 1.9 MB file) is allocated and decoded on a thread with a 256 kB stack.
 #[test]
 fn boxed_and_decoded_on_a_small_stack() {
     let bytes = std::thread::Builder::new()
@@ -191,7 +191,8 @@ fn boxed_and_decoded_on_a_small_stack() {
             m.epsilon = 0.1;
             m.fade_radius = 0.05;
             for c in 0..8 {
-                let class: asvm_core::Class<f64, 6, 1024, 8> = random_class(&mut rng, &format!("c{c}"), 1024, 8);
+                let class: asvm_core::Class<f64, 6, { MAX_CENTRES }, 8> =
+                    random_class(&mut rng, &format!("c{c}"), MAX_CENTRES, 8);
                 m.push_class(class).unwrap();
             }
             encode(&*m)
@@ -199,7 +200,7 @@ fn boxed_and_decoded_on_a_small_stack() {
         .unwrap()
         .join()
         .unwrap();
-    assert!(bytes.len() > 900_000, "{}", bytes.len());
+    assert!(bytes.len() > 1_800_000, "{}", bytes.len());
     let ok = std::thread::Builder::new()
         .stack_size(256 << 10)
         .spawn(move || {
@@ -209,7 +210,7 @@ fn boxed_and_decoded_on_a_small_stack() {
         .unwrap()
         .join()
         .unwrap();
-    assert_eq!(ok, Ok((8, 1024, 8)));
+    assert_eq!(ok, Ok((8, MAX_CENTRES, 8)));
 }
 
 /// Sets the `k`-th real of the model (in file order, modulo their number) to `v`.

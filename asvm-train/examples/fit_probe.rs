@@ -1,6 +1,8 @@
 //! Diagnostic: fits one class of a CSV data set as `asvm fit` does (f32 stored checks) and
 //! prints every progress message with its time.
-//! `cargo run --release -p asvm-train --example fit_probe -- FILE SIGMA C CLASS`
+//! `cargo run --release -p asvm-train --example fit_probe -- FILE SIGMA C CLASS`; with `F64` set
+//! the stored type is f64, with `NO_HESS` there is no Hessian constraint, and with `AT_C` the β at
+//! C are counted by their distance to the attractor.
 use std::path::Path;
 use std::time::Instant;
 
@@ -32,4 +34,32 @@ fn main() {
     )
     .unwrap();
     eprintln!("{:8.3} s  done: {:?}", t0.elapsed().as_secs_f64(), fit.stats);
+    if std::env::var_os("AT_C").is_some() {
+        // Where the β at C are: their distance to the attractor, in σ, as a histogram.
+        let mut hist = [0usize; 8];
+        for (x, _, b, _) in &fit.h.centres {
+            if *b >= c * (1.0 - 1e-6) {
+                let d = x.iter().zip(&p.attractor).map(|(a, b)| (a - b) * (a - b)).sum::<f64>().sqrt() / sigma;
+                let k = if d < 0.01 {
+                    0
+                } else if d < 0.1 {
+                    1
+                } else if d < 0.5 {
+                    2
+                } else if d < 1.0 {
+                    3
+                } else if d < 2.0 {
+                    4
+                } else if d < 5.0 {
+                    5
+                } else if d < 10.0 {
+                    6
+                } else {
+                    7
+                };
+                hist[k] += 1;
+            }
+        }
+        eprintln!("β at C by distance to x* in σ (<0.01, <0.1, <0.5, <1, <2, <5, <10, more): {hist:?}");
+    }
 }

@@ -72,14 +72,15 @@ fn trained_model_grid_converges_and_report_writes_figures() {
 /// One class at the origin whose h has a second bump at (3, 0): the base DS ẋ = −x pushes
 /// trajectories from the right into the bump, where the flow (which must climb h) is trapped.
 fn planted() -> CoreField<f64, 2> {
-    let mut m: Standard<f64, 2> = Standard::new(0.05, 0.05);
+    let mut m: Box<Standard<f64, 2>> = Standard::boxed();
+    (m.epsilon, m.fade_radius) = (0.05, 0.05);
     let base = BaseDs::linear([[-1.0, 0.0], [0.0, -1.0]], [[1.0, 0.0], [0.0, 1.0]]).unwrap();
     let mut c = Class::new("a", [0.0, 0.0], 2.0, -0.5, [0.0, 0.0], base).unwrap();
     c.set_centres(&[Centre::new([0.0, 0.0], 1.0, 0.0, [1.0, 0.0]), Centre::new([3.0, 0.0], 1.0, 0.0, [1.0, 0.0])])
         .unwrap();
     m.push_class(c).unwrap();
     m.validate().unwrap();
-    CoreField(Box::new(m))
+    CoreField(m)
 }
 
 #[test]

@@ -133,21 +133,21 @@ fn dense(n: usize) -> Dataset {
 
 #[test]
 fn a_kernel_too_narrow_for_the_capacity_is_an_error_that_names_the_fix() {
-    // σ = 1e-4 against samples 1.7e-3 apart: every sample but the demonstrations' last ones (no
-    // candidates) is a support vector of both classes' h, 1198 centres each, where the evaluator
-    // holds 1024.
-    let data = dense(600);
+    // σ = 1e-4 against samples 9.1e-4 apart: every sample but the demonstrations' last ones (no
+    // candidates) is a support vector of both classes' h, 2198 centres each, where the evaluator
+    // holds 2048.
+    let data = dense(1100);
     let o = TrainOptions { sigma: 1e-4, ..TrainOptions::default() };
     let e = train(&data, Path::new("dense.csv"), &o, &|_, _| {}).unwrap_err();
     let asvm_train::error::TrainError::Capacity { class: Some(class), source, hint: Some(hint) } = &e else {
         panic!("{e:?}")
     };
-    assert_eq!((class.as_str(), source.needed, source.capacity), ("a", 1198, asvm_core::profile::MAX_CENTRES));
+    assert_eq!((class.as_str(), source.needed, source.capacity), ("a", 2198, asvm_core::profile::MAX_CENTRES));
     assert_eq!((hint.sigma, hint.sigma_source), (1e-4, asvm_train::scale::SigmaSource::Option));
     assert_eq!(hint.data_sigma.as_ref().map(|c| c.sigma), Some(1.0));
     let e = e.to_string();
     assert!(
-        e.starts_with("model: class 'a' needs 1198 kernel centres (support vectors); the evaluator holds 1024"),
+        e.starts_with("model: class 'a' needs 2198 kernel centres (support vectors); the evaluator holds 2048"),
         "{e}"
     );
     assert!(e.contains("σ = 0.0001 is 10000 times smaller than the σ they suggest, 1 (are σ and the positions"), "{e}");

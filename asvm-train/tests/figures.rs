@@ -16,7 +16,8 @@ use asvm_train::data::{ClassData, Dataset, Demo};
 /// Two classes with attractors at (±1, 0), precision 1 (σ = 1/√2) and α support vectors only
 /// (β = 0).
 fn two_class() -> CoreField<f64, 2> {
-    let mut m: Standard<f64, 2> = Standard::new(0.05, 0.05);
+    let mut m: Box<Standard<f64, 2>> = Standard::boxed();
+    (m.epsilon, m.fade_radius) = (0.05, 0.05);
     for (label, x) in [("left", -1.0), ("right", 1.0)] {
         let base = BaseDs::linear([[-1.0, 0.0], [0.0, -1.0]], [[1.0, 0.0], [0.0, 1.0]]).unwrap();
         let mut c = Class::new(label, [x, 0.0], 1.0, 0.0, [0.0, 0.0], base).unwrap();
@@ -25,7 +26,7 @@ fn two_class() -> CoreField<f64, 2> {
         m.push_class(c).unwrap();
     }
     m.validate().unwrap();
-    CoreField(Box::new(m))
+    CoreField(m)
 }
 
 fn demos() -> Dataset {
@@ -110,7 +111,8 @@ fn png_is_the_stated_size_and_replaces_the_old_file_whole() {
 
 /// A 3-D model: three classes on the axes, α SVs only.
 fn three_d() -> CoreField<f64, 3> {
-    let mut m: Standard<f64, 3> = Standard::new(0.05, 0.05);
+    let mut m: Box<Standard<f64, 3>> = Standard::boxed();
+    (m.epsilon, m.fade_radius) = (0.05, 0.05);
     let eye = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
     let neg = [[-1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]];
     for (label, x) in [("a", [1.0, 0.0, 0.0]), ("b", [-1.0, 0.0, 0.0]), ("c", [0.0, 1.2, 0.0])] {
@@ -120,7 +122,7 @@ fn three_d() -> CoreField<f64, 3> {
         m.push_class(c).unwrap();
     }
     m.validate().unwrap();
-    CoreField(Box::new(m))
+    CoreField(m)
 }
 
 #[test]
@@ -236,7 +238,8 @@ fn robot_events_are_found_and_drawn() {
     use asvm_train::robot::{run_scenario, RunConfig, Start};
     use firmware_sim::plant::Scenario;
     // One grasp point 0.1 m from the object's origin, approached along a plain linear DS.
-    let mut m: Standard<f32, 3> = Standard::new(0.05, 0.05);
+    let mut m: Box<Standard<f32, 3>> = Standard::boxed();
+    (m.epsilon, m.fade_radius) = (0.05, 0.05);
     let base = BaseDs::linear(
         [[-1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]],
         [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],

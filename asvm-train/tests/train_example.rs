@@ -49,7 +49,8 @@ fn four_class_example_meets_the_optimality_checks() {
     }
     // The f64 core evaluator reproduces the trainer's h and ∇h.
     let bytes = model.to_bytes(ScalarKind::F64).unwrap();
-    let core = Standard::<f64, 2>::from_bytes(&bytes).unwrap();
+    let mut core = Standard::<f64, 2>::boxed();
+    core.read_into(&bytes).unwrap();
     for (c, cc) in model.classes.iter().zip(&core.classes) {
         for x in [[0.3, -0.2], [1.2, 0.1], [-0.8, 0.9], [0.0, 0.0]] {
             let (h, g) = c.h.value_grad(&x);

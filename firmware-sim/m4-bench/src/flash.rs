@@ -728,7 +728,11 @@ pub fn run(b: &mut Bench) {
         &mut bufs,
         [static_model!(Model<f32, 3, 3, 256, 4>), static_model!(Model<f32, 3, 3, 256, 4>)],
     );
-    profile::<8, 1024, 8>(b, "f32-N3-standard", &mut bufs, [static_model!(Std), static_model!(Std)]);
+    profile::<
+        { asvm_core::profile::MAX_CLASSES },
+        { asvm_core::profile::MAX_CENTRES },
+        { asvm_core::profile::MAX_COMPONENTS },
+    >(b, "f32-N3-standard", &mut bufs, [static_model!(Std), static_model!(Std)]);
     lockstep::<3, 34>(
         b,
         "M3-S34",

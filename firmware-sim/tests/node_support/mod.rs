@@ -24,7 +24,12 @@ pub type TestBus = SimBus<4, 512>;
 /// The store type of the bench firmware (the firmware's standard profile).
 pub type TestStore = flash_support::Store;
 /// The bench firmware.
-pub type TestFirmware = Firmware<Flash, 8, 1024, 8>;
+pub type TestFirmware = Firmware<
+    Flash,
+    { asvm_core::profile::MAX_CLASSES },
+    { asvm_core::profile::MAX_CENTRES },
+    { asvm_core::profile::MAX_COMPONENTS },
+>;
 /// The firmware's model type.
 pub type FwModel = asvm_core::profile::Standard<f32, 3>;
 
