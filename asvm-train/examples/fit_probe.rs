@@ -2,7 +2,7 @@
 //! prints every progress message with its time.
 //! `cargo run --release -p asvm-train --example fit_probe -- FILE SIGMA C CLASS`; with `F64` set
 //! the stored type is f64, with `NO_HESS` there is no Hessian constraint, and with `AT_C` the β at
-//! C are counted by their distance to the attractor.
+//! C are counted by their distance to the attractor; `CACHE_MB` sets the Newton finish's column cache.
 use std::path::Path;
 use std::time::Instant;
 
@@ -24,7 +24,10 @@ fn main() {
     let p = set.class_problem(class, sigma, c, hm);
     eprintln!("{}: {} α, {} β", set.labels[class], p.n_alpha(), p.n_beta());
     let t0 = Instant::now();
-    let o = asvm_train::fit::ClassFitOptions::default();
+    let mut o = asvm_train::fit::ClassFitOptions::default();
+    if let Some(mb) = std::env::var("CACHE_MB").ok().and_then(|v| v.parse().ok()) {
+        o.newton.cache_mb = mb;
+    }
     let fit = asvm_train::fit::fit_class_stored(
         &p,
         "probe",

@@ -32,10 +32,10 @@ use rayon::prelude::*;
 
 use crate::error::Result;
 use crate::fit::h_from_solution;
-use crate::kkt::certificate;
+use crate::kkt::{certificate, KKT_CERT_TOL};
 use crate::problem::ClassProblem;
 use crate::qp::{svec, QpSolution};
-use crate::smo::{assemble, project_psd, z_exact, Data};
+use crate::smo::{assemble, project_psd, z_exact, Cache, Data};
 
 /// Settings, with their defaults.
 #[derive(Debug, Clone)]
@@ -56,6 +56,11 @@ pub struct NewtonSettings {
     pub max_free: usize,
     /// Wall-time limit in seconds (default 300).
     pub max_seconds: f64,
+    /// Memory for cached columns of Q̃, in MB (default 128): the gradient's updates use the
+    /// columns of the variables that moved, mostly the free ones, again and again (on the
+    /// 28,000-point recorded set a column is 234 KB, and 128 MB hold 547 of them; 256 MB gave no
+    /// further gain there).
+    pub cache_mb: usize,
     /// The exact finish of the face the method converged on ([`crate::pdas`]), kept if the KKT
     /// certificate of its point is better (default on).
     pub face: Option<crate::pdas::PdasSettings>,
@@ -70,6 +75,7 @@ impl Default for NewtonSettings {
             max_steps: 20_000,
             max_free: 5000,
             max_seconds: 300.0,
+            cache_mb: 128,
             face: Some(crate::pdas::PdasSettings::default()),
         }
     }
@@ -111,12 +117,18 @@ pub(crate) struct Work<'a> {
     /// |q_k|), as of the last full product: a multiplier within it of its bound has no measurable
     /// sign.
     pub(crate) noise: Vec<f64>,
+    /// Columns of the full Q (over α and β) of variables that moved.
+    cache: Cache,
 }
 
 impl<'a> Work<'a> {
     /// The state at `start` (α, β clamped to the box and Σ yα = 0; Z projected on the PSD cone),
     /// with the Z block's quadratic term and its largest eigenvalue.
-    pub(crate) fn start(p: &'a ClassProblem, start: &QpSolution) -> (Self, nalgebra::DMatrix<f64>, f64) {
+    pub(crate) fn start(
+        p: &'a ClassProblem,
+        start: &QpSolution,
+        cache_mb: usize,
+    ) -> (Self, nalgebra::DMatrix<f64>, f64) {
         let d = Data::new(p);
         let (na, n, nz, dim) = (d.na, d.n, d.nz, p.dim);
         let mut x: Vec<f64> = (0..n)
@@ -148,6 +160,7 @@ impl<'a> Work<'a> {
             x_ref: vec![],
             updates: 0,
             noise: vec![],
+            cache: Cache::new(cache_mb, n),
         };
         w.set_t(t);
         (w, a_zz, lip)
@@ -229,12 +242,20 @@ impl<'a> Work<'a> {
             let changed: Vec<(usize, f64)> =
                 (0..n).filter(|&k| self.x[k] != self.x_ref[k]).map(|k| (k, self.x[k] - self.x_ref[k])).collect();
             if !changed.is_empty() {
-                let dg: Vec<f64> = (0..n)
-                    .into_par_iter()
-                    .with_min_len(256)
-                    .map(|l| changed.iter().map(|&(k, v)| self.qt(l, k) * v).sum())
-                    .collect();
-                self.red.iter_mut().zip(&dg).for_each(|(r, d)| *r += d);
+                // The columns of Q̃ of the variables that moved, cached.
+                let d = &self.d;
+                let cols: Vec<std::sync::Arc<Vec<f64>>> =
+                    changed.iter().map(|&(k, _)| self.cache.get(k, || reduced_column(d, k))).collect();
+                let cols: Vec<(&[f64], f64)> =
+                    cols.iter().zip(&changed).map(|(c, &(_, v))| (c.as_slice(), v)).collect();
+                self.red.par_chunks_mut(1024).enumerate().for_each(|(b, chunk)| {
+                    let l0 = b * 1024;
+                    let mut acc = vec![0.0; chunk.len()];
+                    for (col, v) in &cols {
+                        acc.iter_mut().zip(&col[l0..l0 + chunk.len()]).for_each(|(a, q)| *a += q * v);
+                    }
+                    chunk.iter_mut().zip(&acc).for_each(|(r, a)| *r += a);
+                });
             }
             self.updates += 1;
         }
@@ -274,6 +295,13 @@ impl<'a> Work<'a> {
         self.k = k;
         self.f = newf;
     }
+}
+
+/// Column k of Q̃ over every variable (Q̃_lk as [`Work::qt`] computes it).
+fn reduced_column(d: &Data, k: usize) -> Vec<f64> {
+    let mut c = d.column(k);
+    c.iter_mut().enumerate().for_each(|(l, v)| *v = d.reduced(l, k, *v));
+    c
 }
 
 /// Counters and limits shared by the phases.
@@ -529,7 +557,7 @@ pub fn finish(
     progress: &(dyn Fn(String) + Sync),
 ) -> Result<NewtonOutcome> {
     let t0 = Instant::now();
-    let (mut w, a_zz, lip) = Work::start(p, start);
+    let (mut w, a_zz, lip) = Work::start(p, start, s.cache_mb);
     let nz = w.d.nz;
     let mut run =
         Run { s, t0, steps: 0, checks: 0, residual: f64::INFINITY, last_report: Instant::now(), cancel, progress };
@@ -563,28 +591,38 @@ pub fn finish(
     let mut sol = w.solution(p, &a_zz, run.steps, t0.elapsed().as_secs_f64());
     let mut residual = run.residual;
     if let (true, Some(face)) = (converged, &s.face) {
-        let rep = crate::pdas::refine(p, &mut w, face, (&a_zz, lip), s.tol, cancel)?;
-        let what = format!("exact finish of the face: {} predictions, {} bounds changed", rep.iterations, rep.changes);
-        if rep.converged {
-            let exact = w.solution(p, &a_zz, run.steps + rep.iterations, 0.0);
-            let k0 = certificate(p, &sol, &h_from_solution(p, &sol, 0.0));
-            let k1 = certificate(p, &exact, &h_from_solution(p, &exact, 0.0));
-            let better = k1.residual_relative <= FACE_RESIDUAL && k1.gap_relative < k0.gap_relative;
+        let k0 = certificate(p, &sol, &h_from_solution(p, &sol, 0.0));
+        if k0.gap_floor_relative > KKT_CERT_TOL {
+            // Rounding alone allows a larger gap than the certificate's: no face certifies, and
+            // the finish would only chase rounding (docs/solver.md).
             progress(format!(
-                "{what}, {} free; duality gap {:.1e} → {:.1e}, KKT residual {:.1e} → {:.1e}: {}",
-                rep.free,
-                k0.gap_relative,
-                k1.gap_relative,
-                k0.residual_relative,
-                k1.residual_relative,
-                if better { "kept" } else { "not kept" }
+                "exact finish of the face skipped: the duality gap's rounding floor {:.1e} is above {KKT_CERT_TOL:.0e}",
+                k0.gap_floor_relative
             ));
-            if better {
-                sol = exact;
-                residual = k1.residual_relative;
-            }
         } else {
-            progress(format!("{what}: the set did not settle, the Newton point is kept"));
+            let rep = crate::pdas::refine(p, &mut w, face, (&a_zz, lip), s.tol, cancel)?;
+            let what =
+                format!("exact finish of the face: {} predictions, {} bounds changed", rep.iterations, rep.changes);
+            if rep.converged {
+                let exact = w.solution(p, &a_zz, run.steps + rep.iterations, 0.0);
+                let k1 = certificate(p, &exact, &h_from_solution(p, &exact, 0.0));
+                let better = k1.residual_relative <= FACE_RESIDUAL && k1.gap_relative < k0.gap_relative;
+                progress(format!(
+                    "{what}, {} free; duality gap {:.1e} → {:.1e}, KKT residual {:.1e} → {:.1e}: {}",
+                    rep.free,
+                    k0.gap_relative,
+                    k1.gap_relative,
+                    k0.residual_relative,
+                    k1.residual_relative,
+                    if better { "kept" } else { "not kept" }
+                ));
+                if better {
+                    sol = exact;
+                    residual = k1.residual_relative;
+                }
+            } else {
+                progress(format!("{what}: the set did not settle, the Newton point is kept"));
+            }
         }
         sol.solve_time = t0.elapsed().as_secs_f64();
     }

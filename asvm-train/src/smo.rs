@@ -23,7 +23,7 @@
 //! and the solver says so instead of iterating.
 
 use std::collections::HashMap;
-use std::rc::Rc;
+use std::sync::Arc;
 use std::time::Instant;
 
 use rayon::prelude::*;
@@ -95,15 +95,21 @@ const ALPHA_UNBOUNDED: f64 = 1e13;
 /// Floor of a pair's or a variable's curvature (LIBSVM's τ).
 const TAU: f64 = 1e-12;
 
-struct Cache {
-    cols: HashMap<usize, (Rc<Vec<f64>>, u64)>,
+pub(crate) struct Cache {
+    cols: HashMap<usize, (Arc<Vec<f64>>, u64)>,
     budget: usize,
     clock: u64,
     misses: u64,
 }
 
 impl Cache {
-    fn get(&mut self, k: usize, make: impl FnOnce() -> Vec<f64>) -> Rc<Vec<f64>> {
+    /// A cache of at most `mb` megabytes of columns of `col_len` numbers (at least 4 columns).
+    pub(crate) fn new(mb: usize, col_len: usize) -> Self {
+        Cache { cols: HashMap::new(), budget: (mb * 1_000_000 / (col_len * 8).max(1)).max(4), clock: 0, misses: 0 }
+    }
+
+    /// Column k, made by `make` if it is not cached (the least recently used one leaves).
+    pub(crate) fn get(&mut self, k: usize, make: impl FnOnce() -> Vec<f64>) -> Arc<Vec<f64>> {
         self.clock += 1;
         let clock = self.clock;
         if let Some((c, used)) = self.cols.get_mut(&k) {
@@ -116,7 +122,7 @@ impl Cache {
                 self.cols.remove(&old);
             }
         }
-        let c = Rc::new(make());
+        let c = Arc::new(make());
         self.cols.insert(k, (c.clone(), clock));
         c
     }
@@ -178,7 +184,7 @@ impl<'a> Data<'a> {
     }
 
     /// Column k of the full Q over the α and β variables.
-    fn column(&self, k: usize) -> Vec<f64> {
+    pub(crate) fn column(&self, k: usize) -> Vec<f64> {
         let entry = |l: usize| self.full(l, k);
         if self.n >= 4096 {
             (0..self.n).into_par_iter().with_min_len(1024).map(entry).collect()
@@ -303,9 +309,7 @@ pub fn solve(
     let t0 = Instant::now();
     let d = Data::new(p);
     let (na, n, nz, dim) = (d.na, d.n, d.nz, p.dim);
-    let col_bytes = (n * 8).max(1);
-    let mut cache =
-        Cache { cols: HashMap::new(), budget: (s.cache_mb * 1_000_000 / col_bytes).max(4), clock: 0, misses: 0 };
+    let mut cache = Cache::new(s.cache_mb, n);
     let mut st = State { z: vec![0.0; n], f: vec![0.0; n], s: vec![0.0; dim], t: vec![0.0; nz], wt: vec![0.0; n] };
     if let Some(x) = start {
         for k in 0..n {
