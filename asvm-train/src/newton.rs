@@ -117,7 +117,7 @@ pub(crate) struct Work<'a> {
     /// |q_k|), as of the last full product: a multiplier within it of its bound has no measurable
     /// sign.
     pub(crate) noise: Vec<f64>,
-    /// Columns of the full Q (over α and β) of variables that moved.
+    /// Columns of Q̃ (over α and β, as `reduced_column` makes them) of variables that moved.
     cache: Cache,
 }
 
